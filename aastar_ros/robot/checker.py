@@ -1,0 +1,199 @@
+"""State and motion validity for a robot in a scene: joint limits, self-collision and obstacles (Pinocchio + Coal)."""
+
+from __future__ import annotations
+
+import math
+import time
+from typing import Sequence
+
+import coal
+import numpy as np
+import pinocchio as pin
+
+from .errors import SceneError
+from .model import RobotModel
+from .scene import Scene
+
+#: Penetration [m] of a scene obstacle into a robot link fixed to the base that is still accepted (touching floors).
+FIXED_CONTACT_TOLERANCE = 1e-4
+
+
+def _bisection_order(n: int) -> np.ndarray:
+    """Return the interior indices 1..n-1 ordered coarse to fine (midpoint first), to find a collision early."""
+    order, seen, queue = [], set(), [(0, n)]
+    while queue:
+        nxt = []
+        for lo, hi in queue:
+            if hi - lo < 2:
+                continue
+            mid = (lo + hi) // 2
+            if mid not in seen:
+                seen.add(mid)
+                order.append(mid)
+            nxt += [(lo, mid), (mid, hi)]
+        queue = nxt
+    return np.array(order, dtype=int)
+
+
+class CollisionChecker:
+    """Check states and motions of `robot` against itself and the obstacles of `scene`.
+
+    margin: safety distance [m] kept between the robot and obstacles (Coal security margin).
+    self_margin: safety distance [m] between enabled self-collision pairs.
+    resolution: largest joint-space step [rad, inf-norm] between checked samples of a motion.
+    Joint limits count as obstacles: a state outside them is invalid.
+    """
+
+    def __init__(self, robot: RobotModel, scene: Scene | None = None, margin: float = 0.0,
+                 resolution: float = 0.05, self_margin: float = 0.0):
+        if not (margin >= 0 and math.isfinite(margin)):
+            raise ValueError(f"margin must be a finite distance >= 0 m, got {margin}")
+        if not (self_margin >= 0 and math.isfinite(self_margin)):
+            raise ValueError(f"self_margin must be a finite distance >= 0 m, got {self_margin}")
+        if not (resolution > 0 and math.isfinite(resolution)):
+            raise ValueError(f"resolution must be a finite step > 0 rad, got {resolution}")
+        self.robot = robot
+        self.scene = scene if scene is not None else Scene()
+        self.margin = float(margin)
+        self.self_margin = float(self_margin)
+        self.resolution = float(resolution)
+        self._lower = robot.lower.copy()
+        self._upper = robot.upper.copy()
+        self._model = robot.model
+        self._data = robot.model.createData()
+        self._geom, self._pair_labels = self._build_geometry()
+        self._gdata = pin.GeometryData(self._geom)
+        for k, cp in enumerate(self._geom.collisionPairs):
+            obstacle_pair = self._pair_labels[k][2]
+            m = self.margin if obstacle_pair else self.self_margin
+            self._gdata.collisionRequests[k].security_margin = m
+            self._gdata.collisionRequests[k].distance_upper_bound = m + 1e-3
+        self._order_cache: dict[int, np.ndarray] = {}
+        self.reset_counters()
+
+    # -- construction -----------------------------------------------------------------------------------------------
+
+    def _build_geometry(self):
+        """Copy the robot geometry, add the obstacles, and pair every moving link with every obstacle."""
+        geom = self.robot.geometry.copy()
+        n_robot = geom.ngeoms
+        labels = [(self.robot.link_of(cp.first), self.robot.link_of(cp.second), False) for cp in geom.collisionPairs]
+        moving = [i for i in range(n_robot) if geom.geometryObjects[i].parentJoint != 0]
+        fixed = [i for i in range(n_robot) if geom.geometryObjects[i].parentJoint == 0]
+        for obs in self.scene.obstacles:
+            shape = obs.geometry()
+            go = pin.GeometryObject(f"obstacle/{obs.name}", 0, 0, obs.placement(), shape)
+            gid = geom.addGeometryObject(go)
+            for i in fixed:
+                self._check_fixed(obs, shape, i)
+            for i in moving:
+                geom.addCollisionPair(pin.CollisionPair(i, gid))
+                labels.append((self.robot.link_of(i), obs.name, True))
+        return geom, labels
+
+    def _check_fixed(self, obs, shape, gid: int) -> None:
+        """Refuse an obstacle that intersects a link fixed to the base: no motion could ever avoid it."""
+        go = self.robot.geometry.geometryObjects[gid]
+        data = self._model.createData()
+        pin.forwardKinematics(self._model, data, pin.neutral(self._model))
+        placement = data.oMi[0] * go.placement
+        req, res = coal.DistanceRequest(), coal.DistanceResult()
+        dist = coal.distance(go.geometry, coal.Transform3s(placement.rotation, placement.translation),
+                             shape, coal.Transform3s(obs.placement().rotation, obs.placement().translation), req, res)
+        if dist < -FIXED_CONTACT_TOLERANCE:
+            raise SceneError(f"obstacle {obs.name!r} intersects the fixed robot link {self.robot.link_of(gid)!r} "
+                             f"(penetration {-dist:.4f} m)")
+
+    def with_scene(self, scene: Scene) -> "CollisionChecker":
+        """Return a new checker with the same robot and settings in `scene`."""
+        return CollisionChecker(self.robot, scene, margin=self.margin, resolution=self.resolution,
+                                self_margin=self.self_margin)
+
+    set_scene = with_scene
+
+    # -- counters ---------------------------------------------------------------------------------------------------
+
+    def reset_counters(self) -> None:
+        """Zero the check counters and the collision time."""
+        self.state_checks = 0
+        self.motion_checks = 0
+        self.collision_time = 0.0   # s spent inside Pinocchio/Coal collision calls
+
+    @property
+    def pair_count(self) -> int:
+        """Return the number of checked collision pairs (self + obstacle)."""
+        return len(self._geom.collisionPairs)
+
+    # -- checks -----------------------------------------------------------------------------------------------------
+
+    def is_state_valid(self, q: np.ndarray) -> bool:
+        """Return True if `q` is inside the joint limits and collision-free (with the margins)."""
+        self.state_checks += 1
+        if (q < self._lower).any() or (q > self._upper).any():
+            return False
+        t0 = time.perf_counter()
+        hit = pin.computeCollisions(self._model, self._data, self._geom, self._gdata, q, True)
+        self.collision_time += time.perf_counter() - t0
+        return not hit
+
+    def states_valid(self, qs: np.ndarray) -> np.ndarray:
+        """Return a boolean per row of `qs` (n, dof)."""
+        return np.array([self.is_state_valid(q) for q in np.asarray(qs, dtype=float)], dtype=bool)
+
+    def interior_samples(self, q0: np.ndarray, q1: np.ndarray, resolution: float | None = None) -> np.ndarray:
+        """Return the interior samples (coarse to fine) of the segment q0 -> q1 at `resolution` [rad, inf-norm]."""
+        res = self.resolution if resolution is None else resolution
+        delta = np.asarray(q1, dtype=float) - np.asarray(q0, dtype=float)
+        n = math.ceil(float(np.max(np.abs(delta))) / res - 1e-9)
+        if n < 2:
+            return np.empty((0, len(delta)))
+        order = self._order_cache.get(n)
+        if order is None:
+            order = self._order_cache[n] = _bisection_order(n)
+        return q0 + np.outer(order / n, delta)
+
+    def is_motion_valid(self, q0: np.ndarray, q1: np.ndarray) -> bool:
+        """Return True if the straight joint-space segment q0 -> q1 is valid; the endpoints are assumed checked."""
+        self.motion_checks += 1
+        for q in self.interior_samples(q0, q1):
+            if not self.is_state_valid(q):
+                return False
+        return True
+
+    # -- explanations -----------------------------------------------------------------------------------------------
+
+    def explain(self, q: Sequence[float]) -> str | None:
+        """Return why `q` is invalid (joint limit, or the first colliding pair of bodies), or None if valid."""
+        q = self.robot.as_vector(q)
+        why = self.robot.limit_violation(q)
+        if why is not None:
+            return why
+        pin.computeCollisions(self._model, self._data, self._geom, self._gdata, q, False)
+        for k, res in enumerate(self._gdata.collisionResults):
+            if res.isCollision():
+                return self._describe(k)
+        return None
+
+    def colliding_pairs(self, q: Sequence[float]) -> list[tuple[str, str]]:
+        """Return every colliding (body, body) pair at `q`; obstacle names are prefixed with 'obstacle '."""
+        q = self.robot.as_vector(q)
+        pin.computeCollisions(self._model, self._data, self._geom, self._gdata, q, False)
+        out = []
+        for k, res in enumerate(self._gdata.collisionResults):
+            if res.isCollision():
+                a, b, obstacle = self._pair_labels[k]
+                out.append((a, f"obstacle {b!r}" if obstacle else b))
+        return out
+
+    def _describe(self, k: int) -> str:
+        a, b, obstacle = self._pair_labels[k]
+        margin = self.margin if obstacle else self.self_margin
+        other = f"obstacle {b!r}" if obstacle else b
+        if margin > 0:
+            # Distinguish real contact from a margin violation: tell the user how close it is.
+            cp = self._geom.collisionPairs[k]
+            dist = pin.computeDistance(self._geom, self._gdata, k).min_distance
+            if dist > 0:
+                return f"{a} is {dist:.3f} m from {other}, inside the {margin:.3f} m safety margin"
+            del cp
+        return f"{a} collides with {other}"
