@@ -1,0 +1,82 @@
+"""The ``aastar`` command: one subcommand per module, imported only when used.
+
+Each module named in SUBCOMMANDS provides::
+
+    def add_arguments(parser: argparse.ArgumentParser) -> None: ...
+    def run(args: argparse.Namespace) -> int: ...
+
+To add a subcommand, add one line to SUBCOMMANDS.
+"""
+
+import argparse
+import importlib
+import sys
+
+# name: (module, one-line help). Modules are imported lazily so that
+# `aastar --help` stays fast and one broken subcommand cannot break the others.
+SUBCOMMANDS = {
+    "paper": ("aastar_ros.experiments.paper3d", "reproduce the paper's 3D experiment (Table 1, Fig. 3, Fig. 4)"),
+    "plan": ("aastar_ros.robot.cli_plan", "plan one manutec r2 task and print its statistics"),
+}
+
+
+class SubcommandUnavailable(RuntimeError):
+    """A registered subcommand's module cannot be imported or lacks its hooks."""
+
+
+def load_subcommand(name):
+    """Import the module of subcommand name and check its interface."""
+    module_name, _ = SUBCOMMANDS[name]
+    try:
+        module = importlib.import_module(module_name)
+    except ImportError as exc:
+        raise SubcommandUnavailable(
+            f"aastar {name}: cannot import {module_name} ({type(exc).__name__}: {exc})"
+        ) from exc
+    missing = [hook for hook in ("add_arguments", "run") if not callable(getattr(module, hook, None))]
+    if missing:
+        raise SubcommandUnavailable(f"aastar {name}: {module_name} does not define {', '.join(missing)}()")
+    return module
+
+
+def _chosen(argv):
+    """Return the subcommand name in argv (the first word that is not an option), or None."""
+    for word in argv:
+        if not word.startswith("-"):
+            return word
+    return None
+
+
+def build_parser(argv):
+    """Build the parser; only the chosen subcommand's module is imported."""
+    parser = argparse.ArgumentParser(
+        prog="aastar",
+        description="Adaptive Advanced A* planning tools of aastar_ros.",
+    )
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+    chosen = _chosen(argv)
+    module = None
+    for name, (_, help_text) in SUBCOMMANDS.items():
+        sub_parser = sub.add_parser(name, help=help_text, description=help_text)
+        if name == chosen:
+            module = load_subcommand(name)
+            module.add_arguments(sub_parser)
+            sub_parser.set_defaults(_run=module.run)
+    return parser
+
+
+def main(argv=None):
+    """Run the aastar command; return its exit code."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    try:
+        parser = build_parser(argv)
+    except SubcommandUnavailable as exc:
+        print(exc, file=sys.stderr)
+        return 2
+    args = parser.parse_args(argv)
+    code = args._run(args)
+    return 0 if code is None else int(code)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
