@@ -1,0 +1,34 @@
+# The two entry points of the README: `make run` and `make test`.
+# Both set up (or reuse) the venv first; see scripts/setup_env.sh.
+
+VENV ?= $(CURDIR)/.venv
+PYTHON := $(VENV)/bin/python
+export AASTAR_VENV := $(VENV)
+
+# DDS discovery stays on this machine; ROS logs stay in the run's folder.
+export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
+RUN_DIR ?= $(CURDIR)/runs
+TEST_DIR ?= $(CURDIR)/build/test
+# A domain of its own per test run, so parallel runs on one machine never hear
+# each other (override: make test ROS_DOMAIN_ID=N, 0..101).
+TEST_DOMAIN_ID ?= $(shell echo $$(( $$$$ % 90 + 10 )))
+PYTEST_ARGS ?=
+
+.PHONY: setup run test clean
+
+setup:
+	bash scripts/setup_env.sh
+
+run: setup
+	mkdir -p $(RUN_DIR)/ros_log
+	ROS_LOG_DIR=$(RUN_DIR)/ros_log $(VENV)/bin/aastar paper
+
+test: setup
+	rm -rf $(TEST_DIR)
+	mkdir -p $(TEST_DIR)/ros_log $(TEST_DIR)/ros_home
+	ROS_LOG_DIR=$(TEST_DIR)/ros_log ROS_HOME=$(TEST_DIR)/ros_home \
+	ROS_DOMAIN_ID=$${ROS_DOMAIN_ID:-$(TEST_DOMAIN_ID)} \
+	$(PYTHON) -m pytest $(PYTEST_ARGS)
+
+clean:
+	rm -rf build runs
