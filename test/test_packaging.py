@@ -1,0 +1,290 @@
+"""Packaging: manifests, the generated services, the aastar command, a colcon build."""
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parent.parent
+VENV = Path(sys.prefix)
+
+RUNTIME_DEPS = {
+    "rclpy",
+    "sensor_msgs",
+    "trajectory_msgs",
+    "shape_msgs",
+    "geometry_msgs",
+    "visualization_msgs",
+    "std_srvs",
+    "aastar_interfaces",
+}
+
+PLAN_PATH_CODES = {
+    "SUCCESS": 1,
+    "PLANNING_FAILED": -1,
+    "TIMED_OUT": -6,
+    "START_STATE_IN_COLLISION": -10,
+    "GOAL_IN_COLLISION": -12,
+    "INVALID_ROBOT_STATE": -16,
+    "START_STATE_INVALID": -26,
+    "GOAL_STATE_INVALID": -27,
+    "INVALID_REQUEST": -100,
+    "NO_PATH_FOR_MATRIX": -101,
+    "MATRIX_FILE_ERROR": -102,
+}
+
+
+def clean_env(**overrides):
+    """Return os.environ for a child process, without the ROS bootstrapper's guard.
+
+    An inherited guard would stop a child venv's bootstrapper from setting
+    LD_LIBRARY_PATH for its own libraries.
+    """
+    env = {k: v for k, v in os.environ.items() if k != "_ROS_WHEELS_BOOTSTRAP_COMPLETE"}
+    env.update(overrides)
+    return env
+
+
+# --- manifests ------------------------------------------------------------
+
+
+def test_package_xml_lists_runtime_deps():
+    from catkin_pkg.package import parse_package
+
+    package = parse_package(str(REPO / "package.xml"))
+    assert package.name == "aastar_ros"
+    assert package.package_format == 3
+    assert package.get_build_type() == "ament_python"
+    missing = RUNTIME_DEPS - {dep.name for dep in package.exec_depends}
+    assert not missing, f"package.xml lacks exec_depend {sorted(missing)}"
+
+
+def test_interfaces_package_xml_is_a_rosidl_package():
+    from catkin_pkg.package import parse_package
+
+    package = parse_package(str(REPO / "interfaces" / "package.xml"))
+    assert package.name == "aastar_interfaces"
+    assert package.package_format == 3
+    assert package.get_build_type() == "ament_cmake"
+    assert "rosidl_interface_packages" in {group.name for group in package.member_of_groups}
+    assert "rosidl_default_generators" in {dep.name for dep in package.buildtool_depends}
+
+
+def test_share_dir_is_the_repository_in_a_checkout():
+    from aastar_ros import paths
+
+    assert paths.share_dir() == REPO
+    assert paths.urdf_dir() == REPO / "urdf"
+    assert paths.config_dir() == REPO / "config"
+
+
+# --- generated services ---------------------------------------------------
+
+
+def test_plan_path_error_codes():
+    from aastar_interfaces.srv import PlanPath
+
+    for name, value in PLAN_PATH_CODES.items():
+        assert getattr(PlanPath.Response, name) == value, name
+    assert len(set(PLAN_PATH_CODES.values())) == len(PLAN_PATH_CODES)
+
+
+def test_plan_path_fields():
+    from aastar_interfaces.srv import PlanPath
+
+    assert PlanPath.Request.get_fields_and_field_types() == {
+        "start": "sensor_msgs/JointState",
+        "goal": "sensor_msgs/JointState",
+        "learn": "boolean",
+        "timeout": "double",
+    }
+    assert PlanPath.Response.get_fields_and_field_types() == {
+        "error_code": "int32",
+        "message": "string",
+        "trajectory": "trajectory_msgs/JointTrajectory",
+        "expansions": "uint32",
+        "reference_points": "uint32",
+        "path_points": "uint32",
+        "path_cost": "double",
+        "planning_time": "double",
+        "learning_step": "uint32",
+        "epsilon": "double",
+        "matrix_used": "string",
+        "validity_checks": "uint32",
+    }
+
+
+def test_set_obstacles_fields():
+    from aastar_interfaces.srv import SetObstacles
+
+    assert SetObstacles.Request.get_fields_and_field_types() == {
+        "names": "sequence<string>",
+        "primitives": "sequence<shape_msgs/SolidPrimitive>",
+        "poses": "sequence<geometry_msgs/Pose>",
+        "append": "boolean",
+    }
+    assert SetObstacles.Response.get_fields_and_field_types() == {
+        "success": "boolean",
+        "message": "string",
+    }
+
+
+# --- the aastar command ---------------------------------------------------
+
+
+def test_cli_help_lists_subcommands_without_importing_them():
+    code = (
+        "import sys\n"
+        "from aastar_ros import cli\n"
+        "try:\n"
+        "    cli.main(['--help'])\n"
+        "except SystemExit as exc:\n"
+        "    assert exc.code == 0, exc.code\n"
+        "loaded = sorted(m for _, (m, _) in cli.SUBCOMMANDS.items() if m in sys.modules)\n"
+        "print('LOADED', loaded)\n"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code], cwd=REPO, env=clean_env(), capture_output=True, text=True, timeout=60
+    )
+    assert out.returncode == 0, out.stderr
+    from aastar_ros.cli import SUBCOMMANDS
+
+    for name in SUBCOMMANDS:
+        assert name in out.stdout
+    assert "LOADED []" in out.stdout
+
+
+def test_cli_dispatches_to_a_registered_module(tmp_path, monkeypatch, capsys):
+    from aastar_ros import cli
+
+    (tmp_path / "aastar_probe_cmd.py").write_text(
+        "def add_arguments(parser):\n"
+        "    parser.add_argument('--times', type=int, required=True)\n"
+        "def run(args):\n"
+        "    print('probe' * args.times)\n"
+        "    return 3\n"
+    )
+    monkeypatch.syspath_prepend(str(tmp_path))
+    monkeypatch.setitem(cli.SUBCOMMANDS, "probe", ("aastar_probe_cmd", "test subcommand"))
+    assert cli.main(["probe", "--times", "2"]) == 3
+    assert capsys.readouterr().out.strip() == "probeprobe"
+
+
+def test_cli_names_a_missing_module(monkeypatch, capsys):
+    from aastar_ros import cli
+
+    monkeypatch.setitem(cli.SUBCOMMANDS, "ghost", ("aastar_ros.no_such_module", "absent"))
+    assert cli.main(["ghost"]) == 2
+    err = capsys.readouterr().err
+    assert "aastar ghost" in err and "aastar_ros.no_such_module" in err
+
+
+def test_cli_names_missing_hooks(tmp_path, monkeypatch, capsys):
+    from aastar_ros import cli
+
+    (tmp_path / "aastar_hookless_cmd.py").write_text("def run(args):\n    return 0\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    monkeypatch.setitem(cli.SUBCOMMANDS, "hookless", ("aastar_hookless_cmd", "no add_arguments"))
+    assert cli.main(["hookless"]) == 2
+    assert "add_arguments" in capsys.readouterr().err
+
+
+def test_cli_rejects_unknown_subcommand(capsys):
+    from aastar_ros import cli
+
+    with pytest.raises(SystemExit) as exc:
+        cli.main(["no-such-command"])
+    assert exc.value.code == 2
+    assert "no-such-command" in capsys.readouterr().err
+
+
+# --- colcon build of both packages -----------------------------------------
+
+
+def install_env(install_dir):
+    """Return the environment of a shell that sourced install_dir/setup.bash."""
+    out = subprocess.run(
+        ["bash", "-c", f'. "{install_dir}/setup.bash" && env -0'],
+        env=clean_env(),
+        capture_output=True,
+        timeout=60,
+        check=True,
+    )
+    pairs = (item.split("=", 1) for item in out.stdout.decode().split("\0") if "=" in item)
+    env = dict(pairs)
+    env.pop("_ROS_WHEELS_BOOTSTRAP_COMPLETE", None)
+    return env
+
+
+@pytest.fixture(scope="module")
+def colcon_install(tmp_path_factory):
+    """Build aastar_interfaces and aastar_ros with colcon; return the install dir."""
+    colcon = VENV / "bin" / "colcon"
+    if not colcon.exists():
+        pytest.fail(f"{colcon} missing: run scripts/setup_env.sh (build-requirements.txt installs colcon)")
+    ws = tmp_path_factory.mktemp("colcon_ws")
+    env = clean_env(
+        AMENT_PREFIX_PATH=str(VENV),
+        CMAKE_PREFIX_PATH=str(VENV),
+        PATH=f"{VENV / 'bin'}{os.pathsep}{os.environ.get('PATH', '')}",
+        COLCON_HOME=str(ws / "colcon_home"),
+    )
+    cmd = [
+        str(colcon),
+        "--log-base", str(ws / "log"),
+        "build",
+        "--base-paths", str(REPO), str(REPO / "interfaces"),
+        "--build-base", str(ws / "build"),
+        "--install-base", str(ws / "install"),
+        "--parallel-workers", "1",
+        "--event-handlers", "console_direct-",
+        "--cmake-args",
+        f"-DPython3_EXECUTABLE={VENV / 'bin' / 'python'}",
+        f"-DCMAKE_PREFIX_PATH={VENV}",
+        "-DBUILD_TESTING=OFF",
+    ]
+    out = subprocess.run(cmd, cwd=ws, env=env, capture_output=True, text=True, timeout=600)
+    assert out.returncode == 0, f"colcon build failed:\n{out.stdout[-4000:]}\n{out.stderr[-4000:]}"
+    return ws / "install"
+
+
+def test_colcon_installs_executables_where_ros2_run_looks(colcon_install):
+    for name in ("aastar_planner", "aastar"):
+        script = colcon_install / "aastar_ros" / "lib" / "aastar_ros" / name
+        assert script.is_file(), f"{script} missing"
+        assert os.access(script, os.X_OK), f"{script} is not executable"
+    share = colcon_install / "aastar_ros" / "share"
+    assert (share / "aastar_ros" / "package.xml").is_file()
+    assert (share / "ament_index" / "resource_index" / "packages" / "aastar_ros").is_file()
+
+
+def test_colcon_install_space_provides_services_and_data(colcon_install, tmp_path):
+    code = (
+        "import aastar_ros, aastar_interfaces\n"
+        "from aastar_interfaces.srv import PlanPath, SetObstacles\n"
+        "from aastar_ros import paths\n"
+        "assert PlanPath.Response.NO_PATH_FOR_MATRIX == -101\n"
+        "PlanPath.Request(); SetObstacles.Request()\n"
+        "print('IFACE', aastar_interfaces.__file__)\n"
+        "print('PKG', aastar_ros.__file__)\n"
+        "print('SHARE', paths.share_dir())\n"
+    )
+    env = install_env(colcon_install)
+    # Run from an empty folder so the checkout cannot shadow the install space.
+    out = subprocess.run(
+        [str(VENV / "bin" / "python"), "-c", code], cwd=tmp_path, env=env, capture_output=True, text=True, timeout=60
+    )
+    assert out.returncode == 0, out.stderr
+    lines = dict(line.split(" ", 1) for line in out.stdout.splitlines() if " " in line)
+    assert lines["IFACE"].startswith(str(colcon_install / "aastar_interfaces")), lines["IFACE"]
+    assert lines["PKG"].startswith(str(colcon_install / "aastar_ros")), lines["PKG"]
+    assert lines["SHARE"] == str(colcon_install / "aastar_ros" / "share" / "aastar_ros")
+
+    help_out = subprocess.run(
+        [str(colcon_install / "aastar_ros" / "lib" / "aastar_ros" / "aastar"), "--help"],
+        cwd=tmp_path, env=env, capture_output=True, text=True, timeout=60,
+    )
+    assert help_out.returncode == 0, help_out.stderr
+    assert "paper" in help_out.stdout
