@@ -1,0 +1,128 @@
+"""The lattice of reference points spanned by a matrix, and its cost-to-go lower bound.
+
+Reference points are `start + key * quantum` with `key` an integer vector. Each effective row of the matrix
+is rounded to a whole number of quanta once, so successor keys are exact integer sums: floating-point drift
+can never make two copies of one point, whatever order the rows were applied in.
+
+Heuristic. For an offset d to the goal, the cheapest *fractional* combination of rows,
+
+    LP(d) = min c.n  subject to  V^T n = d,  n >= 0,
+
+is a lower bound on the cost of every path (a path is an integer n), and it is consistent:
+LP(d) <= c_i + LP(d - v_i) for every row i. By LP duality LP(d) = max_y y.d over the vertices y of the
+polytope {y : V y <= c}, which is bounded exactly when the rows positively span the space. For small matrices
+all vertices are enumerated and LP(d) is exact; for large ones a subset of dual-feasible vectors is used,
+which is still an admissible, consistent bound (each y.d is), only less informed.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+
+import numpy as np
+from scipy.optimize import linprog
+
+from .errors import MatrixError
+
+#: Largest number of k-row subsets enumerated to find the dual vertices exactly.
+MAX_VERTEX_SUBSETS = 200_000
+
+
+class Lattice:
+    """Quantised rows, heuristic and goal-connection rule of one matrix.
+
+    Args:
+        moves: (m, k) effective movement vectors.
+        costs: (m,) effective costs.
+        quantum: lattice quantum, in the units of the dimensions (> 0).
+    """
+
+    def __init__(self, moves: np.ndarray, costs: np.ndarray, quantum: float):
+        if not (quantum > 0 and math.isfinite(quantum)):
+            raise MatrixError(f"quantum must be finite and > 0, got {quantum!r}")
+        self.quantum = float(quantum)
+        self.steps = np.rint(np.asarray(moves, dtype=float) / quantum).astype(np.int64)
+        zero = np.flatnonzero(~np.any(self.steps != 0, axis=1))
+        if zero.size:
+            raise MatrixError(f"row {zero[0]} is shorter than the lattice quantum {quantum}")
+        self.moves = self.steps * self.quantum
+        self.costs = np.asarray(costs, dtype=float).copy()
+        self.m, self.k = self.steps.shape
+        self.step_tuples = [tuple(row) for row in self.steps.tolist()]
+        # Goal region: an offset the matrix can cover within one step in every dimension.
+        self.reach_lo = np.minimum(0, self.steps.min(axis=0))
+        self.reach_hi = np.maximum(0, self.steps.max(axis=0))
+        self._check_positive_span()
+        self.duals = self._dual_vertices()
+        self.exact = self._exact
+        # Per quantum of offset, so h(key) = max(duals_q @ (goal_key - key)).
+        self.duals_q = self.duals * self.quantum
+
+    # -- positive span ---------------------------------------------------------------------------
+    def _check_positive_span(self) -> None:
+        for j in range(self.k):
+            for sign in (-1.0, 1.0):
+                d = np.zeros(self.k)
+                d[j] = sign
+                if not math.isfinite(self._lp(d)):
+                    direction = "+" if sign > 0 else "-"
+                    raise MatrixError(
+                        f"the rows do not positively span the space: no combination of rows moves in "
+                        f"direction {direction}{j} (dimension {j}), so some goals could never be reached")
+
+    def _lp(self, d: np.ndarray) -> float:
+        res = linprog(self.costs, A_eq=self.moves.T, b_eq=d, bounds=(0, None), method="highs")
+        return float(res.fun) if res.status == 0 else math.inf
+
+    # -- dual vertices -----------------------------------------------------------------------------
+    def _dual_vertices(self) -> np.ndarray:
+        m, k = self.m, self.k
+        V, c = self.moves, self.costs
+        self._exact = math.comb(m, k) <= MAX_VERTEX_SUBSETS
+        if self._exact:
+            subsets = np.array(list(itertools.combinations(range(m), k)), dtype=np.int64)
+            A = V[subsets]                       # (s, k, k)
+            b = c[subsets]                       # (s, k)
+            det = np.linalg.det(A)
+            ok = np.abs(det) > 1e-12 * np.max(np.abs(V)) ** k
+            y = np.linalg.solve(A[ok], b[ok][..., None])[..., 0]   # (s', k)
+            tol = 1e-9 * (1.0 + np.abs(c))
+            feasible = np.all(V @ y.T <= (c + tol)[:, None], axis=0)
+            y = y[feasible]
+        else:
+            # A subset of dual-feasible vectors: the LP duals of the axis directions.
+            ys = []
+            for j in range(k):
+                for sign in (-1.0, 1.0):
+                    d = np.zeros(k)
+                    d[j] = sign
+                    res = linprog(-d, A_ub=V, b_ub=c, bounds=(None, None), method="highs")
+                    if res.status == 0:
+                        ys.append(res.x)
+            y = np.array(ys)
+            # Scale each into strict feasibility against solver tolerance.
+            slack = np.max((V @ y.T) / c[:, None], axis=0)
+            y = y / np.maximum(slack, 1.0)[:, None]
+        if y.size == 0:
+            return np.zeros((1, k))
+        # Drop duplicates so the per-node product stays small.
+        y = np.unique(np.round(y, 12), axis=0)
+        return y
+
+    # -- queries ------------------------------------------------------------------------------------
+    def heuristic(self, goal_key: np.ndarray, keys: np.ndarray) -> np.ndarray:
+        """Return the lower bound of the cost from each key (rows of `keys`) to the goal key (float)."""
+        d = goal_key - keys                      # (n, k) in quanta
+        h = (d @ self.duals_q.T).max(axis=1)
+        return np.maximum(h, 0.0)
+
+    def in_goal_region(self, offset_q: np.ndarray) -> bool:
+        """Return whether an offset (in quanta) to the goal is within one step in every dimension."""
+        return bool(np.all(offset_q >= self.reach_lo - 1e-9) and np.all(offset_q <= self.reach_hi + 1e-9))
+
+    def connect_cost(self, offset: np.ndarray) -> float:
+        """Return the cost of the straight connection over an offset (dimension units): LP(offset)."""
+        if self.exact:
+            return max(float((self.duals @ offset).max()), 0.0)
+        return self._lp(offset)

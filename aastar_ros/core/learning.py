@@ -1,0 +1,249 @@
+"""The learning rule of Adaptive AA*: strengthen the rows that formed optimal paths.
+
+During a plan the matrix stays fixed. Afterwards, for the path P_opt of each result given to
+`LearnedMatrix.update`:
+
+1. contribution: row i's share of the steps of P_opt (uses_i / steps; the connect step is no row);
+   with several results (a task set) the shares are averaged over the results;
+2. reward: the `top_k` rows of largest share (ties: lower row index first; None = every used row) whose
+   share is >= `min_share` get `increment` added to every entry of their weight vector (moves and cost, so
+   a row's cost per unit length stays the same), or `increment * share` when `proportional`;
+3. decay (the pruning variant): every row not used subtracts `decay` from its weight vector, and a row with
+   a weight below `prune_threshold` (Phi) is replaced by a random row (seeded, reproducible), weights 1;
+4. the new matrix is used for the next plan; the best matrix seen so far (smallest score, by `keep_best_by`)
+   is kept so that a caller can roll back (the paper reports unsteady results after step 14).
+
+The paper's A_14 (rows +x -> 7, +y -> 6, +-theta -> 2 after 14 steps) corresponds to increment 1.0 with
+top_k = 1: one row gains one unit per learning step.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import asdict, dataclass, field, replace
+from typing import Callable, Iterable, Sequence
+
+import numpy as np
+
+from .errors import InvalidInputError, MatrixError, SearchExhaustedError
+from .lattice import Lattice
+from .matrix import AdaptiveMatrix
+from .search import CONNECT, PlanResult, SearchOptions, plan
+
+SCORES = ("path_points", "expansions", "cost", "time")
+
+
+@dataclass(frozen=True)
+class LearningRule:
+    """Parameters of the learning rule (see the module docstring).
+
+    Attributes:
+        increment: added to each entry of a rewarded row's weight vector (dimensionless, > 0).
+        top_k: number of rows rewarded per update, by contribution (None: every row used).
+        min_share: smallest share of the path's steps a row needs to be rewarded (0..1).
+        proportional: scale the increment by the row's share.
+        decay: subtracted from the weight vectors of rows not used (>= 0; 0 = no decay).
+        prune_threshold: Phi; a row whose smallest weight falls below it is replaced (None = never).
+        seed: seed of the random rows that replace pruned ones.
+        keep_best_by: score of the best matrix kept, one of "path_points", "expansions", "cost", "time"
+            (smaller is better, summed over the results of an update).
+        max_weight: upper limit of any weight, so one row cannot grow without bound (None = no limit).
+    """
+
+    increment: float = 1.0
+    top_k: int | None = 1
+    min_share: float = 0.0
+    proportional: bool = False
+    decay: float = 0.0
+    prune_threshold: float | None = None
+    seed: int = 0
+    keep_best_by: str = "path_points"
+    max_weight: float | None = None
+
+    def __post_init__(self):
+        def bad(name, why):
+            raise InvalidInputError(f"LearningRule.{name} = {getattr(self, name)!r}: {why}")
+        if not (isinstance(self.increment, (int, float)) and math.isfinite(self.increment)
+                and self.increment > 0):
+            bad("increment", "must be a finite number > 0")
+        if self.top_k is not None and (not isinstance(self.top_k, int) or self.top_k < 1):
+            bad("top_k", "must be a positive integer or None")
+        if not 0.0 <= self.min_share <= 1.0:
+            bad("min_share", "must be between 0 and 1")
+        if not (math.isfinite(self.decay) and self.decay >= 0):
+            bad("decay", "must be >= 0")
+        if self.prune_threshold is not None and not (math.isfinite(self.prune_threshold)
+                                                     and self.prune_threshold > 0):
+            bad("prune_threshold", "must be > 0 or None")
+        if self.keep_best_by not in SCORES:
+            bad("keep_best_by", f"must be one of {SCORES}")
+        if self.max_weight is not None and not (math.isfinite(self.max_weight) and self.max_weight >= 1):
+            bad("max_weight", "must be >= 1 or None")
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: dict) -> "LearningRule":
+        return cls(**data)
+
+
+def contributions(results: Sequence[PlanResult], m: int) -> tuple[np.ndarray, np.ndarray]:
+    """Return (uses per row summed, mean share per row) over the results' paths."""
+    uses = np.zeros(m)
+    shares = np.zeros(m)
+    counted = 0
+    for result in results:
+        rows = [r for r in result.rows if r != CONNECT]
+        if not rows:
+            continue
+        counts = np.bincount(np.asarray(rows, dtype=np.int64), minlength=m)[:m]
+        uses += counts
+        shares += counts / len(rows)
+        counted += 1
+    if counted:
+        shares /= counted
+    return uses, shares
+
+
+@dataclass(frozen=True)
+class LearnedMatrix:
+    """A learning run's state: the initial matrix, the current one, the best one, and the history."""
+
+    initial: AdaptiveMatrix
+    matrix: AdaptiveMatrix
+    rule: LearningRule = LearningRule()
+    step: int = 0
+    history: tuple = ()
+    best: AdaptiveMatrix | None = None
+    best_step: int = 0
+    best_score: float = math.inf
+    quantum: float = 1e-6
+    meta: dict = field(default_factory=dict, compare=False)
+
+    @classmethod
+    def fresh(cls, initial: AdaptiveMatrix, rule: LearningRule = LearningRule(),
+              quantum: float = 1e-6) -> "LearnedMatrix":
+        """Start learning from `initial` (its weights are reset to 1.0)."""
+        start = initial.initial()
+        return cls(initial=start, matrix=start, rule=rule, best=start, quantum=quantum)
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        return self.initial.names
+
+    def update(self, results: PlanResult | Iterable[PlanResult]) -> "LearnedMatrix":
+        """Return the state after one learning step from the results of plans made with `self.matrix`.
+
+        Results solved by the initial matrix (the fallback) carry no information on the current rows and
+        are only recorded.
+        """
+        if isinstance(results, PlanResult):
+            results = [results]
+        results = list(results)
+        if not results:
+            raise InvalidInputError("update needs at least one PlanResult")
+        used = [r for r in results if r.matrix == "adaptive"]
+        rule, matrix = self.rule, self.matrix
+        score = float(sum(getattr(r, rule.keep_best_by) for r in results))
+        entry = {"step": self.step + 1, "tasks": len(results), "score": score,
+                 "path_points": [int(r.path_points) for r in results],
+                 "expansions": [int(r.expansions) for r in results],
+                 "cost": [float(r.cost) for r in results],
+                 "matrix_used": [r.matrix for r in results], "rewarded": [], "pruned": []}
+
+        # The best matrix is judged on the plans it made (those before this update).
+        best, best_step, best_score = self.best, self.best_step, self.best_score
+        if len(used) == len(results) and score < best_score:
+            best, best_step, best_score = matrix, self.step, score
+
+        weights = matrix.weights.copy()
+        moves, costs = matrix.base_moves.copy(), matrix.base_costs.copy()
+        uses, shares = contributions(used, matrix.m)
+        order = sorted((i for i in range(matrix.m) if uses[i] > 0 and shares[i] >= rule.min_share),
+                       key=lambda i: (-shares[i], i))
+        if rule.top_k is not None:
+            order = order[:rule.top_k]
+        for i in order:
+            weights[i] += rule.increment * (shares[i] if rule.proportional else 1.0)
+            entry["rewarded"].append(int(i))
+        if rule.max_weight is not None:
+            np.minimum(weights, rule.max_weight, out=weights)
+        if used and rule.decay > 0:
+            unused = uses == 0
+            weights[unused] -= rule.decay
+        if used and rule.prune_threshold is not None:
+            rng = np.random.default_rng([rule.seed, self.step + 1])
+            for i in np.flatnonzero(weights.min(axis=1) < rule.prune_threshold):
+                new = _random_row(matrix, moves, costs, int(i), rng, self.quantum)
+                if new is not None:
+                    moves[i], costs[i] = new
+                    weights[i] = 1.0
+                    entry["pruned"].append(int(i))
+        # A decayed weight that was not pruned is held at a small positive floor, never <= 0.
+        np.maximum(weights, 1e-3, out=weights)
+        new_matrix = matrix.with_rows(moves, costs, weights)
+        return replace(self, matrix=new_matrix, step=self.step + 1, history=self.history + (entry,),
+                       best=best, best_step=best_step, best_score=best_score)
+
+    def rollback(self) -> "LearnedMatrix":
+        """Return the state with the best matrix seen as the current matrix."""
+        return replace(self, matrix=self.best if self.best is not None else self.matrix)
+
+    def reset(self) -> "LearnedMatrix":
+        """Return a fresh state from the initial matrix, keeping the rule."""
+        return LearnedMatrix.fresh(self.initial, self.rule, self.quantum)
+
+
+def _random_row(matrix: AdaptiveMatrix, moves, costs, i: int, rng, quantum: float):
+    """Draw a random row for row i that keeps the rows positively spanning; None after 20 tries."""
+    scale = np.abs(matrix.base_moves).max(axis=0)
+    rate = float(np.min(matrix.base_costs / np.abs(matrix.base_moves).sum(axis=1)))
+    for _ in range(20):
+        move = rng.uniform(-1.0, 1.0, size=matrix.k) * scale
+        if np.all(np.abs(move) < quantum):
+            continue
+        cost = rate * float(np.abs(move).sum())
+        trial_moves = moves.copy()
+        trial_costs = costs.copy()
+        trial_moves[i], trial_costs[i] = move, cost
+        eff = matrix.weights.copy()
+        eff[i] = 1.0
+        try:
+            Lattice(eff[:, :-1] * trial_moves, eff[:, -1] * trial_costs, quantum)
+        except MatrixError:
+            continue
+        return move, cost
+    return None
+
+
+def plan_with_fallback(learned: LearnedMatrix | AdaptiveMatrix, start, goal, is_state_valid: Callable,
+                       is_motion_valid: Callable, options: SearchOptions = SearchOptions()) -> PlanResult:
+    """Plan with the current matrix; if it exhausts the search, retry with the initial matrix.
+
+    Learning must never make a solvable task unsolvable: long learned rows can skip over the only narrow
+    passage. The result's `matrix` field says which matrix solved the task ("adaptive" or "initial").
+    """
+    if isinstance(learned, LearnedMatrix):
+        current, initial = learned.matrix, learned.initial
+    else:
+        current, initial = learned, learned.initial()
+    started = time.perf_counter()
+    try:
+        return plan(current, start, goal, is_state_valid, is_motion_valid, options)
+    except SearchExhaustedError as exhausted:
+        if current == initial:
+            raise
+        first = exhausted.stats
+    if options.timeout is not None:
+        options = replace(options, timeout=max(0.0, options.timeout - (time.perf_counter() - started)))
+    if options.max_expansions is not None:
+        left = options.max_expansions - first.get("expansions", 0)
+        options = replace(options, max_expansions=max(1, left))
+    result = plan(initial, start, goal, is_state_valid, is_motion_valid, options)
+    return replace(result, matrix="initial",
+                   expansions=result.expansions + first.get("expansions", 0),
+                   state_checks=result.state_checks + first.get("state_checks", 0),
+                   motion_checks=result.motion_checks + first.get("motion_checks", 0),
+                   extra={**result.extra, "adaptive_attempt": first})

@@ -1,0 +1,457 @@
+"""Adaptive Advanced A*: A* over the reference points spanned by an adaptive matrix.
+
+The search sees the world only through two callables:
+
+- ``is_state_valid(q) -> bool`` for a reference point (called at most once per point), and
+- ``is_motion_valid(q_from, q_to) -> bool`` for the segment between two valid points.
+
+Edges are evaluated lazily: a successor enters the open list unchecked, and the edge that reaches it is
+checked when that entry is popped. The first valid entry popped for a point fixes its cost; its other
+entries are dropped. With a consistent heuristic and epsilon = 1 this returns an optimal path for the costs
+and the matrix, exactly as eager A* does, while never checking the many successors that are not expanded.
+
+Goal. Reference points are ``start + sum of rows``; the goal lies on that lattice only by chance once
+weights change step lengths. A point reaches the goal by a final CONNECT step when its offset to the goal
+lies within one step of the matrix in every dimension (between the most negative and most positive row
+component, 0 included). The segment is checked with ``is_motion_valid``, and it costs the cheapest fractional
+combination of rows covering it (the LP bound of `lattice.py`), so the heuristic stays consistent and paths
+stay optimal in the graph of rows plus connect steps. A row that lands exactly on the goal reaches it too.
+
+Anytime mode follows ARA* (Likhachev, Gordon, Thrun 2003): the first pass runs with f = g + epsilon * h;
+each later pass lowers epsilon by ``epsilon_step`` and reuses every cost found, re-opening only points whose
+cost improved. Every solution carries the bound it proves: cost <= epsilon * optimum, where epsilon is
+``min(epsilon_pass, cost / min(g + h over the open and inconsistent lists))``.
+"""
+
+from __future__ import annotations
+
+import heapq
+import math
+import time
+from collections import deque
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+
+from .errors import (BudgetExceededError, InvalidGoalError, InvalidInputError, InvalidStartError,
+                     SearchExhaustedError)
+from .lattice import Lattice
+from .matrix import AdaptiveMatrix
+
+#: Row index that marks the final straight connection to the goal.
+CONNECT = -1
+
+StateCheck = Callable[[np.ndarray], bool]
+MotionCheck = Callable[[np.ndarray, np.ndarray], bool]
+
+_GOAL = ("goal",)  # key of the goal node; no lattice key is a 1-tuple of str
+
+
+@dataclass(frozen=True)
+class SearchOptions:
+    """Options of one search.
+
+    Attributes:
+        epsilon: starting inflation of the heuristic, f = g + epsilon * h (>= 1; 1 = exact A*).
+        final_epsilon: anytime target (>= 1, <= epsilon).
+        epsilon_step: amount epsilon is lowered by between anytime passes (> 0).
+        anytime: keep improving after the first solution until final_epsilon is proved or a budget ends.
+        max_expansions: expansion budget over all passes (None = unlimited).
+        timeout: wall-clock budget of the whole call in seconds (None = unlimited).
+        quantum: lattice quantum in dimension units; rows are rounded to multiples of it.
+    """
+
+    epsilon: float = 1.0
+    final_epsilon: float = 1.0
+    epsilon_step: float = 0.5
+    anytime: bool = False
+    max_expansions: int | None = None
+    timeout: float | None = None
+    quantum: float = 1e-6
+
+    def __post_init__(self):
+        def bad(name, why):
+            raise InvalidInputError(f"SearchOptions.{name} = {getattr(self, name)!r}: {why}")
+        for name in ("epsilon", "final_epsilon", "epsilon_step", "quantum"):
+            value = getattr(self, name)
+            if not isinstance(value, (int, float)) or not math.isfinite(value):
+                bad(name, "must be a finite number")
+        if self.epsilon < 1.0:
+            bad("epsilon", "must be >= 1")
+        if not 1.0 <= self.final_epsilon <= self.epsilon:
+            bad("final_epsilon", "must be between 1 and epsilon")
+        if self.epsilon_step <= 0:
+            bad("epsilon_step", "must be > 0")
+        if self.quantum <= 0:
+            bad("quantum", "must be > 0")
+        if self.max_expansions is not None and (not isinstance(self.max_expansions, int)
+                                                or self.max_expansions < 1):
+            bad("max_expansions", "must be a positive integer or None")
+        if self.timeout is not None and (not isinstance(self.timeout, (int, float))
+                                         or math.isnan(self.timeout) or self.timeout < 0):
+            bad("timeout", "must be >= 0 seconds or None")
+
+
+@dataclass(frozen=True)
+class PlanResult:
+    """A path and the statistics of the search that found it.
+
+    Attributes:
+        path: (n, k) configurations, exactly the start first and exactly the goal last.
+        rows: row index of the matrix used by each of the n - 1 steps; CONNECT for the connect step.
+        cost: path cost with the effective costs of the matrix used.
+        epsilon: proved bound, cost <= epsilon * optimal cost (for this matrix and quantum).
+        path_points: #P_opt, reference points on the path (n).
+        reference_points: #r_C, distinct reference points generated.
+        expansions: points expanded (over all passes).
+        state_checks: calls of is_state_valid.
+        motion_checks: calls of is_motion_valid.
+        time: wall-clock seconds of the search.
+        solutions: (time_s, cost, epsilon) of every solution found, in order.
+        termination: why the search stopped: "optimal", "final_epsilon", "single_pass", "timeout",
+            "max_expansions".
+        matrix: "adaptive" (the matrix given) or "initial" (the fallback of plan_with_fallback).
+    """
+
+    path: np.ndarray
+    rows: tuple
+    cost: float
+    epsilon: float
+    path_points: int
+    reference_points: int
+    expansions: int
+    state_checks: int
+    motion_checks: int
+    time: float
+    solutions: tuple = ()
+    termination: str = "single_pass"
+    matrix: str = "adaptive"
+    extra: dict = field(default_factory=dict, compare=False)
+
+    def stats(self) -> dict:
+        """Return the scalar statistics as a plain dict (for tables and JSON)."""
+        return {"path_points": self.path_points, "reference_points": self.reference_points,
+                "expansions": self.expansions, "state_checks": self.state_checks,
+                "motion_checks": self.motion_checks, "cost": self.cost, "epsilon": self.epsilon,
+                "time": self.time, "termination": self.termination, "matrix": self.matrix}
+
+
+def _vector(value, k: int, name: str) -> np.ndarray:
+    try:
+        q = np.array(value, dtype=float).reshape(-1)
+    except (TypeError, ValueError):
+        raise InvalidInputError(f"{name} must be a sequence of {k} numbers") from None
+    if q.size != k:
+        raise InvalidInputError(f"{name} has {q.size} values, the matrix has {k} dimensions")
+    bad = np.flatnonzero(~np.isfinite(q))
+    if bad.size:
+        raise InvalidInputError(f"{name}[{bad[0]}] is {q[bad[0]]!r}; values must be finite")
+    return q
+
+
+class _Counters:
+    __slots__ = ("expansions", "state_checks", "motion_checks", "generated")
+
+    def __init__(self):
+        self.expansions = self.state_checks = self.motion_checks = self.generated = 0
+
+    def as_dict(self):
+        return {"expansions": self.expansions, "state_checks": self.state_checks,
+                "motion_checks": self.motion_checks, "reference_points": self.generated}
+
+
+class _Search:
+    """State of one call of `plan`: lattice, costs, lists, caches and counters."""
+
+    def __init__(self, matrix, start, goal, is_state_valid, is_motion_valid, options, started):
+        self.options = options
+        self.lattice = Lattice(matrix.moves, matrix.costs, options.quantum)
+        self.start, self.goal = start, goal
+        self.state_ok, self.motion_ok = is_state_valid, is_motion_valid
+        self.goal_off = (goal - start) / options.quantum           # goal offset in quanta (float)
+        goal_key = np.rint(self.goal_off)
+        self.goal_lattice_key = (tuple(int(v) for v in goal_key)
+                                 if np.all(np.abs(goal_key - self.goal_off) < 1e-6) else None)
+        self.count = _Counters()
+        self.deadline = None if options.timeout is None else started + options.timeout
+        self.g: dict = {}          # verified cost of each point
+        self.parent: dict = {}     # point -> (parent point, row)
+        self.state_cache: dict = {}
+        self.edge_cache: dict = {}
+        self.seen: set = set()
+        self.tie = 0
+
+    # -- geometry -----------------------------------------------------------------------------------
+    def config(self, key) -> np.ndarray:
+        if key is _GOAL:
+            return self.goal
+        return self.start + np.array(key, dtype=float) * self.options.quantum
+
+    def state_valid(self, key) -> bool:
+        ok = self.state_cache.get(key)
+        if ok is None:
+            self.count.state_checks += 1
+            ok = bool(self.state_ok(self.config(key)))
+            self.state_cache[key] = ok
+        return ok
+
+    def edge_valid(self, parent, row, key) -> bool:
+        if key is not _GOAL and not self.state_valid(key):
+            return False
+        edge = (parent, row)
+        ok = self.edge_cache.get(edge)
+        if ok is None:
+            self.count.motion_checks += 1
+            ok = bool(self.motion_ok(self.config(parent), self.config(key)))
+            self.edge_cache[edge] = ok
+        return ok
+
+    # -- budget -------------------------------------------------------------------------------------
+    def budget_hit(self) -> str | None:
+        opts = self.options
+        if opts.max_expansions is not None and self.count.expansions >= opts.max_expansions:
+            return "max_expansions"
+        if self.deadline is not None and time.perf_counter() >= self.deadline:
+            return "timeout"
+        return None
+
+    # -- one ARA* pass ------------------------------------------------------------------------------
+    def improve(self, open_list: list, incons: list, eps: float) -> str | None:
+        """Expand until the goal's cost is <= the smallest f; return a budget reason if one ran out."""
+        lat = self.lattice
+        g, parent, count = self.g, self.parent, self.count
+        closed: set = set()
+        steps, costs = lat.steps, lat.costs
+        goal_off = self.goal_off
+        goal_lattice_key = self.goal_lattice_key
+        heappush, heappop = heapq.heappush, heapq.heappop
+        inf = math.inf
+        while open_list:
+            if open_list[0][0] >= g.get(_GOAL, inf):
+                return None
+            reason = self.budget_hit()
+            if reason:
+                return reason
+            _f, _neg_g, _tie, g_new, _h, key, from_key, row = heappop(open_list)
+            if g_new >= g.get(key, inf) or key in closed:
+                continue
+            if from_key is not None and not self.edge_valid(from_key, row, key):
+                continue
+            g[key] = g_new
+            parent[key] = (from_key, row)
+            if key is _GOAL:
+                continue  # the loop test ends the pass: f(goal) = g(goal) <= every f left
+            closed.add(key)
+            count.expansions += 1
+            base = np.array(key, dtype=np.int64)
+            succ = base + steps
+            g_succ = g_new + costs
+            h = lat.heuristic(goal_off, succ)
+            f = g_succ + eps * h
+            for i, skey in enumerate(map(tuple, succ.tolist())):
+                if skey == goal_lattice_key:
+                    skey = _GOAL
+                gi = g_succ[i]
+                if gi >= g.get(skey, inf):
+                    continue
+                if skey not in self.seen:
+                    self.seen.add(skey)
+                    count.generated += 1
+                self.tie += 1
+                entry = (f[i], -gi, self.tie, gi, h[i], skey, key, i)
+                if skey in closed:
+                    incons.append(entry)
+                else:
+                    heappush(open_list, entry)
+            offset_q = goal_off - base
+            if lat.in_goal_region(offset_q):
+                gi = g_new + lat.connect_cost(self.goal - self.config(key))
+                if gi < g.get(_GOAL, inf):
+                    self.tie += 1
+                    heappush(open_list, (gi, -gi, self.tie, gi, 0.0, _GOAL, key, CONNECT))
+        return None
+
+    def frontier_bound(self, entries) -> float:
+        """Return min(g + h) over the non-stale entries: a lower bound of the optimal cost."""
+        g, inf = self.g, math.inf
+        return min((e[3] + e[4] for e in entries if e[3] < g.get(e[5], inf)), default=inf)
+
+    def reopen(self, open_list: list, incons: list, eps: float) -> list:
+        """Merge open and inconsistent entries under a new epsilon, dropping stale ones."""
+        g, inf = self.g, math.inf
+        merged = [(g_new + eps * h, ng, tie, g_new, h, key, from_key, row)
+                  for _f, ng, tie, g_new, h, key, from_key, row in open_list + incons
+                  if g_new < g.get(key, inf)]
+        heapq.heapify(merged)
+        return merged
+
+    def path_cost(self, path: np.ndarray, rows: tuple) -> float:
+        lat = self.lattice
+        return float(sum(lat.costs[r] if r != CONNECT else lat.connect_cost(path[i + 1] - path[i])
+                         for i, r in enumerate(rows)))
+
+    def extract(self):
+        keys, rows = [_GOAL], []
+        key = _GOAL
+        while True:
+            from_key, row = self.parent[key]
+            if from_key is None:
+                break
+            rows.append(row)
+            keys.append(from_key)
+            key = from_key
+        keys.reverse()
+        rows.reverse()
+        path = np.array([self.config(k) for k in keys])
+        path[0], path[-1] = self.start, self.goal
+        return path, tuple(int(r) for r in rows)
+
+
+def plan(matrix: AdaptiveMatrix, start, goal, is_state_valid: StateCheck, is_motion_valid: MotionCheck,
+         options: SearchOptions = SearchOptions()) -> PlanResult:
+    """Plan a path from start to goal with the effective rows of `matrix`.
+
+    Raises:
+        InvalidInputError: start or goal malformed.
+        InvalidStartError, InvalidGoalError: the state check refuses the start or the goal.
+        SearchExhaustedError: no path exists with this matrix (every reachable point expanded).
+        BudgetExceededError: max_expansions or timeout reached before a first solution.
+    """
+    started = time.perf_counter()
+    if not isinstance(matrix, AdaptiveMatrix):
+        raise InvalidInputError(f"matrix must be an AdaptiveMatrix, got {type(matrix).__name__}")
+    if not isinstance(options, SearchOptions):
+        raise InvalidInputError(f"options must be SearchOptions, got {type(options).__name__}")
+    start = _vector(start, matrix.k, "start")
+    goal = _vector(goal, matrix.k, "goal")
+    search = _Search(matrix, start, goal, is_state_valid, is_motion_valid, options, started)
+    count = search.count
+
+    search.state_cache[(0,) * matrix.k] = True
+    count.state_checks += 2
+    if not is_state_valid(start):
+        raise InvalidStartError(f"start {start.tolist()} is not a valid state")
+    if not is_state_valid(goal):
+        raise InvalidGoalError(f"goal {goal.tolist()} is not a valid state")
+
+    start_key = (0,) * matrix.k
+    search.seen.add(start_key)
+    count.generated = 1
+    if np.all(np.abs(search.goal_off) < 0.5):
+        # Start and goal share a reference point: the path is the direct segment (or nothing).
+        count.motion_checks += 1
+        if np.array_equal(start, goal) or is_motion_valid(start, goal):
+            elapsed = time.perf_counter() - started
+            path = np.array([start, goal]) if not np.array_equal(start, goal) else start[None, :]
+            rows = (CONNECT,) if len(path) == 2 else ()
+            cost = search.lattice.connect_cost(goal - start) if len(path) == 2 else 0.0
+            return PlanResult(path, rows, cost, 1.0, len(path), 1, 0, count.state_checks,
+                              count.motion_checks, elapsed, ((elapsed, cost, 1.0),), "optimal")
+
+    eps = float(options.epsilon)
+    h0 = float(search.lattice.heuristic(search.goal_off, np.zeros((1, matrix.k)))[0])
+    open_list = [(eps * h0, 0.0, 0, 0.0, h0, start_key, None, None)]
+    incons: list = []
+    solutions = []
+    best = None
+    eps_proved = math.inf  # epsilon of the last pass that ran to its end
+    while True:
+        reason = search.improve(open_list, incons, eps)
+        if not reason:
+            eps_proved = eps
+        if _GOAL not in search.g:
+            stats = count.as_dict()
+            if reason:
+                raise BudgetExceededError(
+                    f"{reason.replace('_', ' ')} reached after {count.expansions} expansions "
+                    f"({time.perf_counter() - started:.3f} s) before a first solution", stats, reason)
+            raise SearchExhaustedError(
+                f"no path with this matrix: all {count.expansions} reachable reference points expanded",
+                stats)
+        path, rows = search.extract()
+        cost = search.path_cost(path, rows)
+        if best is None or cost < best[2]:
+            best = (path, rows, cost)
+        lower = search.frontier_bound(open_list + incons)
+        bound = 1.0 if lower == math.inf else max(1.0, min(eps_proved, best[2] / lower))
+        solutions.append((time.perf_counter() - started, best[2], bound))
+        if reason:
+            termination = reason
+            break
+        if bound <= 1.0 + 1e-12:
+            termination = "optimal"
+            break
+        if not options.anytime:
+            termination = "single_pass"
+            break
+        if bound <= options.final_epsilon + 1e-12:
+            termination = "final_epsilon"
+            break
+        eps = max(options.final_epsilon, min(eps - options.epsilon_step, bound))
+        open_list = search.reopen(open_list, incons, eps)
+        incons = []
+    path, rows, cost = best
+    return PlanResult(path=path, rows=rows, cost=float(cost), epsilon=float(bound), path_points=len(path),
+                      reference_points=count.generated, expansions=count.expansions,
+                      state_checks=count.state_checks, motion_checks=count.motion_checks,
+                      time=time.perf_counter() - started, solutions=tuple(solutions),
+                      termination=termination)
+
+
+def breadth_first_search(matrix: AdaptiveMatrix, start, goal, is_state_valid: StateCheck,
+                         is_motion_valid: MotionCheck, max_expansions: int | None = None,
+                         timeout: float | None = None, quantum: float = 1e-6) -> PlanResult:
+    """Plan with plain breadth-first search over the same rows and goal rule (fewest steps, not cost).
+
+    Successors are checked when generated, as a textbook BFS does. The epsilon of the result is NaN: BFS
+    proves no cost bound.
+    """
+    started = time.perf_counter()
+    options = SearchOptions(max_expansions=max_expansions, timeout=timeout, quantum=quantum)
+    start = _vector(start, matrix.k, "start")
+    goal = _vector(goal, matrix.k, "goal")
+    search = _Search(matrix, start, goal, is_state_valid, is_motion_valid, options, started)
+    lat, count = search.lattice, search.count
+    count.state_checks += 2
+    if not is_state_valid(start):
+        raise InvalidStartError(f"start {start.tolist()} is not a valid state")
+    if not is_state_valid(goal):
+        raise InvalidGoalError(f"goal {goal.tolist()} is not a valid state")
+    start_key = (0,) * matrix.k
+    search.state_cache[start_key] = True
+    search.parent[start_key] = (None, None)
+    queue = deque([start_key])
+    count.generated = 1
+    found = False
+    while queue and not found:
+        reason = search.budget_hit()
+        if reason:
+            raise BudgetExceededError(f"{reason.replace('_', ' ')} reached before BFS found the goal",
+                                      count.as_dict(), reason)
+        key = queue.popleft()
+        count.expansions += 1
+        base = np.array(key, dtype=np.int64)
+        if lat.in_goal_region(search.goal_off - base) and search.edge_valid(key, CONNECT, _GOAL):
+            search.parent[_GOAL] = (key, CONNECT)
+            break
+        for i, skey in enumerate(map(tuple, (base + lat.steps).tolist())):
+            if skey == search.goal_lattice_key:
+                skey = _GOAL
+            if skey in search.parent:
+                continue
+            if search.edge_valid(key, i, skey):
+                search.parent[skey] = (key, i)
+                count.generated += 1
+                if skey is _GOAL:
+                    found = True
+                    break
+                queue.append(skey)
+    if _GOAL not in search.parent:
+        raise SearchExhaustedError(f"no path with this matrix: BFS expanded all {count.expansions} points",
+                                   count.as_dict())
+    path, rows = search.extract()
+    return PlanResult(path=path, rows=rows, cost=search.path_cost(path, rows), epsilon=math.nan, path_points=len(path),
+                      reference_points=count.generated, expansions=count.expansions,
+                      state_checks=count.state_checks, motion_checks=count.motion_checks,
+                      time=time.perf_counter() - started, termination="bfs")
