@@ -3,7 +3,7 @@
 import os
 from glob import glob
 
-from setuptools import find_packages, setup
+from setuptools import find_namespace_packages, setup
 
 PACKAGE = "aastar_ros"
 HERE = os.path.dirname(os.path.abspath(__file__))
@@ -40,7 +40,8 @@ data_files += tree(os.path.join("config", "scenes"), MESH_PATTERNS)
 setup(
     name=PACKAGE,
     version="0.1.0",
-    packages=find_packages(exclude=["test", "test.*"]),
+    # Namespace search, so a layer folder without __init__.py is still installed.
+    packages=find_namespace_packages(include=[PACKAGE, PACKAGE + ".*"], exclude=["*.__pycache__"]),
     data_files=data_files,
     install_requires=["setuptools"],
     zip_safe=True,
