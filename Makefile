@@ -14,7 +14,7 @@ TEST_DIR ?= $(CURDIR)/build/test
 TEST_DOMAIN_ID ?= $(shell echo $$(( $$$$ % 90 + 10 )))
 PYTEST_ARGS ?=
 
-.PHONY: setup run test clean
+.PHONY: setup run test lock clean
 
 setup:
 	bash scripts/setup_env.sh
@@ -29,6 +29,14 @@ test: setup
 	ROS_LOG_DIR=$(TEST_DIR)/ros_log ROS_HOME=$(TEST_DIR)/ros_home \
 	ROS_DOMAIN_ID=$${ROS_DOMAIN_ID:-$(TEST_DOMAIN_ID)} \
 	$(PYTHON) -m pytest $(PYTEST_ARGS)
+
+# Record the exact version of every installed package (run in a fresh clone).
+lock: setup
+	{ echo "# Exact versions of all packages installed from requirements.txt + build-requirements.txt."; \
+	  echo "# Used as pip constraints by scripts/setup_env.sh. Regenerate in a fresh clone: make lock"; \
+	  $(PYTHON) -m pip freeze --exclude-editable --exclude aastar-interfaces --exclude aastar-ros; \
+	} > requirements.lock.new
+	mv requirements.lock.new requirements.lock
 
 clean:
 	rm -rf build runs

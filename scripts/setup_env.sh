@@ -42,12 +42,18 @@ export PATH="$VENV/bin:$PATH"
 
 # 2. Pinned dependencies and aastar_ros itself (editable).
 REQ_STAMP="$VENV/.aastar_requirements.sha256"
-req_hash="$(hash_files "$REPO/requirements.txt" "$REPO/build-requirements.txt" "$REPO/setup.py" \
-    "$REPO/setup.cfg" "$REPO/package.xml")-$PIP_VERSION"
+# requirements.lock (make lock) pins every transitive dependency as well.
+req_files=("$REPO/requirements.txt" "$REPO/build-requirements.txt")
+constraints=()
+if [[ -f "$REPO/requirements.lock" ]]; then
+    req_files+=("$REPO/requirements.lock")
+    constraints=(-c "$REPO/requirements.lock")
+fi
+req_hash="$(hash_files "${req_files[@]}" "$REPO/setup.py" "$REPO/setup.cfg" "$REPO/package.xml")-$PIP_VERSION"
 if [[ "$(cat "$REQ_STAMP" 2>/dev/null)" != "$req_hash" ]]; then
     log "installing pinned requirements into $VENV"
     "$PY" -m pip install --disable-pip-version-check -q --upgrade "pip==$PIP_VERSION"
-    "$PY" -m pip install --disable-pip-version-check -q \
+    "$PY" -m pip install --disable-pip-version-check -q "${constraints[@]}" \
         -r "$REPO/requirements.txt" -r "$REPO/build-requirements.txt"
     log "installing aastar_ros editable"
     "$PY" -m pip install --disable-pip-version-check -q --no-deps --no-build-isolation -e "$REPO"
