@@ -1,0 +1,588 @@
+"""``aastar bench``: Adaptive AA* against BFS, unit-matrix A* and OMPL on the same checker, scene and tasks.
+
+Per task set (one scene): learning rules are compared on a training task set (never the measured tasks), the
+best rule's best matrix is measured ("trained"), and the same rule learned on the measured tasks themselves
+gives the paper's setting ("same"). Then every planner runs on every task, interleaved, for several
+repetitions, each plan call on the one CollisionChecker of the scene with fresh counters.
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import math
+import os
+import sys
+import time
+from dataclasses import asdict, dataclass, field, replace
+from pathlib import Path
+
+import numpy as np
+
+from ..core import (AAStarError, AdaptiveMatrix, BudgetExceededError, SearchExhaustedError, SearchOptions,
+                    breadth_first_search, plan)
+from .learn import DEFAULT_RULES, LearningRun, learn, rule_label
+
+#: Planner keys in table order, with their labels.
+PLANNERS = {
+    "bfs": "BFS, unit matrix",
+    "astar": "A*, unit matrix, exact (eps 1)",
+    "aastar_unit": "AA* before learning (unit matrix)",
+    "aastar_trained": "AA* learned on training tasks",
+    "aastar_trained_anytime": "AA* learned on training tasks, anytime to budget",
+    "aastar_same": "AA* learned on the measured tasks (paper setting)",
+    "rrtconnect": "OMPL RRTConnect",
+    "ompl_optimal": "OMPL asymptotically optimal",
+}
+
+
+@dataclass(frozen=True)
+class BenchOptions:
+    """Settings of one benchmark run (times in seconds, angles in radians).
+
+    repetitions: measured runs of every planner on every task (interleaved).
+    seed: seed of OMPL (one per process) and of the generated training tasks.
+    budget_s: time budget of a first-solution plan call (AA*, A*, BFS, RRTConnect).
+    anytime_budget_s: budget of the anytime AA* call and of the optimising OMPL planner.
+    bfs_max_expansions, astar_max_expansions: expansion budgets of BFS and exact A*.
+    learning_steps: updates per learning run; learn_budget_s: budget of each plan call while learning.
+    train_per_task, train_jitter_rad: generated training tasks: per measured task, this many copies of its start
+        and goal moved by a uniform offset in [-jitter, +jitter] per joint (used when no <name>_train.yaml exists).
+    rules: names of learning rules (learn.DEFAULT_RULES) compared on the training tasks; the best is used.
+    ompl_optimal: OMPL optimising planner (ompl_planners.PLANNERS key).
+    simplify_time_s: budget of OMPL's path simplifier (also applied to AA* paths for a like-for-like column).
+    joint_step_rad, epsilon: AA* unit-matrix step and starting epsilon (defaults of the robot planner).
+    """
+
+    repetitions: int = 3
+    seed: int = 1
+    budget_s: float = 10.0
+    anytime_budget_s: float = 2.0
+    bfs_max_expansions: int = 5000
+    astar_max_expansions: int = 20000
+    learning_steps: int = 8
+    learn_budget_s: float = 5.0
+    train_per_task: int = 2
+    train_jitter_rad: float = 0.15
+    rules: tuple = tuple(DEFAULT_RULES)
+    ompl_optimal: str = "bitstar"
+    simplify_time_s: float = 1.0
+    joint_step_rad: float | None = None
+    epsilon: float | None = None
+
+
+QUICK = dict(repetitions=1, budget_s=2.0, anytime_budget_s=0.5, bfs_max_expansions=300, astar_max_expansions=1500,
+             learning_steps=2, learn_budget_s=2.0, train_per_task=1, rules=("paper", "all_prop_cap"),
+             simplify_time_s=0.2)
+
+
+def bundled_task_files() -> list[Path]:
+    """Return the bundled measured task sets (config/tasks/*.yaml without *_train.yaml)."""
+    from ..paths import config_dir
+
+    folder = config_dir() / "tasks"
+    return sorted(p for p in folder.glob("*.yaml") if not p.stem.endswith("_train"))
+
+
+# -- machine and versions ------------------------------------------------------------------------------------------
+
+def machine_info() -> dict:
+    """Return the CPU model, core count, OS and Python of this machine."""
+    import platform
+
+    cpu = "unknown"
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    return {"cpu": cpu, "nproc": os.cpu_count(), "os": platform.platform(), "python": platform.python_version()}
+
+
+def versions() -> dict:
+    """Return the versions of the packages the benchmark depends on, and the git commit."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    out = {}
+    for dist in ("numpy", "scipy", "pin", "coal", "ompl", "matplotlib"):
+        try:
+            out[dist] = version(dist)
+        except PackageNotFoundError:
+            out[dist] = None
+    try:
+        import subprocess
+
+        root = Path(__file__).resolve().parents[2]
+        commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=root, capture_output=True, text=True,
+                                timeout=5).stdout.strip()
+        dirty = subprocess.run(["git", "status", "--porcelain", "--", "aastar_ros"], cwd=root, capture_output=True,
+                               text=True, timeout=5).stdout.strip()
+        out["aastar_ros"] = (commit + ("+local changes" if dirty else "")) or None
+    except (OSError, subprocess.SubprocessError):
+        out["aastar_ros"] = None
+    return out
+
+
+# -- tasks ---------------------------------------------------------------------------------------------------------
+
+def training_tasks(task_file: Path, tasks, checker, options: BenchOptions, rng: np.random.Generator):
+    """Return (training tasks, description): <stem>_train.yaml beside the file, else jittered copies."""
+    from ..robot.tasks import Task, load_tasks
+
+    sibling = task_file.with_name(task_file.stem + "_train.yaml")
+    if sibling.is_file():
+        ts = load_tasks(sibling, checker.robot, checker)
+        return list(ts.tasks), f"file {sibling.name}"
+    robot = checker.robot
+    out = []
+    for task in tasks:
+        for copy in range(options.train_per_task):
+            pair = []
+            for q in (task.start, task.goal):
+                for _ in range(200):
+                    cand = np.clip(np.asarray(q) + rng.uniform(-options.train_jitter_rad, options.train_jitter_rad,
+                                                               robot.dof), robot.lower, robot.upper)
+                    if checker.explain(cand) is None:
+                        pair.append(tuple(float(v) for v in np.round(cand, 4)))
+                        break
+            if len(pair) == 2:
+                out.append(Task(f"{task.name}~train{copy}", pair[0], pair[1]))
+    checker.reset_counters()
+    return out, (f"generated: {options.train_per_task} per measured task, start and goal moved by "
+                 f"U(-{options.train_jitter_rad:g}, {options.train_jitter_rad:g}) rad per joint, valid states only")
+
+
+# -- one plan call per planner ------------------------------------------------------------------------------------
+
+def _path_hash(path) -> str | None:
+    if path is None:
+        return None
+    return hashlib.sha1(np.ascontiguousarray(np.asarray(path, dtype=float)).tobytes()).hexdigest()[:16]
+
+
+def _length(path) -> float | None:
+    from .ompl_planners import path_length
+
+    return None if path is None else path_length(path)
+
+
+class SceneBench:
+    """Everything of one task set: checker, planners, learned matrices."""
+
+    def __init__(self, task_file: Path, robot, options: BenchOptions, rng):
+        from ..robot.checker import CollisionChecker
+        from ..robot.planner import JointSpacePlanner, PlannerOptions
+        from ..robot.tasks import load_tasks
+        from .ompl_planners import OmplJointPlanner
+
+        self.file = Path(task_file)
+        self.options = options
+        self.robot = robot
+        plain = load_tasks(self.file, robot)
+        self.checker = CollisionChecker(robot, plain.scene())
+        self.taskset = load_tasks(self.file, robot, self.checker)
+        self.tasks = list(self.taskset.tasks)
+        self.scene = self.taskset.scene_path.stem
+        self.name = self.file.stem
+        base = PlannerOptions()
+        self.planner_options = replace(
+            base, joint_step=options.joint_step_rad if options.joint_step_rad is not None else base.joint_step,
+            epsilon=options.epsilon if options.epsilon is not None else base.epsilon)
+        self.unit = JointSpacePlanner.unit_matrix(robot, self.planner_options.joint_step)
+        self._planner_cls = JointSpacePlanner
+        self.ompl = OmplJointPlanner(self.checker)
+        self.train, self.train_source = training_tasks(self.file, self.tasks, self.checker, options, rng)
+        self.matrices: dict[str, AdaptiveMatrix] = {"aastar_unit": self.unit}
+        self.learning: dict[str, LearningRun] = {}
+
+    def planner(self, matrix, **overrides):
+        """Return the robot layer's JointSpacePlanner with `matrix` on this scene's checker."""
+        opts = replace(self.planner_options, **overrides)
+        return self._planner_cls(self.robot, self.checker, matrix, opts)
+
+    def learner(self, learned):
+        return self.planner(learned, timeout=self.options.learn_budget_s, anytime=False)
+
+    # -- measured calls --------------------------------------------------------------------------------------------
+    def run(self, key: str, task) -> dict:
+        """Plan `task` with planner `key`; return its record (never raises for a planner failure)."""
+        opts, checker = self.options, self.checker
+        rec = {"planner": key, "task_set": self.name, "scene": self.scene, "task": task.name, "success": False,
+               "time": None, "first_time": None, "expansions": None, "state_checks": None, "motion_checks": None,
+               "collision_time": None, "path_length": None, "path_points": None, "epsilon": None, "cost": None,
+               "simplified_length": None, "simplify_time": None, "path_valid": None, "simplified_valid": None,
+               "termination": None, "matrix_used": None, "error": None, "path_sha": None}
+        checker.reset_counters()
+        t0 = time.perf_counter()
+        path = None
+        try:
+            if key in ("rrtconnect", "ompl_optimal"):
+                from .ompl_planners import OmplOptions
+
+                name = "rrtconnect" if key == "rrtconnect" else opts.ompl_optimal
+                limit = opts.budget_s if key == "rrtconnect" else opts.anytime_budget_s
+                res = self.ompl.plan(task.start, task.goal, OmplOptions(planner=name, time_limit_s=limit,
+                                                                        simplify_time_s=opts.simplify_time_s))
+                rec.update(success=res.success, time=res.time, first_time=res.time if key == "rrtconnect" else None,
+                           expansions=res.vertices, state_checks=res.state_checks, motion_checks=res.motion_checks,
+                           collision_time=checker.collision_time if res.success else None,
+                           termination=res.status, matrix_used=res.planner)
+                if res.success:
+                    path = res.path
+                    rec.update(simplify_time=res.simplify_time, simplified_length=_length(res.simplified),
+                               simplified_valid=bool(self._verify(res.simplified)))
+                else:
+                    rec["error"] = f"no exact solution within {limit:g} s ({res.status})"
+            else:
+                result = self._search(key, task)
+                elapsed = time.perf_counter() - t0
+                path = result.path
+                first = result.solutions[0][0] if result.solutions else result.time
+                rec.update(success=True, time=result.time if key != "aastar_trained_anytime" else elapsed,
+                           first_time=first, expansions=result.expansions, state_checks=checker.state_checks,
+                           motion_checks=checker.motion_checks, collision_time=checker.collision_time,
+                           epsilon=None if math.isnan(result.epsilon) else result.epsilon, cost=result.cost,
+                           termination=result.termination, matrix_used=result.matrix)
+        except (BudgetExceededError, SearchExhaustedError) as exc:
+            rec.update(time=time.perf_counter() - t0, expansions=int(exc.stats.get("expansions", 0)),
+                       state_checks=checker.state_checks, motion_checks=checker.motion_checks,
+                       collision_time=checker.collision_time, error=f"{type(exc).__name__}: {exc}",
+                       termination=getattr(exc, "reason", "exhausted"))
+        if path is not None:
+            rec.update(path_length=_length(path), path_points=int(len(path)), path_sha=_path_hash(path),
+                       path_valid=bool(self._verify(path)))
+            if key not in ("rrtconnect", "ompl_optimal") and opts.simplify_time_s > 0:
+                simplified, spent = self.ompl.simplify(path, opts.simplify_time_s)
+                rec.update(simplified_length=_length(simplified), simplify_time=spent,
+                           simplified_valid=bool(self._verify(simplified)))
+        return rec
+
+    def _verify(self, path):
+        from ..robot.verify import verify_path
+
+        return verify_path(self.checker, path)
+
+    def _search(self, key: str, task):
+        opts, checker = self.options, self.checker
+        if key == "bfs":
+            return breadth_first_search(self.unit, task.start, task.goal, checker.is_state_valid,
+                                        checker.is_motion_valid, max_expansions=opts.bfs_max_expansions,
+                                        timeout=opts.budget_s)
+        if key == "astar":
+            return plan(self.unit, task.start, task.goal, checker.is_state_valid, checker.is_motion_valid,
+                        SearchOptions(epsilon=1.0, max_expansions=opts.astar_max_expansions, timeout=opts.budget_s))
+        if key == "aastar_trained_anytime":
+            return self.planner(self.matrices["aastar_trained"], anytime=True,
+                                timeout=opts.anytime_budget_s).plan(task.start, task.goal)
+        return self.planner(self.matrices[key], anytime=False, timeout=opts.budget_s).plan(task.start, task.goal)
+
+
+# -- statistics ----------------------------------------------------------------------------------------------------
+
+def _median(values):
+    values = [v for v in values if v is not None]
+    return float(np.median(values)) if values else None
+
+
+def _p95(values):
+    values = [v for v in values if v is not None]
+    return float(np.percentile(values, 95)) if values else None
+
+
+def summarise(records: list[dict], planners=PLANNERS) -> list[dict]:
+    """Return one summary row per (task set or "all", planner): success rate, medians and 95th percentiles.
+
+    Times, counts and lengths are over the successful runs; the success rate over all runs.
+    """
+    rows = []
+    groups = sorted({r["task_set"] for r in records})
+    for group in groups + ["all"]:
+        for key in planners:
+            recs = [r for r in records if r["planner"] == key and (group == "all" or r["task_set"] == group)]
+            if not recs:
+                continue
+            ok = [r for r in recs if r["success"]]
+            coll = sum(r["collision_time"] or 0.0 for r in ok)
+            spent = sum(r["time"] or 0.0 for r in ok)
+            rows.append({
+                "group": group, "planner": key, "runs": len(recs), "solved": len(ok),
+                "success_rate": len(ok) / len(recs),
+                "time_median": _median([r["time"] for r in ok]), "time_p95": _p95([r["time"] for r in ok]),
+                "first_time_median": _median([r["first_time"] for r in ok]),
+                "expansions_median": _median([r["expansions"] for r in ok]),
+                "checks_median": _median([r["state_checks"] for r in ok]),
+                "length_median": _median([r["path_length"] for r in ok]),
+                "simplified_median": _median([r["simplified_length"] for r in ok]),
+                "points_median": _median([r["path_points"] for r in ok]),
+                "epsilon_median": _median([r["epsilon"] for r in ok]),
+                "collision_share": coll / spent if spent > 0 else None,
+                "all_valid": all(r["path_valid"] is not False and r["simplified_valid"] is not False for r in ok),
+            })
+    return rows
+
+
+def _per_task(records, key, field_name, reducer=_median):
+    out = {}
+    for r in records:
+        if r["planner"] == key and r["success"] and r[field_name] is not None:
+            out.setdefault((r["task_set"], r["task"]), []).append(r[field_name])
+    return {k: reducer(v) for k, v in out.items()}
+
+
+def targets(records: list[dict]) -> list[dict]:
+    """Evaluate issue 5's targets on the records; each row: target, measured, goal, met."""
+    rows = []
+    rrt_time = _median([r["time"] for r in records if r["planner"] == "rrtconnect" and r["success"]])
+    aa_time = _median([r["first_time"] for r in records if r["planner"] == "aastar_trained" and r["success"]])
+    if rrt_time and aa_time:
+        rows.append({"target": "median first-solution time, AA* trained vs RRTConnect",
+                     "measured": f"{aa_time * 1e3:.1f} ms vs {rrt_time * 1e3:.1f} ms ({aa_time / rrt_time:.2f}x)",
+                     "goal": "<= 1.0x", "met": aa_time <= rrt_time})
+    aa_len = _per_task(records, "aastar_trained", "path_length")
+    rrt_raw = _per_task(records, "rrtconnect", "path_length")
+    common = [k for k in aa_len if k in rrt_raw]
+    if common:
+        ratio = float(np.median([aa_len[k] / rrt_raw[k] for k in common]))
+        rows.append({"target": "first path length, AA* trained / RRTConnect raw (median over tasks)",
+                     "measured": f"{ratio:.2f}", "goal": "<= 0.70", "met": ratio <= 0.70})
+    any_len = _per_task(records, "aastar_trained_anytime", "path_length")
+    rrt_simp = _per_task(records, "rrtconnect", "simplified_length")
+    common = [k for k in any_len if k in rrt_simp]
+    if common:
+        ratio = float(np.median([any_len[k] / rrt_simp[k] for k in common]))
+        worst = float(np.max([any_len[k] / rrt_simp[k] for k in common]))
+        rows.append({"target": "anytime path length / RRTConnect simplified (median, worst task)",
+                     "measured": f"{ratio:.2f}, {worst:.2f}", "goal": "<= 1.00", "met": worst <= 1.0})
+    rrt_ok = {(r["task_set"], r["task"], r["rep"]) for r in records if r["planner"] == "rrtconnect" and r["success"]}
+    aa_ok = {(r["task_set"], r["task"], r["rep"]) for r in records if r["planner"] == "aastar_trained" and r["success"]}
+    if rrt_ok:
+        missed = len(rrt_ok - aa_ok)
+        rows.append({"target": "AA* trained success where RRTConnect succeeds",
+                     "measured": f"{len(rrt_ok) - missed}/{len(rrt_ok)}", "goal": "100 %", "met": missed == 0})
+    for scene in sorted({r["scene"] for r in records}):
+        if scene not in ("table", "window"):
+            continue
+        sel = [r for r in records if r["scene"] == scene]
+        unit_x = _median([r["expansions"] for r in sel if r["planner"] == "aastar_unit" and r["success"]])
+        tr_x = _median([r["expansions"] for r in sel if r["planner"] == "aastar_trained" and r["success"]])
+        unit_t = _median([r["time"] for r in sel if r["planner"] == "aastar_unit" and r["success"]])
+        tr_t = _median([r["time"] for r in sel if r["planner"] == "aastar_trained" and r["success"]])
+        if unit_x and tr_x:
+            rows.append({"target": f"{scene}: median expansions unit / trained",
+                         "measured": f"{unit_x / tr_x:.2f}x", "goal": ">= 10x", "met": unit_x / tr_x >= 10})
+        if unit_t and tr_t:
+            rows.append({"target": f"{scene}: median time unit / trained",
+                         "measured": f"{unit_t / tr_t:.2f}x", "goal": ">= 5x", "met": unit_t / tr_t >= 5})
+    ok = [r for r in records if r["planner"] == "aastar_trained" and r["success"]]
+    spent = sum(r["time"] for r in ok)
+    if spent > 0:
+        outside = 1.0 - sum(r["collision_time"] for r in ok) / spent
+        rows.append({"target": "AA* trained: share of plan time outside Pinocchio/Coal collision calls",
+                     "measured": f"{outside * 100:.0f} %", "goal": "< 50 %", "met": outside < 0.5})
+    shas = {}
+    for r in records:
+        if r["planner"].startswith("aastar") and r["planner"] != "aastar_trained_anytime" and r["success"]:
+            shas.setdefault((r["planner"], r["task_set"], r["task"]), set()).add(r["path_sha"])
+    if shas:
+        varying = sum(len(v) > 1 for v in shas.values())
+        rows.append({"target": "AA* paths identical across repetitions (single-pass rows)",
+                     "measured": f"{len(shas) - varying}/{len(shas)} (planner, task) pairs",
+                     "goal": "all", "met": varying == 0})
+    return rows
+
+
+# -- driver --------------------------------------------------------------------------------------------------------
+
+def choose_rule(scenes: list[SceneBench], runs: dict) -> str:
+    """Return the rule whose best matrices leave the fewest training tasks unsolved, then cost fewest expansions.
+
+    Expansions are compared as the geometric mean over task sets of (best / step 0), so one scene's large
+    counts do not drown the others.
+    """
+    def score(name):
+        unsolved, logs = 0, []
+        for sb in scenes:
+            run = runs[name][sb.name]
+            best, first = run.best_entry(), run.curve[0]
+            unsolved += best["tasks"] - best["solved"]
+            logs.append(math.log(max(best["expansions"], 1) / max(first["expansions"], 1)))
+        return (unsolved, float(np.mean(logs)))
+    return min(runs, key=lambda n: (score(n), list(runs).index(n)))
+
+
+def run_bench(task_files, options: BenchOptions, out_dir: Path, command: str, planners=tuple(PLANNERS),
+              progress: bool = True, log=print) -> dict:
+    """Run the benchmark; write bench.json, bench.md and the PNG plots into out_dir; return the report dict."""
+    from tqdm import tqdm
+
+    from ..robot.model import RobotModel
+    from .ompl_planners import ompl_version, seed_ompl
+    from .plots import write_plots
+    from .report import markdown
+
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    seed_ompl(options.seed)
+    rng = np.random.default_rng(options.seed)
+    robot = RobotModel.manutec_r2()
+    started = time.time()
+    scenes = [SceneBench(Path(f), robot, options, rng) for f in task_files]
+    for sb in scenes:
+        if not sb.train:
+            raise SystemExit(f"{sb.file}: no valid training task could be generated")
+
+    # 1. learning-rule comparison on the training tasks only.
+    rules = {name: DEFAULT_RULES[name] for name in options.rules}
+    steps = options.learning_steps
+    total_learn = (len(rules) + 1) * len(scenes) * (steps + 1)
+    runs: dict = {name: {} for name in rules}
+    with tqdm(total=total_learn, desc="learning", unit="step", disable=not progress, file=sys.stderr) as bar:
+        for name, rule in rules.items():
+            for sb in scenes:
+                rule_k = replace(rule, keep_best_by="expansions")
+                runs[name][sb.name] = learn(sb.learner, sb.unit, sb.train, rule_k, steps, bar)
+        chosen = choose_rule(scenes, runs)
+        for sb in scenes:
+            sb.learning["trained"] = runs[chosen][sb.name]
+            sb.matrices["aastar_trained"] = runs[chosen][sb.name].best
+            rule_k = replace(rules[chosen], keep_best_by="expansions")
+            sb.learning["same"] = learn(sb.learner, sb.unit, sb.tasks, rule_k, steps, bar)
+            sb.matrices["aastar_same"] = sb.learning["same"].best
+
+    # 2. measurement, planners interleaved per task and rotated per repetition.
+    keys = [k for k in PLANNERS if k in planners]
+    records = []
+    total = options.repetitions * sum(len(sb.tasks) for sb in scenes) * len(keys)
+    with tqdm(total=total, desc="planning", unit="plan", disable=not progress, file=sys.stderr) as bar:
+        for rep in range(options.repetitions):
+            for sb in scenes:
+                for t_index, task in enumerate(sb.tasks):
+                    shift = (rep + t_index) % len(keys)
+                    for key in keys[shift:] + keys[:shift]:
+                        rec = sb.run(key, task)
+                        rec["rep"] = rep
+                        records.append(rec)
+                        bar.update(1)
+
+    learning = {}
+    for sb in scenes:
+        learning[sb.name] = {
+            "training_source": sb.train_source,
+            "training_tasks": [asdict(t) for t in sb.train],
+            "rules": {name: _run_dict(runs[name][sb.name]) for name in rules},
+            "same": _run_dict(sb.learning["same"]),
+            "trained_weights": sb.matrices["aastar_trained"].weights.tolist(),
+            "same_weights": sb.matrices["aastar_same"].weights.tolist(),
+        }
+    report = {
+        "command": command,
+        "started": time.strftime("%Y-%m-%d %H:%M:%S", time.localtime(started)),
+        "wall_time_s": time.time() - started,
+        "machine": machine_info(),
+        "versions": {**versions(), "ompl_wheel": ompl_version()},
+        "options": {**asdict(options), "rules": list(options.rules)},
+        "planner_options": asdict(scenes[0].planner_options) if scenes else {},
+        "checker": {"resolution_rad": scenes[0].checker.resolution, "margin_m": scenes[0].checker.margin}
+        if scenes else {},
+        "seeds": {"ompl": options.seed, "training_tasks": options.seed},
+        "task_sets": {sb.name: {"file": str(sb.file), "scene": sb.scene, "tasks": [t.name for t in sb.tasks]}
+                      for sb in scenes},
+        "planners": {k: PLANNERS[k] for k in keys},
+        "rules": {name: {"label": rule_label(rule), **rule.to_dict()} for name, rule in rules.items()},
+        "chosen_rule": chosen,
+        "learning": learning,
+        "records": records,
+        "summary": summarise(records, {k: PLANNERS[k] for k in keys}),
+        "targets": targets(records),
+    }
+    import json
+
+    (out_dir / "bench.json").write_text(json.dumps(report, indent=1, default=_json_default))
+    report["plots"] = write_plots(report, out_dir)
+    (out_dir / "bench.md").write_text(markdown(report))
+    return report
+
+
+def _run_dict(run: LearningRun) -> dict:
+    return {"rule": rule_label(run.rule), "best_step": run.best_step, "curve": list(run.curve),
+            "learning_time_s": run.learning_time}
+
+
+def _json_default(value):
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, Path):
+        return str(value)
+    raise TypeError(f"not JSON serialisable: {type(value).__name__}")
+
+
+# -- command line --------------------------------------------------------------------------------------------------
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Add the options of ``aastar bench``."""
+    d = BenchOptions()
+    parser.add_argument("task_files", nargs="*", type=Path,
+                        help="task-set files (scene: + tasks:); default: the bundled config/tasks/*.yaml")
+    parser.add_argument("--out", type=Path, default=Path("bench_out"), help="output folder (default: bench_out)")
+    parser.add_argument("--quick", action="store_true", help="CI-sized run: 1 repetition, short budgets, 2 rules")
+    parser.add_argument("--repetitions", type=int, help=f"repetitions per planner and task (default {d.repetitions})")
+    parser.add_argument("--seed", type=int, help=f"seed of OMPL and of the training tasks (default {d.seed})")
+    parser.add_argument("--budget", type=float, help=f"first-solution budget per plan [s] (default {d.budget_s})")
+    parser.add_argument("--anytime-budget", type=float,
+                        help=f"budget of anytime AA* and the optimising OMPL planner [s] (default {d.anytime_budget_s})")
+    parser.add_argument("--learning-steps", type=int, help=f"learning steps (default {d.learning_steps})")
+    parser.add_argument("--rules", help=f"comma-separated learning rules to compare (known: {', '.join(DEFAULT_RULES)})")
+    parser.add_argument("--ompl-optimal", help=f"optimising OMPL planner (default {d.ompl_optimal})")
+    parser.add_argument("--planners", help=f"comma-separated subset of: {', '.join(PLANNERS)}")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bars")
+
+
+def options_from_args(args) -> BenchOptions:
+    """Build BenchOptions from parsed arguments (--quick first, explicit options override it)."""
+    options = BenchOptions(**QUICK) if args.quick else BenchOptions()
+    overrides = {"repetitions": args.repetitions, "seed": args.seed, "budget_s": args.budget,
+                 "anytime_budget_s": args.anytime_budget, "learning_steps": args.learning_steps,
+                 "ompl_optimal": args.ompl_optimal}
+    if args.rules:
+        names = tuple(n.strip() for n in args.rules.split(",") if n.strip())
+        unknown = [n for n in names if n not in DEFAULT_RULES]
+        if unknown:
+            raise SystemExit(f"aastar bench: unknown rule {unknown[0]!r}; known: {', '.join(DEFAULT_RULES)}")
+        overrides["rules"] = names
+    return replace(options, **{k: v for k, v in overrides.items() if v is not None})
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run ``aastar bench``."""
+    options = options_from_args(args)
+    files = list(args.task_files) or bundled_task_files()
+    if not files:
+        print("aastar bench: no task files given and none bundled in config/tasks/", file=sys.stderr)
+        return 2
+    for f in files:
+        if not Path(f).is_file():
+            print(f"aastar bench: task file not found: {f}", file=sys.stderr)
+            return 2
+    planners = tuple(PLANNERS)
+    if args.planners:
+        planners = tuple(p.strip() for p in args.planners.split(",") if p.strip())
+        unknown = [p for p in planners if p not in PLANNERS]
+        if unknown:
+            print(f"aastar bench: unknown planner {unknown[0]!r}; known: {', '.join(PLANNERS)}", file=sys.stderr)
+            return 2
+        if "aastar_trained_anytime" in planners and "aastar_trained" not in planners:
+            planners = planners + ("aastar_trained",)
+    command = "aastar bench " + " ".join(sys.argv[2:]) if len(sys.argv) > 1 and sys.argv[1] == "bench" \
+        else "aastar bench " + " ".join(str(f) for f in args.task_files)
+    try:
+        report = run_bench(files, options, args.out, command.strip(), planners, progress=not args.no_progress)
+    except AAStarError as exc:
+        print(f"aastar bench: {exc}", file=sys.stderr)
+        return 1
+    print((Path(args.out) / "bench.md").read_text())
+    print(f"wrote {args.out / 'bench.json'}, {args.out / 'bench.md'} and {len(report['plots'])} plots")
+    return 0
