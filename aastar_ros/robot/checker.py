@@ -41,11 +41,14 @@ class CollisionChecker:
     margin: safety distance [m] kept between the robot and obstacles (Coal security margin).
     self_margin: safety distance [m] between enabled self-collision pairs.
     resolution: largest joint-space step [rad, inf-norm] between checked samples of a motion.
+    max_displacement: largest distance [m] any point of the robot may travel between checked samples of a motion,
+        from a per-joint lever-arm bound (None = joint-space resolution only). With margin > max_displacement / 2
+        (and self_margin > max_displacement) a motion whose samples are valid is collision-free throughout.
     Joint limits count as obstacles: a state outside them is invalid.
     """
 
     def __init__(self, robot: RobotModel, scene: Scene | None = None, margin: float = 0.0,
-                 resolution: float = 0.05, self_margin: float = 0.0):
+                 resolution: float = 0.05, self_margin: float = 0.0, max_displacement: float | None = 0.02):
         if not (margin >= 0 and math.isfinite(margin)):
             raise ValueError(f"margin must be a finite distance >= 0 m, got {margin}")
         if not (self_margin >= 0 and math.isfinite(self_margin)):
@@ -57,10 +60,14 @@ class CollisionChecker:
         self.margin = float(margin)
         self.self_margin = float(self_margin)
         self.resolution = float(resolution)
+        if max_displacement is not None and not (max_displacement > 0 and math.isfinite(max_displacement)):
+            raise ValueError(f"max_displacement must be a finite distance > 0 m or None, got {max_displacement}")
+        self.max_displacement = None if max_displacement is None else float(max_displacement)
         self._lower = robot.lower.copy()
         self._upper = robot.upper.copy()
         self._model = robot.model
         self._data = robot.model.createData()
+        self.levers = self._lever_arms()
         self._geom, self._pair_labels = self._build_geometry()
         self._gdata = pin.GeometryData(self._geom)
         for k, cp in enumerate(self._geom.collisionPairs):
@@ -91,6 +98,27 @@ class CollisionChecker:
                 labels.append((self.robot.link_of(i), obs.name, True))
         return geom, labels
 
+    def _lever_arms(self) -> np.ndarray:
+        """Return per joint an upper bound [m per rad, or 1 for prismatic] of how fast any robot point moves."""
+        model, geom = self._model, self.robot.geometry
+        levers = np.zeros(model.nv)
+        for j in range(1, model.njoints):
+            prismatic = "P" in model.joints[j].shortname().replace("JointModel", "")[:1]
+            reach = 0.0
+            for go in geom.geometryObjects:
+                p = go.parentJoint
+                chain = []
+                while p > j:
+                    chain.append(p)
+                    p = model.parents[p]
+                if p != j:
+                    continue
+                go.geometry.computeLocalAABB()
+                length = sum(float(np.linalg.norm(model.jointPlacements[i].translation)) for i in chain)
+                reach = max(reach, length + float(np.linalg.norm(go.placement.translation)) + go.geometry.aabb_radius)
+            levers[model.joints[j].idx_v] = 1.0 if prismatic else reach
+        return levers
+
     def _check_fixed(self, obs, shape, gid: int) -> None:
         """Refuse an obstacle that intersects a link fixed to the base: no motion could ever avoid it."""
         go = self.robot.geometry.geometryObjects[gid]
@@ -107,7 +135,7 @@ class CollisionChecker:
     def with_scene(self, scene: Scene) -> "CollisionChecker":
         """Return a new checker with the same robot and settings in `scene`."""
         return CollisionChecker(self.robot, scene, margin=self.margin, resolution=self.resolution,
-                                self_margin=self.self_margin)
+                                self_margin=self.self_margin, max_displacement=self.max_displacement)
 
     set_scene = with_scene
 
@@ -141,10 +169,17 @@ class CollisionChecker:
         return np.array([self.is_state_valid(q) for q in np.asarray(qs, dtype=float)], dtype=bool)
 
     def interior_samples(self, q0: np.ndarray, q1: np.ndarray, resolution: float | None = None) -> np.ndarray:
-        """Return the interior samples (coarse to fine) of the segment q0 -> q1 at `resolution` [rad, inf-norm]."""
+        """Return the interior samples (coarse to fine) of the segment q0 -> q1.
+
+        Consecutive samples are at most `resolution` [rad, inf-norm] apart, and no robot point moves more than
+        max_displacement [m] between them.
+        """
         res = self.resolution if resolution is None else resolution
         delta = np.asarray(q1, dtype=float) - np.asarray(q0, dtype=float)
-        n = math.ceil(float(np.max(np.abs(delta))) / res - 1e-9)
+        steps = float(np.max(np.abs(delta))) / res
+        if self.max_displacement is not None:
+            steps = max(steps, float(np.abs(delta) @ self.levers) / self.max_displacement)
+        n = math.ceil(steps - 1e-9)
         if n < 2:
             return np.empty((0, len(delta)))
         order = self._order_cache.get(n)
@@ -191,9 +226,7 @@ class CollisionChecker:
         other = f"obstacle {b!r}" if obstacle else b
         if margin > 0:
             # Distinguish real contact from a margin violation: tell the user how close it is.
-            cp = self._geom.collisionPairs[k]
             dist = pin.computeDistance(self._geom, self._gdata, k).min_distance
             if dist > 0:
                 return f"{a} is {dist:.3f} m from {other}, inside the {margin:.3f} m safety margin"
-            del cp
         return f"{a} collides with {other}"

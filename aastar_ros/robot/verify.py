@@ -1,0 +1,52 @@
+"""Independent dense re-check of a joint-space path (limits and collisions at every sample)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class PathReport:
+    """Result of verify_path: ok, or the first bad point, its segment and the reason."""
+
+    ok: bool
+    samples: int                       # states checked
+    segment: int | None = None         # index i of the bad segment path[i] -> path[i+1] (or of the bad waypoint)
+    point: tuple | None = None         # the first invalid configuration
+    reason: str | None = None
+
+    def __bool__(self) -> bool:
+        return self.ok
+
+
+def verify_path(checker, path, step: float | None = None) -> PathReport:
+    """Re-check every waypoint and every segment of `path` (n, dof) at `step` [rad, inf-norm].
+
+    The default step is a quarter of the checker's planning resolution. Samples go in order from the start, so
+    the reported point is the first invalid one along the path; explanations come from `checker.explain`.
+    """
+    path = np.asarray(path, dtype=float)
+    if path.ndim != 2 or path.shape[0] < 1 or path.shape[1] != checker.robot.dof:
+        return PathReport(False, 0, None, None, f"path must have shape (n, {checker.robot.dof}), got {path.shape}")
+    step = checker.resolution / 4 if step is None else float(step)
+    if not step > 0:
+        raise ValueError(f"step must be > 0 rad, got {step}")
+    count = 0
+    why = checker.explain(path[0])
+    count += 1
+    if why:
+        return PathReport(False, count, 0, tuple(path[0]), f"waypoint 0: {why}")
+    for i in range(len(path) - 1):
+        q0, q1 = path[i], path[i + 1]
+        n = max(1, math.ceil(float(np.max(np.abs(q1 - q0))) / step))
+        for j in range(1, n + 1):
+            q = q0 + (q1 - q0) * (j / n)
+            count += 1
+            why = checker.explain(q)
+            if why:
+                where = f"waypoint {i + 1}" if j == n else f"segment {i} at t = {j / n:.3f}"
+                return PathReport(False, count, i, tuple(q), f"{where}: {why}")
+    return PathReport(True, count)

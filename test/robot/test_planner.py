@@ -1,0 +1,68 @@
+"""6D planning with Adaptive AA* on the manutec r2 and on example-robot-data robots, densely re-checked."""
+
+import numpy as np
+import pytest
+
+from aastar_ros.core import InvalidGoalError, InvalidStartError
+from aastar_ros.robot.checker import CollisionChecker
+from aastar_ros.robot.model import RobotModel
+from aastar_ros.robot.planner import JointSpacePlanner, PlannerOptions
+from aastar_ros.robot.scene import Scene, load_scene
+from aastar_ros.robot.tasks import load_tasks
+from aastar_ros.robot.verify import verify_path
+
+# Margin > max_displacement / 2: valid samples imply a collision-free continuous motion (see CollisionChecker).
+PLAN_MARGIN = 0.011
+
+
+def _plan_and_verify(robot, scene, start, goal, **options):
+    planner = JointSpacePlanner(robot, CollisionChecker(robot, scene, margin=PLAN_MARGIN),
+                                options=PlannerOptions(timeout=20.0, **options))
+    result = planner.plan(start, goal)
+    np.testing.assert_array_equal(result.path[0], start)
+    np.testing.assert_array_equal(result.path[-1], goal)
+    report = verify_path(CollisionChecker(robot, scene), result.path)
+    assert report.ok, report.reason
+    assert 1.0 <= result.epsilon <= planner.options.epsilon
+    return result
+
+
+@pytest.mark.parametrize("task_file, names", [("free.yaml", ["swing_left", "reach_up"]),
+                                              ("table.yaml", ["around_box_high", "over_the_box"])])
+def test_manutec_plans_bundled_tasks_collision_free(r2, tasks_dir, task_file, names):
+    ts = load_tasks(tasks_dir / task_file, r2)
+    scene = ts.scene()
+    for t in ts:
+        if t.name in names:
+            result = _plan_and_verify(r2, scene, np.array(t.start), np.array(t.goal))
+            assert result.path_points >= 3
+
+
+def test_invalid_start_or_goal_is_explained(r2, scenes_dir):
+    planner = JointSpacePlanner(r2, CollisionChecker(r2, load_scene(scenes_dir / "table.yaml")))
+    with pytest.raises(InvalidStartError, match="joint_2 = 2.300 rad is above its upper limit"):
+        planner.plan([0, 2.3, 0, 0, 0, 0], [0] * 6)
+    with pytest.raises(InvalidGoalError, match="link_4 collides with obstacle 'box_tall'"):
+        planner.plan([0] * 6, [0, 1.0, 0.6, 0, 0, 0])
+
+
+@pytest.mark.parametrize("name", ["ur5", "panda"])
+def test_same_planner_on_an_example_robot(name):
+    robot = RobotModel.example_robot(name)
+    box = Scene.from_dict({"obstacles": [{"name": "pillar", "box": {"size": [0.1, 0.1, 1.5]},
+                                          "pose": {"xyz": [0.45, 0.0, 0.75]}}]})
+    checker = CollisionChecker(robot, box, margin=PLAN_MARGIN)
+    mid = (robot.lower + robot.upper) / 2
+    # Pick start and goal on both sides of the pillar: joint 1 swings the arm across it.
+    rng = np.random.default_rng(3)
+    base = None
+    for _ in range(2000):
+        q = np.clip(mid + rng.normal(0, 0.5, robot.dof), robot.lower, robot.upper)
+        q0, q1 = q.copy(), q.copy()
+        q0[0], q1[0] = -0.6, 0.6
+        if checker.is_state_valid(q0) and checker.is_state_valid(q1) and not checker.is_motion_valid(q0, q1):
+            base = (q0, q1)
+            break
+    assert base is not None
+    result = _plan_and_verify(robot, box, *base)
+    assert result.path_points > 2
