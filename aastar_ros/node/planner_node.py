@@ -1,0 +1,370 @@
+"""The aastar_planner node: Adaptive AA* joint-space planning for the manutec r2 as ROS 2 services.
+
+A thin adapter: messages are turned into numpy at the edge, the robot layer plans, the trajectory module
+times the path, and the result goes back into messages. Every failure becomes an error code and a message.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import sys
+import threading
+import time
+import traceback
+from dataclasses import dataclass
+from pathlib import Path
+
+import rclpy
+from rcl_interfaces.msg import ParameterDescriptor, ParameterType
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
+from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from std_srvs.srv import Trigger
+from trajectory_msgs.msg import JointTrajectory
+from visualization_msgs.msg import MarkerArray
+
+from aastar_interfaces.srv import PlanPath, SetObstacles
+
+from .. import paths
+from ..core import (AAStarError, BudgetExceededError, InvalidGoalError, InvalidInputError, InvalidStartError,
+                    LearningRule, SearchExhaustedError)
+from ..robot.checker import CollisionChecker
+from ..robot.errors import RobotError, SceneError
+from ..robot.model import RobotModel
+from ..robot.planner import JointSpacePlanner, PlannerOptions
+from ..robot.scene import Scene, load_scene
+from . import conversions
+from .matrix_store import MatrixStore, default_matrix_file
+from .trajectory import TrajectoryError, TrajectoryOptions, load_joint_limits, time_parameterize
+
+NODE_NAME = "aastar_planner"
+R = PlanPath.Response
+
+# name: (default, description). The same defaults are in config/aastar_planner.yaml; a test keeps them equal.
+PARAMETERS = {
+    "urdf_file": ("", "Robot URDF; empty = the bundled manutec r2 (urdf/manutec_r2.urdf)."),
+    "srdf_file": ("", "SRDF with the disabled self-collision pairs; empty = the bundled one next to the "
+                      "bundled URDF, 'none' = no SRDF."),
+    "scene_file": ("table.yaml", "Obstacle scene (YAML); a bare name is looked up in config/scenes/."),
+    "joint_limits_file": ("", "ROS joint_limits YAML with velocity and acceleration limits; "
+                              "empty = config/joint_limits.yaml."),
+    "matrix_file": ("", "Learned matrix file; empty = $ROS_HOME/aastar_ros/<robot>_matrix.json "
+                        "($ROS_HOME defaults to ~/.ros)."),
+    "frame_id": ("base_link", "Frame of the trajectory header and of the scene markers."),
+    "resolution": (0.1, "Step of the initial unit matrix rows [rad]."),
+    "motion_check_step": (0.05, "Largest joint step [rad, inf-norm] between collision checks along a motion."),
+    "margin": (0.0, "Safety distance [m] kept between the robot and obstacles."),
+    "epsilon": (3.0, "Starting heuristic inflation f = g + epsilon * h (>= 1)."),
+    "final_epsilon": (1.0, "Anytime target inflation (>= 1, <= epsilon)."),
+    "anytime": (False, "Keep improving after the first solution until final_epsilon or the timeout."),
+    "timeout": (10.0, "Default planning budget [s] when a request gives timeout 0."),
+    "max_expansions": (0, "Expansion budget per plan; 0 = unlimited."),
+    "learning.enabled": (True, "Apply a learning step after plans requested with learn = true."),
+    "learning.increment": (1.0, "Added to each weight of a rewarded row per learning step."),
+    "learning.top_k": (1, "Rows rewarded per learning step (by contribution to the path); 0 = every used row."),
+    "learning.min_share": (0.0, "Smallest share of the path's steps a row needs to be rewarded (0..1)."),
+    "learning.max_weight": (0.0, "Upper limit of any weight; 0 = no limit."),
+    "velocity_scaling": (0.5, "Factor (0, 1] on the joint velocity limits used for timing."),
+    "acceleration_scaling": (0.5, "Factor (0, 1] on the joint acceleration limits used for timing."),
+    "trajectory.verify_step": (0.0125, "Largest joint step [rad, inf-norm] between states checked along the "
+                                       "interpolated trajectory (finer than motion_check_step)."),
+    "trajectory.limit_tolerance": (0.02, "Relative velocity/acceleration excess accepted by the check."),
+    "trajectory.max_attempts": (6, "Time parameterisations tried before a plan is refused."),
+}
+
+_TYPES = {bool: ParameterType.PARAMETER_BOOL, int: ParameterType.PARAMETER_INTEGER,
+          float: ParameterType.PARAMETER_DOUBLE, str: ParameterType.PARAMETER_STRING}
+
+
+def np_path_for_warmup(robot: RobotModel):
+    """Return a short straight path at the middle of the joint ranges."""
+    import numpy as np
+
+    mid = (robot.lower + robot.upper) / 2
+    return np.vstack([mid, mid + 0.01])
+
+
+class ConfigError(ValueError):
+    """A parameter value is unusable; the message names the parameter."""
+
+
+@dataclass(frozen=True)
+class World:
+    """A scene and the checker built for it; swapped as a whole, so a plan always sees one consistent world."""
+
+    scene: Scene
+    checker: CollisionChecker
+    version: int = 0
+
+
+def _resolve(value: str, folder: Path, what: str) -> Path:
+    path = Path(os.path.expanduser(value))
+    if path.is_file():
+        return path.resolve()
+    if not path.is_absolute() and (folder / path).is_file():
+        return (folder / path).resolve()
+    raise ConfigError(f"{what} {value!r} not found (also looked in {folder})")
+
+
+class PlannerNode(Node):
+    """Serve ~/plan, ~/set_obstacles and ~/reset_matrix; publish ~/trajectory and ~/scene_markers."""
+
+    def __init__(self, **kwargs):
+        super().__init__(NODE_NAME, **kwargs)
+        for name, (default, description) in PARAMETERS.items():
+            self.declare_parameter(name, default, ParameterDescriptor(
+                description=description, type=_TYPES[type(default)], read_only=True))
+        p = {name: self.get_parameter(name).value for name in PARAMETERS}
+        self.params = p
+
+        urdf = _resolve(p["urdf_file"], paths.urdf_dir(), "urdf_file") if p["urdf_file"] \
+            else paths.urdf_dir() / "manutec_r2.urdf"
+        if p["srdf_file"] == "none":
+            srdf = None
+        elif p["srdf_file"]:
+            srdf = _resolve(p["srdf_file"], paths.urdf_dir(), "srdf_file")
+        else:
+            srdf = urdf.with_suffix(".srdf") if urdf.with_suffix(".srdf").is_file() else None
+        self.robot = RobotModel.from_urdf(urdf, srdf)
+        self.names = self.robot.joint_names
+        limits_file = _resolve(p["joint_limits_file"], paths.config_dir(), "joint_limits_file") \
+            if p["joint_limits_file"] else paths.config_dir() / "joint_limits.yaml"
+        self.limits = load_joint_limits(limits_file, self.names, self.robot.lower, self.robot.upper,
+                                        self.robot.velocity).scaled(p["velocity_scaling"], p["acceleration_scaling"])
+        if p["trajectory.verify_step"] >= p["motion_check_step"]:
+            raise ConfigError(f"trajectory.verify_step ({p['trajectory.verify_step']} rad) must be finer than "
+                              f"motion_check_step ({p['motion_check_step']} rad)")
+        self.trajectory_options = TrajectoryOptions(verify_step_rad=p["trajectory.verify_step"],
+                                                    limit_tolerance=p["trajectory.limit_tolerance"],
+                                                    max_attempts=p["trajectory.max_attempts"])
+        if not (p["timeout"] > 0 and math.isfinite(p["timeout"])):
+            raise ConfigError(f"timeout must be > 0 s, got {p['timeout']}")
+        self.planner_options = PlannerOptions(
+            joint_step=p["resolution"], epsilon=p["epsilon"], final_epsilon=p["final_epsilon"],
+            anytime=p["anytime"], timeout=p["timeout"],
+            max_expansions=p["max_expansions"] if p["max_expansions"] > 0 else None)
+        self.planner_options.search_options()   # validates epsilon and friends now, naming the field
+
+        scene_path = _resolve(p["scene_file"], paths.config_dir() / "scenes", "scene_file")
+        scene = load_scene(scene_path)
+        checker = CollisionChecker(self.robot, scene, margin=p["margin"], resolution=p["motion_check_step"])
+        self._world = World(scene, checker)
+        self._world_lock = threading.Lock()
+
+        rule = LearningRule(increment=p["learning.increment"],
+                            top_k=p["learning.top_k"] if p["learning.top_k"] > 0 else None,
+                            min_share=p["learning.min_share"],
+                            max_weight=p["learning.max_weight"] if p["learning.max_weight"] > 0 else None)
+        self.matrix_file = Path(os.path.expanduser(p["matrix_file"])) if p["matrix_file"] \
+            else default_matrix_file(self.robot.name)
+        initial = JointSpacePlanner.unit_matrix(self.robot, p["resolution"])
+        self.store = MatrixStore(self.matrix_file, initial, rule, log=self._log)
+
+        # Plans run side by side; obstacle and matrix changes get their own group so a long plan never blocks them.
+        self._plan_group = ReentrantCallbackGroup()
+        self._admin_group = MutuallyExclusiveCallbackGroup()
+        self.trajectory_pub = self.create_publisher(
+            JointTrajectory, "~/trajectory",
+            QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE))
+        self.marker_pub = self.create_publisher(
+            MarkerArray, "~/scene_markers",
+            QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL))
+        self.create_service(PlanPath, "~/plan", self._on_plan, callback_group=self._plan_group)
+        self.create_service(SetObstacles, "~/set_obstacles", self._on_set_obstacles,
+                            callback_group=self._admin_group)
+        self.create_service(Trigger, "~/reset_matrix", self._on_reset_matrix, callback_group=self._admin_group)
+        self._publish_markers()
+        # Import and exercise toppra now, so the first request does not pay for it (about a second).
+        time_parameterize(np_path_for_warmup(self.robot), self.limits, lambda q: True, lambda q: None,
+                          self.trajectory_options)
+        self.get_logger().info(
+            f"ready: robot {self.robot.name} ({', '.join(self.names)}), scene {scene_path} "
+            f"({len(scene.obstacles)} obstacles), matrix {self.matrix_file} at learning step {self.store.learned.step}")
+
+    def _log(self, level: str, message: str) -> None:
+        logger = self.get_logger()
+        {"info": logger.info, "warn": logger.warning, "error": logger.error}[level](message)
+
+    def destroy_node(self):
+        self.store.close()
+        return super().destroy_node()
+
+    @property
+    def world(self) -> World:
+        return self._world
+
+    # -- ~/plan ------------------------------------------------------------------------------------------------------
+
+    def _on_plan(self, request: PlanPath.Request, response: PlanPath.Response) -> PlanPath.Response:
+        try:
+            self._plan(request, response)
+        except Exception as exc:  # noqa: BLE001 - the service edge: never let an exception escape
+            self.get_logger().error(f"plan failed unexpectedly: {traceback.format_exc()}")
+            response.error_code = R.PLANNING_FAILED
+            response.message = f"internal error: {type(exc).__name__}: {exc}"
+        response.learning_step = max(response.learning_step, 0)
+        return response
+
+    def _fail(self, response, code: int, message: str):
+        response.error_code = code
+        response.message = message
+        response.learning_step = self.store.learned.step
+        return response
+
+    def _plan(self, request: PlanPath.Request, response: PlanPath.Response) -> None:
+        started = time.perf_counter()
+        timeout = float(request.timeout)
+        if not math.isfinite(timeout) or timeout < 0:
+            return self._fail(response, R.INVALID_REQUEST,
+                              f"timeout must be 0 (the node's default, {self.planner_options.timeout} s) or a finite "
+                              f"number of seconds > 0, got {timeout}")
+        if timeout == 0:
+            timeout = self.planner_options.timeout
+        try:
+            start = conversions.joint_vector(request.start, self.names, "start")
+            goal = conversions.joint_vector(request.goal, self.names, "goal")
+        except conversions.ConversionError as exc:
+            return self._fail(response, R.INVALID_ROBOT_STATE, str(exc))
+        for what, q, code in (("start", start, R.START_STATE_INVALID), ("goal", goal, R.GOAL_STATE_INVALID)):
+            why = self.robot.limit_violation(q)
+            if why:
+                return self._fail(response, code, f"{what} is outside the joint limits: {why}")
+
+        world = self.world   # one consistent scene for the whole request
+        # Each request gets its own checker: Pinocchio/Coal data are not shared between threads.
+        checker = world.checker.with_scene(world.scene)
+        learned = self.store.learned
+        planner = JointSpacePlanner(self.robot, checker, learned, self.planner_options)
+        try:
+            result = planner.plan(start, goal, timeout=timeout)
+        except InvalidStartError as exc:
+            return self._fail(response, R.START_STATE_IN_COLLISION, str(exc))
+        except InvalidGoalError as exc:
+            return self._fail(response, R.GOAL_IN_COLLISION, str(exc))
+        except BudgetExceededError as exc:
+            self._fill_stats(response, exc.stats)
+            return self._fail(response, R.TIMED_OUT, f"no path found within the budget ({exc})")
+        except SearchExhaustedError as exc:
+            self._fill_stats(response, exc.stats)
+            return self._fail(response, R.NO_PATH_FOR_MATRIX,
+                              f"no path exists for this matrix and resolution {self.planner_options.joint_step} rad "
+                              f"({exc})")
+        except (InvalidInputError, RobotError) as exc:
+            return self._fail(response, R.INVALID_REQUEST, str(exc))
+        except AAStarError as exc:
+            return self._fail(response, R.PLANNING_FAILED, f"{type(exc).__name__}: {exc}")
+
+        response.expansions = int(result.expansions)
+        response.reference_points = int(result.reference_points)
+        response.path_points = int(result.path_points)
+        response.path_cost = float(result.cost)
+        response.epsilon = float(result.epsilon)
+        response.matrix_used = result.matrix
+        response.validity_checks = int(result.state_checks + result.motion_checks)
+
+        try:
+            traj = time_parameterize(result.path, self.limits, checker.is_state_valid, checker.explain,
+                                     self.trajectory_options)
+        except TrajectoryError as exc:
+            response.planning_time = time.perf_counter() - started
+            return self._fail(response, R.PLANNING_FAILED, f"path found but refused: {exc}")
+        response.trajectory = conversions.trajectory_msg(
+            self.names, traj.times, traj.positions, traj.velocities, self.get_clock().now().to_msg(),
+            self.params["frame_id"])
+
+        step = learned.step
+        code, message = R.SUCCESS, f"planned {result.path_points} points, trajectory {traj.duration:.3f} s"
+        if request.learn and self.params["learning.enabled"]:
+            try:
+                step = self.store.update(result).step
+                message += f", learning step {step} saved to {self.matrix_file}"
+            except OSError as exc:
+                step = self.store.learned.step
+                code = R.MATRIX_FILE_ERROR
+                message += f", but the learned matrix could not be saved to {self.matrix_file}: {exc}"
+        elif request.learn:
+            message += " (learning is disabled: learning.enabled is false)"
+        response.planning_time = time.perf_counter() - started
+        response.learning_step = step
+        response.error_code = code
+        response.message = message
+        self.trajectory_pub.publish(response.trajectory)
+
+    @staticmethod
+    def _fill_stats(response, stats: dict) -> None:
+        response.expansions = int(stats.get("expansions", 0))
+        response.reference_points = int(stats.get("reference_points", 0))
+        response.validity_checks = int(stats.get("state_checks", 0) + stats.get("motion_checks", 0))
+
+    # -- ~/set_obstacles ---------------------------------------------------------------------------------------------
+
+    def _on_set_obstacles(self, request: SetObstacles.Request, response: SetObstacles.Response):
+        try:
+            with self._world_lock:
+                current = self.world
+                scene = conversions.scene_from_request(request.names, request.primitives, request.poses,
+                                                       current.scene if request.append else None)
+                checker = current.checker.with_scene(scene)
+                self._world = World(scene, checker, current.version + 1)
+            self._publish_markers()
+            response.success = True
+            response.message = (f"{len(scene.obstacles)} obstacles now "
+                                f"({'added' if request.append else 'replaced with'} {len(request.names)})")
+            self.get_logger().info(response.message)
+        except (conversions.ConversionError, SceneError, ValueError) as exc:
+            response.success = False
+            response.message = str(exc)
+        except Exception as exc:  # noqa: BLE001 - the service edge
+            self.get_logger().error(f"set_obstacles failed unexpectedly: {traceback.format_exc()}")
+            response.success = False
+            response.message = f"internal error: {type(exc).__name__}: {exc}"
+        return response
+
+    def _publish_markers(self) -> None:
+        self.marker_pub.publish(conversions.scene_markers(self.world.scene, self.params["frame_id"],
+                                                          self.get_clock().now().to_msg()))
+
+    # -- ~/reset_matrix ----------------------------------------------------------------------------------------------
+
+    def _on_reset_matrix(self, request: Trigger.Request, response: Trigger.Response):
+        try:
+            backup = self.store.reset()
+            response.success = True
+            response.message = (f"matrix reset to the initial matrix and saved to {self.matrix_file}"
+                                + (f"; the old file is kept as {backup}" if backup else ""))
+            self.get_logger().info(response.message)
+        except OSError as exc:
+            response.success = False
+            response.message = f"cannot reset the matrix file {self.matrix_file}: {exc}"
+        return response
+
+
+def main(args=None) -> int:
+    """Run the node until Ctrl-C or shutdown."""
+    from .ros_env import local_ros_defaults
+
+    local_ros_defaults()
+    rclpy.init(args=args)
+    node = None
+    code = 0
+    try:
+        node = PlannerNode()
+        executor = MultiThreadedExecutor(num_threads=4)
+        executor.add_node(node)
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except (ConfigError, RobotError, SceneError, ValueError, OSError) as exc:
+        print(f"{NODE_NAME}: cannot start: {exc}", file=sys.stderr)
+        code = 1
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code
+
+
+if __name__ == "__main__":
+    sys.exit(main())

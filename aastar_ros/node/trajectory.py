@@ -1,0 +1,369 @@
+"""Time-parameterise a joint-space path with TOPP-RA and verify it as a controller would interpolate it.
+
+Pure numpy/toppra: no ROS types. A path from the planner is a polyline through reference points. It is turned
+into a smooth geometric path (a cubic spline through a subset of its points), timed within the velocity and
+acceleration limits by toppra, sampled at a fixed period, and then re-checked densely the way a joint
+trajectory controller replays it: cubic Hermite between points from positions and velocities. A spline may
+bulge away from the checked polyline near corners; when the check fails the geometric path is densified (the
+spline then hugs the polyline) and timed again.
+
+Points carry no accelerations on purpose: the path acceleration switches at toppra's grid points, where an
+acceleration value is ambiguous, and a controller given accelerations interpolates quintic through them,
+which overshoots the limits near every switch.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Callable, Sequence
+
+import numpy as np
+import yaml
+
+# toppra logs every parametrisation at INFO level; keep that out of the node's output.
+logging.getLogger("toppra").setLevel(logging.WARNING)
+
+
+class TrajectoryError(Exception):
+    """The path cannot be turned into a trajectory that stays within limits and collision-free."""
+
+
+class LimitsFileError(ValueError):
+    """A joint limits file is unreadable or lacks a planned joint's limits."""
+
+
+@dataclass(frozen=True)
+class JointLimits:
+    """Per-joint limits in planned-joint order: position [rad], velocity [rad/s], acceleration [rad/s^2]."""
+
+    names: tuple[str, ...]
+    lower: np.ndarray
+    upper: np.ndarray
+    velocity: np.ndarray
+    acceleration: np.ndarray
+
+    def scaled(self, velocity_scaling: float, acceleration_scaling: float) -> "JointLimits":
+        """Return the limits with velocity and acceleration multiplied by the scaling factors (0, 1]."""
+        for name, value in (("velocity_scaling", velocity_scaling), ("acceleration_scaling", acceleration_scaling)):
+            if not (math.isfinite(value) and 0.0 < value <= 1.0):
+                raise ValueError(f"{name} must be in (0, 1], got {value}")
+        return replace(self, velocity=self.velocity * velocity_scaling,
+                       acceleration=self.acceleration * acceleration_scaling)
+
+
+def load_joint_limits(path: str | Path, names: Sequence[str], lower, upper, urdf_velocity) -> JointLimits:
+    """Combine URDF limits with a ROS joint_limits YAML file (the smaller velocity wins).
+
+    Every planned joint needs an acceleration limit in the file: the URDF has none.
+    """
+    path = Path(path)
+    try:
+        data = yaml.safe_load(path.read_text())
+    except FileNotFoundError:
+        raise LimitsFileError(f"joint limits file not found: {path}") from None
+    except (OSError, yaml.YAMLError) as exc:
+        raise LimitsFileError(f"{path}: cannot be read as YAML: {exc}") from None
+    table = data.get("joint_limits") if isinstance(data, dict) else None
+    if not isinstance(table, dict):
+        raise LimitsFileError(f"{path}: missing mapping 'joint_limits'")
+    velocity = np.array(urdf_velocity, dtype=float).copy()
+    acceleration = np.empty(len(names))
+    for i, name in enumerate(names):
+        entry = table.get(name)
+        if not isinstance(entry, dict):
+            raise LimitsFileError(f"{path}: joint_limits has no entry for planned joint {name!r}")
+        if entry.get("has_velocity_limits") and "max_velocity" in entry:
+            velocity[i] = min(velocity[i], float(entry["max_velocity"])) if velocity[i] > 0 \
+                else float(entry["max_velocity"])
+        if not entry.get("has_acceleration_limits") or "max_acceleration" not in entry:
+            raise LimitsFileError(f"{path}: joint {name!r} has no max_acceleration (has_acceleration_limits: true)")
+        acceleration[i] = float(entry["max_acceleration"])
+    for i, name in enumerate(names):
+        if not (math.isfinite(velocity[i]) and velocity[i] > 0):
+            raise LimitsFileError(f"joint {name!r}: velocity limit {velocity[i]} rad/s must be > 0")
+        if not (math.isfinite(acceleration[i]) and acceleration[i] > 0):
+            raise LimitsFileError(f"{path}: joint {name!r}: max_acceleration {acceleration[i]} must be > 0")
+    return JointLimits(tuple(names), np.asarray(lower, dtype=float), np.asarray(upper, dtype=float),
+                       velocity, acceleration)
+
+
+@dataclass(frozen=True)
+class TrajectoryOptions:
+    """Options of time parameterisation and verification.
+
+    Attributes:
+        min_period_s: smallest time between trajectory points [s] (points sit at toppra's grid times).
+        verify_step_rad: largest joint step [rad, inf-norm] between states checked along the interpolated
+            trajectory; must be finer than the planning resolution.
+        limit_tolerance: relative excess over a velocity or acceleration limit accepted by the check
+            (interpolation between toppra's grid points is not exact).
+        headroom: factor (< 1) applied to the limits handed to toppra, so the interpolated trajectory
+            stays within the full limits.
+        max_attempts: parameterisations tried before refusing (geometric paths: corners only, every point,
+            then densified; after a velocity or acceleration excess the same path with less headroom).
+    """
+
+    min_period_s: float = 0.01
+    verify_step_rad: float = 0.0125
+    limit_tolerance: float = 0.02
+    headroom: float = 0.95
+    max_attempts: int = 6
+
+    def __post_init__(self):
+        if not (math.isfinite(self.min_period_s) and self.min_period_s >= 0):
+            raise ValueError(f"min_period_s must be >= 0 s, got {self.min_period_s}")
+        if not (math.isfinite(self.verify_step_rad) and self.verify_step_rad > 0):
+            raise ValueError(f"verify_step_rad must be > 0 rad, got {self.verify_step_rad}")
+        if not (0.0 <= self.limit_tolerance < 0.5):
+            raise ValueError(f"limit_tolerance must be in [0, 0.5), got {self.limit_tolerance}")
+        if not (0.1 <= self.headroom <= 1.0):
+            raise ValueError(f"headroom must be in [0.1, 1], got {self.headroom}")
+        if self.max_attempts < 1:
+            raise ValueError(f"max_attempts must be >= 1, got {self.max_attempts}")
+
+
+@dataclass(frozen=True)
+class Trajectory:
+    """A sampled trajectory: times [s] from 0, positions [rad], velocities [rad/s] (n, dof)."""
+
+    times: np.ndarray
+    positions: np.ndarray
+    velocities: np.ndarray
+    attempts: int = 1
+    checked_states: int = 0
+    notes: tuple = field(default=(), compare=False)
+
+    @property
+    def duration(self) -> float:
+        return float(self.times[-1])
+
+
+# -- geometric paths ---------------------------------------------------------------------------------------------
+
+
+def corners(path: np.ndarray, tol: float = 1e-9) -> np.ndarray:
+    """Return the path without the interior points that lie on the straight line of their neighbours."""
+    path = np.asarray(path, dtype=float)
+    if len(path) <= 2:
+        return path
+    keep = [0]
+    for i in range(1, len(path) - 1):
+        a, b = path[i] - path[keep[-1]], path[i + 1] - path[i]
+        na, nb = np.linalg.norm(a), np.linalg.norm(b)
+        if na < tol or nb < tol:
+            continue
+        if abs(float(a @ b) / (na * nb) - 1.0) > tol:
+            keep.append(i)
+    keep.append(len(path) - 1)
+    return path[keep]
+
+
+def densify(path: np.ndarray, spacing: float) -> np.ndarray:
+    """Insert points on each segment so that no two neighbours are more than `spacing` apart [rad, inf-norm]."""
+    path = np.asarray(path, dtype=float)
+    out = [path[:1]]
+    for q0, q1 in zip(path[:-1], path[1:]):
+        n = max(1, math.ceil(float(np.max(np.abs(q1 - q0))) / spacing - 1e-9))
+        out.append(q0 + np.outer(np.arange(1, n + 1) / n, q1 - q0))
+    result = np.vstack(out)
+    result[-1] = path[-1]
+    return result
+
+
+def geometric_candidates(path: np.ndarray, max_attempts: int) -> list[np.ndarray]:
+    """Return the waypoint sets tried in turn: corners, every point, then ever denser polylines."""
+    path = np.asarray(path, dtype=float)
+    candidates = [corners(path)]
+    if len(path) > len(candidates[0]):
+        candidates.append(path)
+    spacing = max(float(np.max(np.abs(np.diff(path, axis=0)))) if len(path) > 1 else 0.1, 1e-3)
+    while len(candidates) < max_attempts:
+        spacing /= 2.0
+        candidates.append(densify(path, spacing))
+    return candidates[:max_attempts]
+
+
+# -- timing ------------------------------------------------------------------------------------------------------
+
+
+def _toppra_trajectory(waypoints: np.ndarray, limits: JointLimits, headroom: float):
+    import toppra
+    import toppra.algorithm
+    import toppra.constraint
+
+    steps = np.linalg.norm(np.diff(waypoints, axis=0), axis=1)
+    ss = np.concatenate([[0.0], np.cumsum(steps)])
+    ss /= ss[-1]
+    if len(waypoints) == 2:
+        # A straight line: a linear path keeps it exactly straight.
+        geometric = toppra.SplineInterpolator(ss, waypoints, bc_type="natural")
+    else:
+        geometric = toppra.SplineInterpolator(ss, waypoints)
+    constraints = [toppra.constraint.JointVelocityConstraint(limits.velocity * headroom),
+                   toppra.constraint.JointAccelerationConstraint(limits.acceleration * headroom)]
+    n_grid = int(min(1000, max(100, 10 * len(waypoints))))
+    gridpoints = np.linspace(0.0, 1.0, n_grid + 1)
+    # Constant path acceleration between grid points: the trajectory is smooth inside each grid interval,
+    # so points placed at the grid times are joined almost exactly by a controller's cubic interpolation
+    # (an acceleration switch inside an interval would make the cubic overshoot it by up to 50 %).
+    algorithm = toppra.algorithm.TOPPRA(constraints, geometric, gridpoints=gridpoints,
+                                        parametrizer="ParametrizeConstAccel")
+    timed = algorithm.compute_trajectory(0.0, 0.0)
+    if timed is None:
+        return None, None
+    sd = np.asarray(algorithm.problem_data.sd_vec, dtype=float)
+    grid = np.asarray(algorithm.problem_data.gridpoints, dtype=float)
+    # Grid times of a constant-acceleration segment: dt = 2 ds / (sd_i + sd_i+1).
+    times = np.concatenate([[0.0], np.cumsum(2.0 * np.diff(grid) / np.maximum(sd[:-1] + sd[1:], 1e-12))])
+    return timed, times
+
+
+def sample(timed, times: np.ndarray, start: np.ndarray, goal: np.ndarray, min_period: float) -> Trajectory:
+    """Sample a toppra trajectory at its grid times (at least `min_period` s apart); pin the ends.
+
+    The first point is exactly `start` and the last exactly `goal`, both at rest.
+    """
+    times = np.asarray(times, dtype=float)
+    duration = float(timed.duration)
+    keep, last = [0.0], 0.0
+    for t in times[1:-1]:
+        if t - last >= min_period and duration - t >= min_period:
+            keep.append(float(t))
+            last = float(t)
+    keep.append(duration)
+    times = np.array(keep)
+    positions = np.array(timed(times), dtype=float)
+    velocities = np.array(timed(times, 1), dtype=float)
+    positions[0], positions[-1] = start, goal
+    velocities[0] = velocities[-1] = 0.0
+    return Trajectory(times, positions, velocities)
+
+
+# -- interpolation as a controller does it -----------------------------------------------------------------------
+
+
+def interpolate(traj: Trajectory, max_step: float):
+    """Return dense (positions, velocities, accelerations) of a controller's cubic Hermite interpolation.
+
+    Sampled so that consecutive positions differ by at most about `max_step` [rad, inf-norm].
+    """
+    t, p, v = traj.times, traj.positions, traj.velocities
+    dt = np.diff(t)
+    # Samples per segment from a bound on the motion inside it (chord plus the velocity terms).
+    reach = np.max(np.abs(np.diff(p, axis=0)) + 0.25 * dt[:, None] * (np.abs(v[:-1]) + np.abs(v[1:])), axis=1)
+    counts = np.maximum(2, np.ceil(2.0 * reach / max_step).astype(int))
+    ps, vs, accs = [p[:1]], [v[:1]], []
+    for i, (h, m) in enumerate(zip(dt, counts)):
+        s = (np.arange(0, m + 1) / m)[:, None]
+        p0, p1, v0, v1 = p[i], p[i + 1], v[i] * h, v[i + 1] * h   # velocities scaled to the unit interval
+        pos = ((2 * s**3 - 3 * s**2 + 1) * p0 + (s**3 - 2 * s**2 + s) * v0
+               + (-2 * s**3 + 3 * s**2) * p1 + (s**3 - s**2) * v1)
+        vel = ((6 * s**2 - 6 * s) * p0 + (3 * s**2 - 4 * s + 1) * v0
+               + (-6 * s**2 + 6 * s) * p1 + (3 * s**2 - 2 * s) * v1) / h
+        acc = ((12 * s - 6) * p0 + (6 * s - 4) * v0 + (-12 * s + 6) * p1 + (6 * s - 2) * v1) / h**2
+        ps.append(pos[1:])
+        vs.append(vel[1:])
+        accs.append(acc)   # both ends: the acceleration jumps at points
+    return np.vstack(ps), np.vstack(vs), np.vstack(accs)
+
+
+@dataclass(frozen=True)
+class VerifyReport:
+    """Outcome of verify_trajectory: ok, or the first problem found, and how many states were checked."""
+
+    ok: bool
+    checked_states: int
+    reason: str | None = None
+    kind: str | None = None   # "rate" (velocity/acceleration), "position", "collision" or "shape"
+
+    def __bool__(self) -> bool:
+        return self.ok
+
+
+def verify_trajectory(traj: Trajectory, limits: JointLimits, is_state_valid: Callable[[np.ndarray], bool],
+                      explain: Callable[[np.ndarray], str | None], options: TrajectoryOptions) -> VerifyReport:
+    """Check the interpolated trajectory: limits of position, velocity and acceleration, and collisions."""
+    names = limits.names
+    n = traj.positions.shape[0]
+    if traj.positions.ndim != 2 or traj.positions.shape[1] != len(names):
+        return VerifyReport(False, 0, f"positions must have shape (n, {len(names)}), got {traj.positions.shape}")
+    if n < 2 or traj.times[0] != 0.0 or np.any(np.diff(traj.times) <= 0):
+        return VerifyReport(False, 0, "times must start at 0 and strictly increase over at least two points")
+    for label, arr in (("position", traj.positions), ("velocity", traj.velocities)):
+        if not np.all(np.isfinite(arr)):
+            return VerifyReport(False, 0, f"a {label} is NaN or infinite")
+    if np.any(traj.velocities[-1] != 0.0):
+        return VerifyReport(False, 0, "the last point does not come to rest (velocity must be 0)")
+    tol = 1.0 + options.limit_tolerance
+    checked = 0
+    kind = "cubic interpolation"
+    pos, vel, acc = interpolate(traj, options.verify_step_rad)
+    for j, name in enumerate(names):
+        lo, hi = limits.lower[j], limits.upper[j]
+        bad = np.flatnonzero((pos[:, j] < lo - 1e-9) | (pos[:, j] > hi + 1e-9))
+        if bad.size:
+            value = pos[bad[0], j]
+            return VerifyReport(False, checked, f"{kind}: {name} reaches {value:.4f} rad, "
+                                                f"outside its limits [{lo:.3f}, {hi:.3f}] rad", "position")
+        peak = float(np.max(np.abs(vel[:, j])))
+        if peak > limits.velocity[j] * tol:
+            return VerifyReport(False, checked, f"{kind}: {name} velocity {peak:.3f} rad/s "
+                                                f"exceeds its limit {limits.velocity[j]:.3f} rad/s", "rate")
+        peak = float(np.max(np.abs(acc[:, j])))
+        if peak > limits.acceleration[j] * tol:
+            return VerifyReport(False, checked, f"{kind}: {name} acceleration {peak:.3f} "
+                                                f"rad/s^2 exceeds its limit {limits.acceleration[j]:.3f} rad/s^2", "rate")
+    for q in pos:
+        checked += 1
+        if not is_state_valid(q):
+            return VerifyReport(False, checked, f"{kind} passes an invalid state: "
+                                                f"{explain(q) or 'state check failed'}", "collision")
+    return VerifyReport(True, checked)
+
+
+def time_parameterize(path: np.ndarray, limits: JointLimits, is_state_valid: Callable[[np.ndarray], bool],
+                      explain: Callable[[np.ndarray], str | None],
+                      options: TrajectoryOptions = TrajectoryOptions()) -> Trajectory:
+    """Return a verified trajectory along `path` (n, dof) from exactly path[0] to exactly path[-1].
+
+    Raise TrajectoryError with the last problem found when no attempt passes the check.
+    """
+    path = np.asarray(path, dtype=float)
+    if path.ndim != 2 or path.shape[0] < 2 or path.shape[1] != len(limits.names):
+        raise TrajectoryError(f"path must have shape (n >= 2, {len(limits.names)}), got {path.shape}")
+    start, goal = path[0].copy(), path[-1].copy()
+    if np.array_equal(start, goal):
+        # Nothing to move: a single point at rest would not be a valid trajectory for a controller.
+        zeros = np.zeros((2, path.shape[1]))
+        return Trajectory(np.array([0.0, max(options.min_period_s, 0.01)]), np.vstack([start, goal]), zeros)
+    # A limit excess comes from toppra checking limits only at its grid points: retry the same path with
+    # less headroom. A collision or position excess comes from the spline leaving the polyline: densify.
+    candidates = geometric_candidates(path, options.max_attempts)
+    problems, checked, which, headroom = [], 0, 0, options.headroom
+    for attempt in range(1, options.max_attempts + 1):
+        waypoints = candidates[min(which, len(candidates) - 1)]
+        label = f"attempt {attempt} ({len(waypoints)} waypoints, headroom {headroom:.2f})"
+        try:
+            timed, times = _toppra_trajectory(waypoints, limits, headroom)
+        except Exception as exc:  # noqa: BLE001 - toppra raises assorted errors on degenerate input
+            problems.append(f"{label}: toppra failed: {exc}")
+            which += 1
+            continue
+        if timed is None:
+            problems.append(f"{label}: toppra found no parameterisation")
+            which += 1
+            continue
+        traj = sample(timed, times, start, goal, options.min_period_s)
+        report = verify_trajectory(traj, limits, is_state_valid, explain, options)
+        checked += report.checked_states
+        if report.ok:
+            return replace(traj, attempts=attempt, checked_states=checked, notes=tuple(problems))
+        problems.append(f"{label}: {report.reason}")
+        if report.kind == "rate":
+            headroom *= 0.85
+        else:
+            which += 1
+    raise TrajectoryError("no trajectory within limits and collision-free: " + "; ".join(problems))
