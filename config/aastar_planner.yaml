@@ -1,0 +1,30 @@
+# Parameters of the aastar_planner node (the defaults; a test keeps them equal to the node's declarations).
+# Use: aastar_planner --ros-args --params-file config/aastar_planner.yaml
+aastar_planner:
+  ros__parameters:
+    urdf_file: ""                 # empty = bundled urdf/manutec_r2.urdf
+    srdf_file: ""                 # empty = the SRDF next to the bundled URDF; "none" = no SRDF
+    scene_file: "table.yaml"      # bare names are looked up in config/scenes/
+    joint_limits_file: ""         # empty = config/joint_limits.yaml (velocity, acceleration)
+    matrix_file: ""               # empty = $ROS_HOME/aastar_ros/<robot>_matrix.json ($ROS_HOME: ~/.ros)
+    frame_id: "base_link"
+    resolution: 0.1               # rad, step of the initial unit matrix rows
+    motion_check_step: 0.05       # rad, collision checks along a motion
+    margin: 0.0                   # m, safety distance to obstacles
+    epsilon: 3.0                  # heuristic inflation of the first solution
+    final_epsilon: 1.0            # anytime target
+    anytime: false
+    timeout: 10.0                 # s, default planning budget (request timeout 0)
+    max_expansions: 0             # 0 = unlimited
+    learning:
+      enabled: true
+      increment: 1.0
+      top_k: 1                    # 0 = every used row
+      min_share: 0.0
+      max_weight: 0.0             # 0 = no limit
+    velocity_scaling: 0.5
+    acceleration_scaling: 0.5
+    trajectory:
+      verify_step: 0.0125         # rad, checks along the interpolated trajectory
+      limit_tolerance: 0.02
+      max_attempts: 6
