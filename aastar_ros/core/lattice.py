@@ -51,8 +51,8 @@ class Lattice:
         self.m, self.k = self.steps.shape
         self.step_tuples = [tuple(row) for row in self.steps.tolist()]
         # Goal region: an offset the matrix can cover within one step in every dimension.
-        self.reach_lo = np.minimum(0, self.steps.min(axis=0))
-        self.reach_hi = np.maximum(0, self.steps.max(axis=0))
+        self.reach_lo = np.minimum(0, self.steps.min(axis=0)) - 1e-9
+        self.reach_hi = np.maximum(0, self.steps.max(axis=0)) + 1e-9
         self._check_positive_span()
         self.duals = self._dual_vertices()
         self.exact = self._exact
@@ -119,7 +119,7 @@ class Lattice:
 
     def in_goal_region(self, offset_q: np.ndarray) -> bool:
         """Return whether an offset (in quanta) to the goal is within one step in every dimension."""
-        return bool(np.all(offset_q >= self.reach_lo - 1e-9) and np.all(offset_q <= self.reach_hi + 1e-9))
+        return bool(((offset_q >= self.reach_lo) & (offset_q <= self.reach_hi)).all())
 
     def connect_cost(self, offset: np.ndarray) -> float:
         """Return the cost of the straight connection over an offset (dimension units): LP(offset)."""

@@ -226,6 +226,7 @@ class _Search:
         goal_off = self.goal_off
         goal_lattice_key = self.goal_lattice_key
         heappush, heappop = heapq.heappush, heapq.heappop
+        state_cache, seen = self.state_cache, self.seen
         inf = math.inf
         while open_list:
             if open_list[0][0] >= g.get(_GOAL, inf):
@@ -246,20 +247,22 @@ class _Search:
             count.expansions += 1
             base = np.array(key, dtype=np.int64)
             succ = base + steps
-            g_succ = g_new + costs
-            h = lat.heuristic(goal_off, succ)
-            f = g_succ + eps * h
+            g_list = (g_new + costs).tolist()
+            h_list = lat.heuristic(goal_off, succ).tolist()
+            goal_g = g.get(_GOAL, inf)
             for i, skey in enumerate(map(tuple, succ.tolist())):
                 if skey == goal_lattice_key:
                     skey = _GOAL
-                gi = g_succ[i]
-                if gi >= g.get(skey, inf):
+                gi, hi = g_list[i], h_list[i]
+                # Drop what cannot help: a known cost as good, a known invalid point, or a lower bound
+                # (g + h, uninflated) no better than the solution in hand, for this pass and every later one.
+                if gi >= g.get(skey, inf) or state_cache.get(skey) is False or gi + hi >= goal_g:
                     continue
-                if skey not in self.seen:
-                    self.seen.add(skey)
+                if skey not in seen:
+                    seen.add(skey)
                     count.generated += 1
                 self.tie += 1
-                entry = (f[i], -gi, self.tie, gi, h[i], skey, key, i)
+                entry = (gi + eps * hi, -gi, self.tie, gi, hi, skey, key, i)
                 if skey in closed:
                     incons.append(entry)
                 else:
@@ -373,7 +376,8 @@ def plan(matrix: AdaptiveMatrix, start, goal, is_state_valid: StateCheck, is_mot
         cost = search.path_cost(path, rows)
         if best is None or cost < best[2]:
             best = (path, rows, cost)
-        lower = search.frontier_bound(open_list + incons)
+        # With epsilon 1 a finished pass is optimal (consistent heuristic); else bound by the frontier.
+        lower = math.inf if eps_proved == 1.0 else search.frontier_bound(open_list + incons)
         bound = 1.0 if lower == math.inf else max(1.0, min(eps_proved, best[2] / lower))
         solutions.append((time.perf_counter() - started, best[2], bound))
         if reason:
