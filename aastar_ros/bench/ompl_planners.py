@@ -94,6 +94,7 @@ class OmplResult:
     simplify_time: float           # s
     state_checks: int              # checker.is_state_valid calls during solve
     motion_checks: int             # OMPL motion checks during solve
+    collision_time: float          # s inside Pinocchio/Coal collision calls during solve
     vertices: int                  # states in the planner's graph(s) (sampled and kept)
     status: str
 
@@ -190,11 +191,12 @@ class OmplJointPlanner:
         if options.range_rad is not None and hasattr(planner, "setRange"):
             planner.setRange(float(options.range_rad))
         ss.setPlanner(planner)
-        checks0 = checker.state_checks
+        checks0, collision0 = checker.state_checks, checker.collision_time
         t0 = time.perf_counter()
         status = ss.solve(float(options.time_limit_s))
         elapsed = time.perf_counter() - t0
         state_checks = checker.state_checks - checks0
+        collision_time = checker.collision_time - collision0
         motion_checks = int(si.getCheckedMotionCount())
         data = ob.PlannerData(si)
         ss.getPlannerData(data)
@@ -215,4 +217,4 @@ class OmplJointPlanner:
                 p[0], p[-1] = start, goal
         return OmplResult(planner=PLANNERS[key], success=success, time=elapsed, path=raw, simplified=simplified,
                           simplify_time=simplify_time, state_checks=state_checks, motion_checks=motion_checks,
-                          vertices=vertices, status=str(status))
+                          collision_time=collision_time, vertices=vertices, status=str(status))

@@ -52,6 +52,7 @@ class BenchOptions:
     ompl_optimal: OMPL optimising planner (ompl_planners.PLANNERS key).
     simplify_time_s: budget of OMPL's path simplifier (also applied to AA* paths for a like-for-like column).
     joint_step_rad, epsilon: AA* unit-matrix step and starting epsilon (defaults of the robot planner).
+    save_paths: keep every raw and simplified path [rad] in the JSON records ("path", "simplified").
     """
 
     repetitions: int = 3
@@ -69,6 +70,7 @@ class BenchOptions:
     simplify_time_s: float = 1.0
     joint_step_rad: float | None = None
     epsilon: float | None = None
+    save_paths: bool = False
 
 
 QUICK = dict(repetitions=1, budget_s=2.0, anytime_budget_s=0.5, bfs_max_expansions=300, astar_max_expansions=1500,
@@ -216,7 +218,7 @@ class SceneBench:
                "termination": None, "matrix_used": None, "error": None, "path_sha": None}
         checker.reset_counters()
         t0 = time.perf_counter()
-        path = None
+        path = simplified = None
         try:
             if key in ("rrtconnect", "ompl_optimal"):
                 from .ompl_planners import OmplOptions
@@ -227,10 +229,11 @@ class SceneBench:
                                                                         simplify_time_s=opts.simplify_time_s))
                 rec.update(success=res.success, time=res.time, first_time=res.time if key == "rrtconnect" else None,
                            expansions=res.vertices, state_checks=res.state_checks, motion_checks=res.motion_checks,
-                           collision_time=checker.collision_time if res.success else None,
+                           collision_time=res.collision_time,
                            termination=res.status, matrix_used=res.planner)
                 if res.success:
                     path = res.path
+                    simplified = res.simplified
                     rec.update(simplify_time=res.simplify_time, simplified_length=_length(res.simplified),
                                simplified_valid=bool(self._verify(res.simplified)))
                 else:
@@ -257,6 +260,9 @@ class SceneBench:
                 simplified, spent = self.ompl.simplify(path, opts.simplify_time_s)
                 rec.update(simplified_length=_length(simplified), simplify_time=spent,
                            simplified_valid=bool(self._verify(simplified)))
+        if opts.save_paths:
+            rec["path"] = None if path is None else np.asarray(path).tolist()
+            rec["simplified"] = None if simplified is None else np.asarray(simplified).tolist()
         return rec
 
     def _verify(self, path):
@@ -538,6 +544,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--rules", help=f"comma-separated learning rules to compare (known: {', '.join(DEFAULT_RULES)})")
     parser.add_argument("--ompl-optimal", help=f"optimising OMPL planner (default {d.ompl_optimal})")
     parser.add_argument("--planners", help=f"comma-separated subset of: {', '.join(PLANNERS)}")
+    parser.add_argument("--save-paths", action="store_true", help="store every path in bench.json")
     parser.add_argument("--no-progress", action="store_true", help="no progress bars")
 
 
@@ -546,7 +553,7 @@ def options_from_args(args) -> BenchOptions:
     options = BenchOptions(**QUICK) if args.quick else BenchOptions()
     overrides = {"repetitions": args.repetitions, "seed": args.seed, "budget_s": args.budget,
                  "anytime_budget_s": args.anytime_budget, "learning_steps": args.learning_steps,
-                 "ompl_optimal": args.ompl_optimal}
+                 "ompl_optimal": args.ompl_optimal, "save_paths": True if args.save_paths else None}
     if args.rules:
         names = tuple(n.strip() for n in args.rules.split(",") if n.strip())
         unknown = [n for n in names if n not in DEFAULT_RULES]
