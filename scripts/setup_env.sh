@@ -71,6 +71,14 @@ interfaces_import='from aastar_interfaces.srv import PlanPath, SetObstacles'
 if [[ "$(cat "$IF_STAMP" 2>/dev/null)" != "$if_hash" ]] || ! "$PY" -c "$interfaces_import" >/dev/null 2>&1; then
     log "building aastar_interfaces"
     BUILD="$REPO/build/interfaces"
+    MANIFEST="$VENV/.aastar_interfaces.manifest"
+    # Remove the previous install first, so a deleted .srv leaves nothing behind.
+    if [[ -f "$MANIFEST" ]]; then
+        while IFS= read -r installed; do
+            [[ "$installed" == "$VENV"/* ]] && rm -f "$installed"
+        done <"$MANIFEST"
+        rm -f "$MANIFEST"
+    fi
     rm -rf "$BUILD"
     mkdir -p "$BUILD"
     start=$SECONDS
@@ -87,6 +95,7 @@ if [[ "$(cat "$IF_STAMP" 2>/dev/null)" != "$if_hash" ]] || ! "$PY" -c "$interfac
         || { tail -n 40 "$BUILD/build.log" >&2; die "build of interfaces/ failed (log: $BUILD/build.log)"; }
     "$VENV/bin/cmake" --install "$BUILD" >"$BUILD/install.log" 2>&1 \
         || { tail -n 40 "$BUILD/install.log" >&2; die "install of interfaces/ failed (log: $BUILD/install.log)"; }
+    cp "$BUILD/install_manifest.txt" "$MANIFEST"
     "$PY" -c "$interfaces_import" || die "aastar_interfaces was installed but does not import"
     printf '%s\n' "$if_hash" >"$IF_STAMP"
     log "aastar_interfaces built in $((SECONDS - start)) s"
