@@ -23,7 +23,11 @@ def summary_table(report: dict, group: str = "all") -> str:
         label = report["planners"][row["planner"]]
         if row["planner"] == "ompl_optimal":
             label += f" ({report['options']['ompl_optimal']})"
-        valid = "" if row["all_valid"] else " (invalid path!)"
+        valid = ""
+        if row["raw_invalid"]:
+            valid += f" (raw path fails the dense re-check in {row['raw_invalid']} runs)"
+        if row["simplified_invalid"]:
+            valid += f" [simplified fails dense re-check: {row['simplified_invalid']}]"
         lines.append(
             f"| {label}{valid} | {row['solved']}/{row['runs']} | {_ms(row['time_median'])} | {_ms(row['time_p95'])} "
             f"| {_ms(row['first_time_median'])} | {_num(row['expansions_median'])} | {_num(row['checks_median'])} "
@@ -81,8 +85,8 @@ def markdown(report: dict) -> str:
         "",
         "Times, counts and lengths are medians over successful runs; path length is the sum of segment L2 norms in "
         "joint space; validity checks count Pinocchio/Coal state checks (motion checks included); "
-        "'in collision calls' is the share of planning time spent inside Pinocchio/Coal. Every path was re-checked "
-        "densely (a quarter of the resolution).",
+        "'in collision calls' is the share of planning time spent inside Pinocchio/Coal. Every raw and simplified "
+        "path was re-checked densely (a quarter of the resolution); failures are named in the planner column.",
         "",
         "## All task sets",
         "",

@@ -324,7 +324,8 @@ def summarise(records: list[dict], planners=PLANNERS) -> list[dict]:
                 "points_median": _median([r["path_points"] for r in ok]),
                 "epsilon_median": _median([r["epsilon"] for r in ok]),
                 "collision_share": coll / spent if spent > 0 else None,
-                "all_valid": all(r["path_valid"] is not False and r["simplified_valid"] is not False for r in ok),
+                "raw_invalid": sum(r["path_valid"] is False for r in ok),
+                "simplified_invalid": sum(r["simplified_valid"] is False for r in ok),
             })
     return rows
 
