@@ -19,9 +19,11 @@ PYTEST_ARGS ?=
 setup:
 	bash scripts/setup_env.sh
 
+# The main job: the planner node answers a task set with learning on; the learned matrix stays in
+# $(RUN_DIR)/ros_home/aastar_ros/, and the next run continues from it.
 run: setup
-	mkdir -p $(RUN_DIR)/ros_log
-	ROS_LOG_DIR=$(RUN_DIR)/ros_log $(VENV)/bin/aastar paper
+	mkdir -p $(RUN_DIR)/ros_log $(RUN_DIR)/ros_home
+	ROS_LOG_DIR=$(RUN_DIR)/ros_log ROS_HOME=$(RUN_DIR)/ros_home $(VENV)/bin/aastar demo
 
 test: setup
 	rm -rf $(TEST_DIR)

@@ -17,6 +17,7 @@ import sys
 SUBCOMMANDS = {
     "paper": ("aastar_ros.experiments.paper3d", "reproduce the paper's 3D experiment (Table 1, Fig. 3, Fig. 4)"),
     "plan": ("aastar_ros.robot.cli_plan", "plan one manutec r2 task and print its statistics"),
+    "demo": ("aastar_ros.node.demo", "start the planner node and send it a task set with learning on"),
     "bench": ("aastar_ros.bench.run", "benchmark Adaptive AA* against BFS, A* and OMPL on task sets"),
 }
 

@@ -27,4 +27,4 @@ aastar_planner:
     trajectory:
       verify_step: 0.0125         # rad, checks along the interpolated trajectory
       limit_tolerance: 0.02
-      max_attempts: 6
+      max_attempts: 4

@@ -71,7 +71,8 @@ PARAMETERS = {
     "trajectory.verify_step": (0.0125, "Largest joint step [rad, inf-norm] between states checked along the "
                                        "interpolated trajectory (finer than motion_check_step)."),
     "trajectory.limit_tolerance": (0.02, "Relative velocity/acceleration excess accepted by the check."),
-    "trajectory.max_attempts": (6, "Time parameterisations tried before a plan is refused."),
+    "trajectory.max_attempts": (4, "Smooth geometric paths tried (spline through corners, every point, denser) "
+                                  "before the last resort: straight lines, at rest at each corner."),
 }
 
 _TYPES = {bool: ParameterType.PARAMETER_BOOL, int: ParameterType.PARAMETER_INTEGER,

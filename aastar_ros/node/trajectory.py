@@ -102,15 +102,19 @@ class TrajectoryOptions:
             (interpolation between toppra's grid points is not exact).
         headroom: factor (< 1) applied to the limits handed to toppra, so the interpolated trajectory
             stays within the full limits.
-        max_attempts: parameterisations tried before refusing (geometric paths: corners only, every point,
-            then densified; after a velocity or acceleration excess the same path with less headroom).
+        max_attempts: smooth geometric paths tried (a spline through the corners, through every point, then
+            through ever denser polylines).
+        rate_retries: retries of one geometric path with less headroom after a velocity or acceleration excess.
+        stop_at_corners: last resort: straight lines between corners, at rest at each corner.
     """
 
-    min_period_s: float = 0.01
+    min_period_s: float = 0.0
     verify_step_rad: float = 0.0125
     limit_tolerance: float = 0.02
     headroom: float = 0.95
-    max_attempts: int = 6
+    max_attempts: int = 4
+    rate_retries: int = 2
+    stop_at_corners: bool = True
 
     def __post_init__(self):
         if not (math.isfinite(self.min_period_s) and self.min_period_s >= 0):
@@ -123,6 +127,8 @@ class TrajectoryOptions:
             raise ValueError(f"headroom must be in [0.1, 1], got {self.headroom}")
         if self.max_attempts < 1:
             raise ValueError(f"max_attempts must be >= 1, got {self.max_attempts}")
+        if self.rate_retries < 0:
+            raise ValueError(f"rate_retries must be >= 0, got {self.rate_retries}")
 
 
 @dataclass(frozen=True)
@@ -301,6 +307,7 @@ def verify_trajectory(traj: Trajectory, limits: JointLimits, is_state_valid: Cal
     checked = 0
     kind = "cubic interpolation"
     pos, vel, acc = interpolate(traj, options.verify_step_rad)
+    # Geometry first: when the path leaves free space, less speed will not help.
     for j, name in enumerate(names):
         lo, hi = limits.lower[j], limits.upper[j]
         bad = np.flatnonzero((pos[:, j] < lo - 1e-9) | (pos[:, j] > hi + 1e-9))
@@ -308,6 +315,12 @@ def verify_trajectory(traj: Trajectory, limits: JointLimits, is_state_valid: Cal
             value = pos[bad[0], j]
             return VerifyReport(False, checked, f"{kind}: {name} reaches {value:.4f} rad, "
                                                 f"outside its limits [{lo:.3f}, {hi:.3f}] rad", "position")
+    for q in pos:
+        checked += 1
+        if not is_state_valid(q):
+            return VerifyReport(False, checked, f"{kind} passes an invalid state: "
+                                                f"{explain(q) or 'state check failed'}", "collision")
+    for j, name in enumerate(names):
         peak = float(np.max(np.abs(vel[:, j])))
         if peak > limits.velocity[j] * tol:
             return VerifyReport(False, checked, f"{kind}: {name} velocity {peak:.3f} rad/s "
@@ -316,12 +329,59 @@ def verify_trajectory(traj: Trajectory, limits: JointLimits, is_state_valid: Cal
         if peak > limits.acceleration[j] * tol:
             return VerifyReport(False, checked, f"{kind}: {name} acceleration {peak:.3f} "
                                                 f"rad/s^2 exceeds its limit {limits.acceleration[j]:.3f} rad/s^2", "rate")
-    for q in pos:
-        checked += 1
-        if not is_state_valid(q):
-            return VerifyReport(False, checked, f"{kind} passes an invalid state: "
-                                                f"{explain(q) or 'state check failed'}", "collision")
     return VerifyReport(True, checked)
+
+
+def _timed_spline(waypoints, limits, headroom, start, goal, options):
+    timed, times = _toppra_trajectory(waypoints, limits, headroom)
+    if timed is None:
+        return None
+    return sample(timed, times, start, goal, options.min_period_s)
+
+
+def _timed_polyline(polyline, limits, headroom, start, goal, options):
+    """Time each straight segment rest to rest and join them."""
+    times, positions, velocities = [np.zeros(1)], [polyline[:1]], [np.zeros((1, polyline.shape[1]))]
+    offset = 0.0
+    for q0, q1 in zip(polyline[:-1], polyline[1:]):
+        timed, grid = _toppra_trajectory(np.vstack([q0, q1]), limits, headroom)
+        if timed is None:
+            return None
+        part = sample(timed, grid, q0, q1, options.min_period_s)
+        times.append(part.times[1:] + offset)
+        positions.append(part.positions[1:])
+        velocities.append(part.velocities[1:])
+        offset += part.duration
+    traj = Trajectory(np.concatenate(times), np.vstack(positions), np.vstack(velocities))
+    traj.positions[0], traj.positions[-1] = start, goal
+    return traj
+
+
+def _attempt(build, limits, is_state_valid, explain, options, label):
+    """Build and verify one geometric path; after a velocity or acceleration excess retry with less headroom.
+
+    toppra enforces the limits at its grid points only, so the interpolated motion can exceed them a little.
+    Return (trajectory or None, last report, problems).
+    """
+    headroom, problems, report = options.headroom, [], None
+    for _ in range(1 + options.rate_retries):
+        tag = f"{label}, headroom {headroom:.2f}"
+        try:
+            traj = build(headroom)
+        except Exception as exc:  # noqa: BLE001 - toppra raises assorted errors on degenerate input
+            problems.append(f"{tag}: toppra failed: {exc}")
+            return None, report, problems
+        if traj is None:
+            problems.append(f"{tag}: toppra found no parameterisation")
+            return None, report, problems
+        report = verify_trajectory(traj, limits, is_state_valid, explain, options)
+        if report.ok:
+            return traj, report, problems
+        problems.append(f"{tag}: {report.reason}")
+        if report.kind != "rate":
+            break
+        headroom *= 0.85
+    return None, report, problems
 
 
 def time_parameterize(path: np.ndarray, limits: JointLimits, is_state_valid: Callable[[np.ndarray], bool],
@@ -339,31 +399,25 @@ def time_parameterize(path: np.ndarray, limits: JointLimits, is_state_valid: Cal
         # Nothing to move: a single point at rest would not be a valid trajectory for a controller.
         zeros = np.zeros((2, path.shape[1]))
         return Trajectory(np.array([0.0, max(options.min_period_s, 0.01)]), np.vstack([start, goal]), zeros)
-    # A limit excess comes from toppra checking limits only at its grid points: retry the same path with
-    # less headroom. A collision or position excess comes from the spline leaving the polyline: densify.
-    candidates = geometric_candidates(path, options.max_attempts)
-    problems, checked, which, headroom = [], 0, 0, options.headroom
-    for attempt in range(1, options.max_attempts + 1):
-        waypoints = candidates[min(which, len(candidates) - 1)]
-        label = f"attempt {attempt} ({len(waypoints)} waypoints, headroom {headroom:.2f})"
-        try:
-            timed, times = _toppra_trajectory(waypoints, limits, headroom)
-        except Exception as exc:  # noqa: BLE001 - toppra raises assorted errors on degenerate input
-            problems.append(f"{label}: toppra failed: {exc}")
-            which += 1
-            continue
-        if timed is None:
-            problems.append(f"{label}: toppra found no parameterisation")
-            which += 1
-            continue
-        traj = sample(timed, times, start, goal, options.min_period_s)
-        report = verify_trajectory(traj, limits, is_state_valid, explain, options)
-        checked += report.checked_states
-        if report.ok:
-            return replace(traj, attempts=attempt, checked_states=checked, notes=tuple(problems))
-        problems.append(f"{label}: {report.reason}")
-        if report.kind == "rate":
-            headroom *= 0.85
-        else:
-            which += 1
+    problems, checked = [], 0
+    # Smooth attempts first: a spline through corners, every point, then denser polylines.
+    for waypoints in geometric_candidates(path, options.max_attempts):
+        traj, report, tried = _attempt(lambda h, w=waypoints: _timed_spline(w, limits, h, start, goal, options),
+                                       limits, is_state_valid, explain, options, f"spline through {len(waypoints)} "
+                                       "waypoints")
+        checked += report.checked_states if report else 0
+        problems += tried
+        if traj is not None:
+            return replace(traj, attempts=len(problems) + 1, checked_states=checked, notes=tuple(problems))
+    # Last resort: straight lines between the corners, at rest at every corner. A straight rest-to-rest motion
+    # interpolates exactly on its line, so this follows the checked path itself.
+    if options.stop_at_corners:
+        polyline = corners(path)
+        traj, report, tried = _attempt(lambda h: _timed_polyline(polyline, limits, h, start, goal, options),
+                                       limits, is_state_valid, explain, options,
+                                       f"rest at each of {len(polyline) - 2} corners")
+        checked += report.checked_states if report else 0
+        problems += tried
+        if traj is not None:
+            return replace(traj, attempts=len(problems) + 1, checked_states=checked, notes=tuple(problems))
     raise TrajectoryError("no trajectory within limits and collision-free: " + "; ".join(problems))

@@ -1,0 +1,195 @@
+"""`aastar demo`: start the planner node, send a task set's plan requests with learning on, print each answer.
+
+The node runs as a child process (the `aastar_planner` console script) and is talked to through a real rclpy
+client over DDS on this machine. The learned matrix file stays behind; the next run starts from it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+from .. import paths
+
+DEFAULT_TASKS = "table_train.yaml"
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--tasks", default=DEFAULT_TASKS,
+                        help=f"task file; a bare name is looked up in config/tasks/ (default {DEFAULT_TASKS})")
+    parser.add_argument("--rounds", type=int, default=2, help="times the task set is sent (default 2)")
+    parser.add_argument("--timeout", type=float, default=10.0, help="planning budget per request [s] (default 10)")
+    parser.add_argument("--matrix-file", default=None,
+                        help="learned matrix file (default: the node's, $ROS_HOME/aastar_ros/manutec_r2_matrix.json)")
+    parser.add_argument("--domain-id", type=int, default=None,
+                        help="ROS_DOMAIN_ID of the node and the client (default: $ROS_DOMAIN_ID, else 0..99 by pid)")
+    parser.add_argument("--no-learn", action="store_true", help="plan without learning")
+
+
+def _task_file(value: str) -> Path:
+    path = Path(value)
+    if path.is_file():
+        return path.resolve()
+    bundled = paths.config_dir() / "tasks" / value
+    if bundled.is_file():
+        return bundled
+    raise FileNotFoundError(f"task file {value!r} not found (also looked in {paths.config_dir() / 'tasks'})")
+
+
+def _node_command() -> list[str]:
+    """Return the command that starts the node: the console script next to this Python, else the module."""
+    script = Path(sys.executable).with_name("aastar_planner")
+    if script.is_file():
+        return [str(script)]
+    found = shutil.which("aastar_planner")
+    if found:
+        return [found]
+    return [sys.executable, "-m", "aastar_ros.node.planner_node"]
+
+
+def _child_env(domain_id: int) -> dict:
+    env = {k: v for k, v in os.environ.items() if k != "_ROS_WHEELS_BOOTSTRAP_COMPLETE"}
+    env["ROS_DOMAIN_ID"] = str(domain_id)
+    return env
+
+
+class NodeProcess:
+    """The planner node as a child process; stopped with SIGINT (a clean shutdown), killed if it hangs."""
+
+    def __init__(self, ros_args: list[str], domain_id: int, log_path: Path):
+        log_path.parent.mkdir(parents=True, exist_ok=True)
+        self.log_path = log_path
+        self._log = open(log_path, "w", encoding="utf-8")
+        self.proc = subprocess.Popen(_node_command() + ["--ros-args", *ros_args], env=_child_env(domain_id),
+                                     stdout=self._log, stderr=subprocess.STDOUT)
+
+    def alive(self) -> bool:
+        return self.proc.poll() is None
+
+    def stop(self, timeout: float = 10.0) -> int:
+        if self.alive():
+            self.proc.send_signal(signal.SIGINT)
+            try:
+                self.proc.wait(timeout)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait()
+        self._log.close()
+        return self.proc.returncode
+
+    def tail(self, lines: int = 20) -> str:
+        self._log.flush()
+        return "\n".join(self.log_path.read_text(errors="replace").splitlines()[-lines:])
+
+
+def code_names() -> dict[int, str]:
+    """Return error code value -> constant name of PlanPath.Response."""
+    from aastar_interfaces.srv import PlanPath
+
+    return {getattr(PlanPath.Response, n): n for n in dir(PlanPath.Response)
+            if n.isupper() and isinstance(getattr(PlanPath.Response, n), int)}
+
+
+def call(client, request, timeout: float):
+    """Call a service from a client whose node an executor spins in another thread; None on timeout."""
+    done = threading.Event()
+    future = client.call_async(request)
+    future.add_done_callback(lambda _: done.set())
+    if not done.wait(timeout):
+        client.remove_pending_request(future)
+        return None
+    return future.result()
+
+
+def run(args: argparse.Namespace) -> int:
+    from .ros_env import local_ros_defaults
+
+    local_ros_defaults()
+    domain_id = args.domain_id
+    if domain_id is None:
+        domain_id = int(os.environ.get("ROS_DOMAIN_ID") or os.getpid() % 90 + 10)
+    try:
+        task_path = _task_file(args.tasks)
+        from ..robot.tasks import load_tasks
+
+        tasks = load_tasks(task_path)
+    except (FileNotFoundError, ValueError) as exc:
+        print(f"aastar demo: {exc}", file=sys.stderr)
+        return 2
+    if args.rounds < 1:
+        print("aastar demo: --rounds must be >= 1", file=sys.stderr)
+        return 2
+    from .matrix_store import default_matrix_file
+
+    matrix_file = Path(args.matrix_file).resolve() if args.matrix_file else default_matrix_file("manutec_r2")
+    ros_args = ["--params-file", str(paths.config_dir() / "aastar_planner.yaml"),
+                "-p", f"scene_file:={tasks.scene_path}", "-p", f"matrix_file:={matrix_file}",
+                "-p", f"timeout:={float(args.timeout)}"]
+    log_path = Path(os.environ["ROS_LOG_DIR"]) / f"aastar_planner_demo_{os.getpid()}.log"
+    print(f"aastar demo: node on ROS_DOMAIN_ID {domain_id} (discovery {os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE']}), "
+          f"scene {tasks.scene_path.name}, tasks {task_path.name} x {args.rounds}, matrix {matrix_file}")
+
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+
+    from aastar_interfaces.srv import PlanPath
+
+    from .conversions import joint_state
+
+    names = code_names()
+    node_proc = NodeProcess(ros_args, domain_id, log_path)
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=domain_id)
+    client_node = rclpy.create_node("aastar_demo_client", context=context)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(client_node)
+    spinner = threading.Thread(target=executor.spin, daemon=True)
+    spinner.start()
+    answered = sent = 0
+    try:
+        client = client_node.create_client(PlanPath, "/aastar_planner/plan")
+        deadline = time.monotonic() + 60.0
+        while not client.wait_for_service(timeout_sec=0.5):
+            if not node_proc.alive():
+                print(f"aastar demo: the node exited (code {node_proc.proc.returncode}):\n{node_proc.tail()}",
+                      file=sys.stderr)
+                return 1
+            if time.monotonic() > deadline:
+                print(f"aastar demo: the node's ~/plan service did not appear within 60 s:\n{node_proc.tail()}",
+                      file=sys.stderr)
+                return 1
+        joints = [f"joint_{i}" for i in range(1, 7)]
+        print(f"{'#':>3}  {'task':<18} {'result':<26} {'time [s]':>8} {'expansions':>10} {'#P_opt':>6} "
+              f"{'step':>5} {'traj [s]':>8}")
+        for rnd in range(args.rounds):
+            for task in tasks:
+                request = PlanPath.Request(start=joint_state(joints, task.start), goal=joint_state(joints, task.goal),
+                                           learn=not args.no_learn, timeout=float(args.timeout))
+                sent += 1
+                response = call(client, request, args.timeout + 30.0)
+                if response is None:
+                    print(f"{sent:>3}  {task.name:<18} no answer within {args.timeout + 30.0:.0f} s")
+                    continue
+                answered += 1
+                points = response.trajectory.points
+                duration = (points[-1].time_from_start.sec + points[-1].time_from_start.nanosec * 1e-9) if points else 0
+                print(f"{sent:>3}  {task.name:<18} {names.get(response.error_code, response.error_code):<26} "
+                      f"{response.planning_time:8.3f} {response.expansions:10d} {response.path_points:6d} "
+                      f"{response.learning_step:5d} {duration:8.2f}", flush=True)
+                if response.error_code != PlanPath.Response.SUCCESS:
+                    print(f"     {response.message}")
+    finally:
+        executor.shutdown()
+        client_node.destroy_node()
+        rclpy.try_shutdown(context=context)
+        code = node_proc.stop()
+    print(f"aastar demo: {answered}/{sent} requests answered; node exited with code {code}; "
+          f"learned matrix file: {matrix_file}")
+    return 0 if answered == sent and code == 0 else 1
