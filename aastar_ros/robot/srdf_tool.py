@@ -5,7 +5,7 @@ Like MoveIt's setup assistant, a link pair is disabled when it is
   Default:  the links collide at the reference configuration,
   Always:   the links collide in at least `always_fraction` of the random samples,
   Never:    the links never collide in any of the random samples.
-Run:  python -m aastar_ros.robot.srdf_tool urdf/manutec_r2.urdf -o urdf/manutec_r2.srdf --samples 20000 --seed 0
+Run:  python -m aastar_ros.robot.srdf_tool urdf/manutec_r2.urdf -o urdf/manutec_r2.srdf -n 20000 -s 0
 """
 
 from __future__ import annotations
@@ -140,6 +140,8 @@ def compute_disabled_pairs(urdf_path: str | Path, samples: int = 20000, seed: in
 
 def render_srdf(disabled: list[DisabledPair], stats: dict, command: str) -> str:
     """Return the SRDF text: planning group, home state, and the disabled pairs with their reasons."""
+    if "--" in command:
+        raise ValueError("the command goes into an XML comment and must not contain '--'")
     lines = ['<?xml version="1.0"?>',
              "<!--",
              "  Self-collision pairs computed by sampling; do not edit by hand. Regenerate with:",
@@ -171,8 +173,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m aastar_ros.robot.srdf_tool", description=__doc__.split("\n")[0])
     parser.add_argument("urdf", help="URDF file")
     parser.add_argument("-o", "--output", required=True, help="SRDF file to write")
-    parser.add_argument("--samples", type=int, default=20000, help="random configurations (default 20000)")
-    parser.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    parser.add_argument("-n", "--samples", type=int, default=20000, help="random configurations (default 20000)")
+    parser.add_argument("-s", "--seed", type=int, default=0, help="random seed (default 0)")
     parser.add_argument("--always-fraction", type=float, default=0.95,
                         help="share of samples in collision above which a pair is 'Always' (default 0.95)")
     parser.add_argument("--package-dir", action="append", default=[], help="directory to resolve package:// against")
@@ -181,9 +183,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     disabled, stats = compute_disabled_pairs(args.urdf, args.samples, args.seed, args.package_dir,
                                              args.always_fraction, progress=not args.quiet)
     command = (f"python -m aastar_ros.robot.srdf_tool {args.urdf} -o {args.output} "
-               f"--samples {args.samples} --seed {args.seed}")
+               f"-n {args.samples} -s {args.seed}")
     if args.always_fraction != 0.95:
-        command += f" --always-fraction {args.always_fraction}"
+        command += f" --always-fraction={args.always_fraction}"
     Path(args.output).write_text(render_srdf(disabled, stats, command))
     counts = {r: sum(d.reason == r for d in disabled) for r in REASON_ORDER}
     print(f"{args.output}: {len(disabled)} disabled pairs {counts}, {stats['link_pairs'] - len(disabled)} checked")

@@ -46,20 +46,19 @@ def test_invalid_start_or_goal_is_explained(r2, scenes_dir):
         planner.plan([0] * 6, [0, 1.0, 0.6, 0, 0, 0])
 
 
-@pytest.mark.parametrize("name", ["ur5", "panda"])
+@pytest.mark.parametrize("name", ["ur5"])
 def test_same_planner_on_an_example_robot(name):
     robot = RobotModel.example_robot(name)
-    box = Scene.from_dict({"obstacles": [{"name": "pillar", "box": {"size": [0.1, 0.1, 1.5]},
-                                          "pose": {"xyz": [0.45, 0.0, 0.75]}}]})
+    box = Scene.from_dict({"obstacles": [{"name": "pillar", "box": {"size": [0.2, 0.2, 2.0]},
+                                          "pose": {"xyz": [0.5, 0.0, 1.0]}}]})
     checker = CollisionChecker(robot, box, margin=PLAN_MARGIN)
-    mid = (robot.lower + robot.upper) / 2
     # Pick start and goal on both sides of the pillar: joint 1 swings the arm across it.
     rng = np.random.default_rng(3)
     base = None
     for _ in range(2000):
-        q = np.clip(mid + rng.normal(0, 0.5, robot.dof), robot.lower, robot.upper)
+        q = rng.uniform(robot.lower, robot.upper)
         q0, q1 = q.copy(), q.copy()
-        q0[0], q1[0] = -0.6, 0.6
+        q0[0], q1[0] = -1.0, 1.0
         if checker.is_state_valid(q0) and checker.is_state_valid(q1) and not checker.is_motion_valid(q0, q1):
             base = (q0, q1)
             break

@@ -32,14 +32,14 @@ def test_committed_srdf_has_the_adjacent_pairs_and_its_regeneration_command():
     pairs = _pairs(text)
     assert {p for p, r in pairs if r == "Adjacent"} == ADJACENT
     assert all(r in ("Adjacent", "Default", "Always", "Never") for _, r in pairs)
-    assert "python -m aastar_ros.robot.srdf_tool urdf/manutec_r2.urdf -o urdf/manutec_r2.srdf" in text
+    assert "python -m aastar_ros.robot.srdf_tool urdf/manutec_r2.urdf -o urdf/manutec_r2.srdf -n 20000 -s 0" in text
 
 
 def test_committed_srdf_is_reproduced_by_its_header_command(tmp_path):
     text = MANUTEC_SRDF.read_text()
-    args = re.search(r"--samples (\d+) --seed (\d+)", text).groups()
+    args = re.search(r"-n (\d+) -s (\d+)", text).groups()
     out = tmp_path / "r2.srdf"
     subprocess.run([sys.executable, "-m", "aastar_ros.robot.srdf_tool", "urdf/manutec_r2.urdf", "-o", str(out),
-                    "--samples", args[0], "--seed", args[1], "--quiet"], check=True, cwd=PACKAGE_ROOT,
+                    "-n", args[0], "-s", args[1], "--quiet"], check=True, cwd=PACKAGE_ROOT,
                    capture_output=True)
     assert _pairs(out.read_text()) == _pairs(text)
