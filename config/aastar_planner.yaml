@@ -27,4 +27,6 @@ aastar_planner:
     trajectory:
       verify_step: 0.0125         # rad, checks along the interpolated trajectory
       limit_tolerance: 0.02
+      headroom: 0.95
+      stop_at_corners: true
       max_attempts: 4

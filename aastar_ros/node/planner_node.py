@@ -71,6 +71,9 @@ PARAMETERS = {
     "trajectory.verify_step": (0.0125, "Largest joint step [rad, inf-norm] between states checked along the "
                                        "interpolated trajectory (finer than motion_check_step)."),
     "trajectory.limit_tolerance": (0.02, "Relative velocity/acceleration excess accepted by the check."),
+    "trajectory.headroom": (0.95, "Factor on the limits handed to toppra, so the interpolated motion stays within them."),
+    "trajectory.stop_at_corners": (True, "Last resort when no smooth trajectory passes the check: straight lines, "
+                                         "at rest at each corner of the path."),
     "trajectory.max_attempts": (4, "Smooth geometric paths tried (spline through corners, every point, denser) "
                                   "before the last resort: straight lines, at rest at each corner."),
 }
@@ -139,7 +142,9 @@ class PlannerNode(Node):
                               f"motion_check_step ({p['motion_check_step']} rad)")
         self.trajectory_options = TrajectoryOptions(verify_step_rad=p["trajectory.verify_step"],
                                                     limit_tolerance=p["trajectory.limit_tolerance"],
-                                                    max_attempts=p["trajectory.max_attempts"])
+                                                    max_attempts=p["trajectory.max_attempts"],
+                                                    headroom=p["trajectory.headroom"],
+                                                    stop_at_corners=p["trajectory.stop_at_corners"])
         if not (p["timeout"] > 0 and math.isfinite(p["timeout"])):
             raise ConfigError(f"timeout must be > 0 s, got {p['timeout']}")
         self.planner_options = PlannerOptions(

@@ -392,10 +392,10 @@ def time_parameterize(path: np.ndarray, limits: JointLimits, is_state_valid: Cal
     Raise TrajectoryError with the last problem found when no attempt passes the check.
     """
     path = np.asarray(path, dtype=float)
-    if path.ndim != 2 or path.shape[0] < 2 or path.shape[1] != len(limits.names):
-        raise TrajectoryError(f"path must have shape (n >= 2, {len(limits.names)}), got {path.shape}")
+    if path.ndim != 2 or path.shape[0] < 1 or path.shape[1] != len(limits.names):
+        raise TrajectoryError(f"path must have shape (n >= 1, {len(limits.names)}), got {path.shape}")
     start, goal = path[0].copy(), path[-1].copy()
-    if np.array_equal(start, goal):
+    if len(path) == 1 or np.array_equal(start, goal):
         # Nothing to move: a single point at rest would not be a valid trajectory for a controller.
         zeros = np.zeros((2, path.shape[1]))
         return Trajectory(np.array([0.0, max(options.min_period_s, 0.01)]), np.vstack([start, goal]), zeros)

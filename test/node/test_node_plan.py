@@ -1,0 +1,179 @@
+"""The ~/plan service of an in-process aastar_planner node over real DDS: answers, trajectories, error codes."""
+
+from __future__ import annotations
+
+import math
+import threading
+
+import numpy as np
+import pytest
+import yaml
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from trajectory_msgs.msg import JointTrajectory
+
+from aastar_interfaces.srv import PlanPath
+from aastar_ros import paths
+from aastar_ros.node.conversions import joint_state, trajectory_arrays
+from aastar_ros.node.planner_node import PARAMETERS
+from aastar_ros.robot.checker import CollisionChecker
+from aastar_ros.robot.model import RobotModel
+from aastar_ros.robot.scene import load_scene
+from node_harness import EASY_GOAL, EASY_START, JOINTS, plan_request, wait_for
+
+R = PlanPath.Response
+IN_FLOOR = (0.0, 1.9, 1.5, 0.0, 0.0, 0.0)   # link_4 in the floor
+
+
+@pytest.fixture(scope="module")
+def planner(ros, tmp_path_factory):
+    node = ros.start_planner(scene_file="free.yaml", timeout=5.0,
+                             matrix_file=str(tmp_path_factory.mktemp("plan") / "matrix.json"))
+    return node, ros.client(PlanPath, "/aastar_planner/plan")
+
+
+@pytest.fixture(scope="module")
+def free_checker():
+    robot = RobotModel.manutec_r2()
+    return CollisionChecker(robot, load_scene(paths.config_dir() / "scenes" / "free.yaml"))
+
+
+def test_inputs_of_this_module_are_what_they_claim(free_checker):
+    assert free_checker.explain(EASY_START) is None
+    assert free_checker.explain(EASY_GOAL) is None
+    assert "floor" in free_checker.explain(IN_FLOOR)
+
+
+def test_yaml_defaults_equal_the_declared_parameters():
+    data = yaml.safe_load((paths.config_dir() / "aastar_planner.yaml").read_text())
+    params = data["aastar_planner"]["ros__parameters"]
+
+    def flat(d, prefix=""):
+        for key, value in d.items():
+            if isinstance(value, dict):
+                yield from flat(value, f"{prefix}{key}.")
+            else:
+                yield f"{prefix}{key}", value
+
+    from_file = dict(flat(params))
+    assert set(from_file) == set(PARAMETERS)
+    for name, (default, description) in PARAMETERS.items():
+        assert from_file[name] == default and type(from_file[name]) is type(default), name
+        assert description
+
+
+def test_plan_answered_and_trajectory_published(ros, planner):
+    node, client = planner
+    received = []
+    got = threading.Event()
+    sub = ros.client_node.create_subscription(
+        JointTrajectory, "/aastar_planner/trajectory", lambda m: (received.append(m), got.set()),
+        QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE))
+    try:
+        assert wait_for(lambda: node.trajectory_pub.get_subscription_count() > 0)
+        # Joints in another order, plus a joint that is not planned: both must be accepted.
+        order = list(reversed(JOINTS)) + ["gripper_finger"]
+        start = dict(zip(JOINTS, EASY_START))
+        goal = dict(zip(JOINTS, EASY_GOAL))
+        request = PlanPath.Request(start=joint_state(order, [start.get(n, 0.04) for n in order]),
+                                   goal=joint_state(order, [goal.get(n, -7.0) for n in order]), timeout=5.0)
+        response = ros.call(client, request)
+        assert response.error_code == R.SUCCESS, response.message
+        assert got.wait(5.0), "no trajectory on ~/trajectory"
+    finally:
+        ros.client_node.destroy_subscription(sub)
+    msg = received[-1]
+    traj = response.trajectory
+    assert list(traj.joint_names) == list(JOINTS)
+    assert traj.header.frame_id == "base_link"
+    assert traj.header.stamp.sec > 0
+    assert msg.points == traj.points and list(msg.joint_names) == list(traj.joint_names)
+    times, pos, vel = trajectory_arrays(traj)
+    assert times[0] == 0.0 and np.all(np.diff(times) > 0)
+    assert tuple(pos[0]) == EASY_START, "first point must be exactly the start"
+    assert tuple(pos[-1]) == EASY_GOAL, "last point must be exactly the goal"
+    assert np.all(vel[0] == 0.0) and np.all(vel[-1] == 0.0)
+    # Limits: positions inside the URDF limits, velocities within the scaled limits, and the mean velocity of
+    # every interval too (an independent check from positions and times alone).
+    limits = node.limits
+    assert np.all(pos >= limits.lower) and np.all(pos <= limits.upper)
+    assert np.all(np.abs(vel) <= limits.velocity * 1.02)
+    mean_vel = np.abs(np.diff(pos, axis=0)) / np.diff(times)[:, None]
+    assert np.all(mean_vel <= limits.velocity * 1.02)
+    assert response.expansions > 0 and response.reference_points >= response.path_points >= 2
+    assert response.path_cost > 0 and response.planning_time > 0 and response.epsilon >= 1.0
+    assert response.matrix_used == "adaptive" and response.validity_checks > 0
+    assert response.learning_step == 0   # learn was false
+
+
+def test_trajectory_is_collision_free_when_replayed_densely(planner, free_checker):
+    """Replay the answer as a controller would (cubic Hermite) and check every state at a fine step."""
+    node, client = planner
+    from node_harness import RosHarness
+
+    response = RosHarness.call(client, plan_request(start=(-1.0, 0.2, 1.5, 0.5, 0.5, 0.5),
+                                                    goal=(1.2, 0.6, 0.8, -0.5, 1.0, -0.5)))
+    assert response.error_code == R.SUCCESS, response.message
+    times, pos, vel = trajectory_arrays(response.trajectory)
+    for i in range(len(times) - 1):
+        h = times[i + 1] - times[i]
+        for s in np.linspace(0.0, 1.0, 9):
+            q = ((2 * s**3 - 3 * s**2 + 1) * pos[i] + (s**3 - 2 * s**2 + s) * h * vel[i]
+                 + (-2 * s**3 + 3 * s**2) * pos[i + 1] + (s**3 - s**2) * h * vel[i + 1])
+            assert free_checker.explain(q) is None, (i, s)
+
+
+CASES = [
+    # (label, request changes, expected code, words the message must contain)
+    ("missing joint", dict(start_names=JOINTS[:5], start=EASY_START[:5]), R.INVALID_ROBOT_STATE, ["joint_6", "missing"]),
+    ("duplicate joint", dict(goal_names=JOINTS + ("joint_3",), goal=EASY_GOAL + (0.1,)), R.INVALID_ROBOT_STATE,
+     ["joint_3", "twice"]),
+    ("length mismatch", dict(start_positions=EASY_START[:4]), R.INVALID_ROBOT_STATE, ["6 joint names", "4 positions"]),
+    ("NaN", dict(goal=(0.6, math.nan, 1.0, 0.0, 0.8, 0.0)), R.INVALID_ROBOT_STATE, ["joint_2", "nan"]),
+    ("infinity", dict(start=(0.0, 0.3, 1.2, -math.inf, 0.5, 0.0)), R.INVALID_ROBOT_STATE, ["joint_4", "inf"]),
+    ("empty start", dict(start_names=(), start=()), R.INVALID_ROBOT_STATE, ["missing"]),
+    ("start above limit", dict(start=(0.0, 0.3, 1.2, 0.0, 2.5, 0.0)), R.START_STATE_INVALID,
+     ["joint_5", "upper limit", "1.920"]),
+    ("goal below limit", dict(goal=(-3.1, 0.5, 1.0, 0.0, 0.8, 0.0)), R.GOAL_STATE_INVALID,
+     ["joint_1", "lower limit", "-2.970"]),
+    ("start in collision", dict(start=IN_FLOOR), R.START_STATE_IN_COLLISION, ["link_4", "floor"]),
+    ("goal in collision", dict(goal=IN_FLOOR), R.GOAL_IN_COLLISION, ["link_4", "floor"]),
+    ("negative timeout", dict(timeout=-1.0), R.INVALID_REQUEST, ["timeout", "-1"]),
+    ("NaN timeout", dict(timeout=math.nan), R.INVALID_REQUEST, ["timeout"]),
+    ("tiny budget", dict(timeout=1e-6, start=(-2.5, 0.2, 1.5, 1.0, 0.5, 1.0), goal=(2.5, 0.6, 0.8, -1.0, 1.0, -1.0)),
+     R.TIMED_OUT, ["budget"]),
+]
+
+
+@pytest.mark.parametrize("label,change,code,words", CASES, ids=[c[0] for c in CASES])
+def test_error_codes(planner, label, change, code, words):
+    node, client = planner
+    from node_harness import RosHarness
+
+    start, goal = change.get("start", EASY_START), change.get("goal", EASY_GOAL)
+    request = PlanPath.Request(start=joint_state(change.get("start_names", JOINTS), start),
+                               goal=joint_state(change.get("goal_names", JOINTS), goal),
+                               timeout=change.get("timeout", 5.0))
+    if "start_positions" in change:
+        request.start.position = list(change["start_positions"])
+    response = RosHarness.call(client, request)
+    assert response.error_code == code, f"{label}: {response.error_code} {response.message}"
+    for word in words:
+        assert word.lower() in response.message.lower(), f"{label}: {word!r} not in {response.message!r}"
+    assert len(response.trajectory.points) == 0
+
+
+def test_identical_start_and_goal_succeeds(planner):
+    node, client = planner
+    from node_harness import RosHarness
+
+    response = RosHarness.call(client, plan_request(goal=EASY_START))
+    assert response.error_code == R.SUCCESS, response.message
+    times, pos, vel = trajectory_arrays(response.trajectory)
+    assert tuple(pos[0]) == EASY_START and tuple(pos[-1]) == EASY_START and np.all(vel == 0)
+
+
+def test_node_still_plans_after_the_errors(planner):
+    node, client = planner
+    from node_harness import RosHarness
+
+    assert RosHarness.call(client, plan_request()).error_code == R.SUCCESS
