@@ -28,5 +28,6 @@ aastar_planner:
       verify_step: 0.0125         # rad, checks along the interpolated trajectory
       limit_tolerance: 0.02
       headroom: 0.95
+      rate_retries: 2
       stop_at_corners: true
       max_attempts: 4

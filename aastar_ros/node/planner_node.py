@@ -72,6 +72,8 @@ PARAMETERS = {
                                        "interpolated trajectory (finer than motion_check_step)."),
     "trajectory.limit_tolerance": (0.02, "Relative velocity/acceleration excess accepted by the check."),
     "trajectory.headroom": (0.95, "Factor on the limits handed to toppra, so the interpolated motion stays within them."),
+    "trajectory.rate_retries": (2, "Retries of one geometric path with 15 % less headroom after a velocity or "
+                                   "acceleration excess."),
     "trajectory.stop_at_corners": (True, "Last resort when no smooth trajectory passes the check: straight lines, "
                                          "at rest at each corner of the path."),
     "trajectory.max_attempts": (4, "Smooth geometric paths tried (spline through corners, every point, denser) "
@@ -144,6 +146,7 @@ class PlannerNode(Node):
                                                     limit_tolerance=p["trajectory.limit_tolerance"],
                                                     max_attempts=p["trajectory.max_attempts"],
                                                     headroom=p["trajectory.headroom"],
+                                                    rate_retries=p["trajectory.rate_retries"],
                                                     stop_at_corners=p["trajectory.stop_at_corners"])
         if not (p["timeout"] > 0 and math.isfinite(p["timeout"])):
             raise ConfigError(f"timeout must be > 0 s, got {p['timeout']}")
@@ -183,8 +186,11 @@ class PlannerNode(Node):
         self.create_service(Trigger, "~/reset_matrix", self._on_reset_matrix, callback_group=self._admin_group)
         self._publish_markers()
         # Import and exercise toppra now, so the first request does not pay for it (about a second).
-        time_parameterize(np_path_for_warmup(self.robot), self.limits, lambda q: True, lambda q: None,
-                          self.trajectory_options)
+        try:
+            time_parameterize(np_path_for_warmup(self.robot), self.limits, lambda q: True, lambda q: None,
+                              self.trajectory_options)
+        except TrajectoryError:
+            pass   # only the warm-up; strict settings may refuse even this short move
         self.get_logger().info(
             f"ready: robot {self.robot.name} ({', '.join(self.names)}), scene {scene_path} "
             f"({len(scene.obstacles)} obstacles), matrix {self.matrix_file} at learning step {self.store.learned.step}")

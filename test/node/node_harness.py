@@ -39,14 +39,14 @@ class RosHarness:
         self._thread = threading.Thread(target=self.executor.spin, daemon=True)
         self._thread.start()
 
-    def start_planner(self, **overrides):
-        """Build a PlannerNode in this context with parameter overrides and spin it."""
+    def start_planner(self, namespace: str = "", **overrides):
+        """Build a PlannerNode in this context (in `namespace`) with parameter overrides and spin it."""
         from rclpy.parameter import Parameter
 
         from aastar_ros.node.planner_node import PlannerNode
 
         params = [Parameter(name, value=value) for name, value in overrides.items()]
-        node = PlannerNode(context=self.context, parameter_overrides=params)
+        node = PlannerNode(context=self.context, parameter_overrides=params, namespace=namespace)
         self.executor.add_node(node)
         self.nodes.append(node)
         return node

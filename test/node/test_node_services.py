@@ -1,0 +1,221 @@
+"""Learning under concurrent requests, obstacles at runtime, latched markers, matrix reset, the remaining codes."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import threading
+
+import numpy as np
+import pytest
+from geometry_msgs.msg import Pose
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from shape_msgs.msg import SolidPrimitive
+from std_srvs.srv import Trigger
+from visualization_msgs.msg import Marker, MarkerArray
+
+from aastar_interfaces.srv import PlanPath, SetObstacles
+from aastar_ros import paths
+from aastar_ros.core import load_matrix
+from aastar_ros.robot.checker import CollisionChecker
+from aastar_ros.robot.model import RobotModel
+from aastar_ros.robot.tasks import load_tasks
+from node_harness import EASY_GOAL, EASY_START, plan_request, wait_for
+
+R = PlanPath.Response
+
+
+@pytest.fixture(scope="module")
+def learner(ros, tmp_path_factory):
+    matrix = tmp_path_factory.mktemp("learn") / "matrix.json"
+    node = ros.start_planner(scene_file="free.yaml", matrix_file=str(matrix), timeout=5.0)
+    return node, matrix
+
+
+def _pose(x, y, z):
+    pose = Pose()
+    pose.position.x, pose.position.y, pose.position.z = x, y, z
+    return pose
+
+
+def _box(size):
+    return SolidPrimitive(type=SolidPrimitive.BOX, dimensions=list(size))
+
+
+def test_concurrent_requests_are_all_answered_and_counted(ros, learner):
+    node, matrix = learner
+    before = node.store.learned.step
+    clients = [ros.client(PlanPath, "/aastar_planner/plan") for _ in range(2)]
+    goals = [EASY_GOAL, (0.4, 0.6, 1.1, 0.2, 0.7, 0.1), (-0.5, 0.4, 1.3, 0.0, 0.6, 0.3)]
+    steps, errors = [], []
+
+    def send(client):
+        for goal in goals:
+            response = ros.call(client, plan_request(goal=goal, learn=True))
+            if response.error_code != R.SUCCESS:
+                errors.append(response.message)
+            steps.append(response.learning_step)
+
+    threads = [threading.Thread(target=send, args=(c,)) for c in clients]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join(60)
+    assert not errors, errors
+    # Six updates, serialised: every step from before + 1 to before + 6 exactly once.
+    assert sorted(steps) == list(range(before + 1, before + 7))
+    saved = load_matrix(matrix)
+    assert saved.step == before + 6 and len(saved.history) == before + 6
+
+
+def test_learn_false_does_not_change_the_matrix(ros, learner):
+    node, matrix = learner
+    before = load_matrix(matrix).step
+    response = ros.call(ros.client(PlanPath, "/aastar_planner/plan"), plan_request(learn=False))
+    assert response.error_code == R.SUCCESS and response.learning_step == before
+    assert load_matrix(matrix).step == before
+
+
+def test_reset_matrix_keeps_a_backup(ros, learner):
+    node, matrix = learner
+    step = load_matrix(matrix).step
+    assert step > 0
+    response = ros.call(ros.client(Trigger, "/aastar_planner/reset_matrix"), Trigger.Request())
+    assert response.success, response.message
+    assert load_matrix(matrix).step == 0
+    backups = sorted(matrix.parent.glob(matrix.name + ".backup-*"))
+    assert backups and load_matrix(backups[-1]).step == step
+    assert str(backups[-1]) in response.message
+    answer = ros.call(ros.client(PlanPath, "/aastar_planner/plan"), plan_request(learn=True))
+    assert answer.error_code == R.SUCCESS and answer.learning_step == 1
+
+
+def test_set_obstacles_changes_the_answer_and_markers_follow(ros, learner):
+    node, _ = learner
+    plan = ros.client(PlanPath, "/aastar_planner/plan")
+    set_obstacles = ros.client(SetObstacles, "/aastar_planner/set_obstacles")
+    robot = node.robot
+    tool = robot.frame_position(EASY_GOAL, "load_point")
+    assert ros.call(plan, plan_request()).error_code == R.SUCCESS
+
+    # A sphere around the tool at the goal, added to the floor.
+    sphere = SolidPrimitive(type=SolidPrimitive.SPHERE, dimensions=[0.08])
+    answer = ros.call(set_obstacles, SetObstacles.Request(names=["probe"], primitives=[sphere],
+                                                          poses=[_pose(*tool)], append=True))
+    assert answer.success, answer.message
+    response = ros.call(plan, plan_request())
+    assert response.error_code == R.GOAL_IN_COLLISION, response.message
+    assert "probe" in response.message
+
+    # A late subscriber still gets the current markers (transient local).
+    latched = []
+    got = threading.Event()
+    sub = ros.client_node.create_subscription(
+        MarkerArray, "/aastar_planner/scene_markers", lambda m: (latched.append(m), got.set()),
+        QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL))
+    try:
+        assert got.wait(5.0), "no latched markers for a late subscriber"
+    finally:
+        ros.client_node.destroy_subscription(sub)
+    markers = latched[-1].markers
+    assert markers[0].action == Marker.DELETEALL
+    by_name = {m.text: m for m in markers[1:]}
+    assert set(by_name) == {"floor", "probe"}
+    assert by_name["probe"].type == Marker.SPHERE and by_name["probe"].scale.x == pytest.approx(0.16)
+    assert by_name["probe"].pose.position.x == pytest.approx(tool[0])
+
+    # Refused requests name the problem and change nothing.
+    cone = SolidPrimitive(type=SolidPrimitive.CONE, dimensions=[0.1, 0.1])
+    for request, words in [
+        (SetObstacles.Request(names=["a", "b"], primitives=[_box((0.1, 0.1, 0.1))], poses=[_pose(1, 1, 1)]),
+         ["one entry per obstacle"]),
+        (SetObstacles.Request(names=["c"], primitives=[cone], poses=[_pose(1, 1, 1)]), ["'c'", "CONE"]),
+        (SetObstacles.Request(names=["d"], primitives=[_box((0.1, -0.1, 0.1))], poses=[_pose(1, 1, 1)]),
+         ["'d'", "> 0"]),
+        (SetObstacles.Request(names=["probe"], primitives=[sphere], poses=[_pose(1, 1, 1)], append=True),
+         ["'probe'", "already used"]),
+    ]:
+        answer = ros.call(set_obstacles, request)
+        assert not answer.success
+        for word in words:
+            assert word in answer.message, (word, answer.message)
+    assert node.world.scene.names == ("floor", "probe")
+
+    # Replacing the obstacles (append false) removes the probe: the goal is free again.
+    floor = SolidPrimitive(type=SolidPrimitive.BOX, dimensions=[4.0, 4.0, 0.1])
+    answer = ros.call(set_obstacles, SetObstacles.Request(names=["floor"], primitives=[floor],
+                                                          poses=[_pose(0.0, 0.0, -0.05)], append=False))
+    assert answer.success, answer.message
+    assert ros.call(plan, plan_request()).error_code == R.SUCCESS
+
+
+def test_long_plan_does_not_block_other_services(ros, tmp_path):
+    """While a long plan runs, set_obstacles and a second, short plan are answered."""
+    node = ros.start_planner("slow", scene_file="free.yaml", epsilon=1.0, matrix_file=str(tmp_path / "m.json"))
+    try:
+        plan = ros.client(PlanPath, "/slow/aastar_planner/plan")
+        set_obstacles = ros.client(SetObstacles, "/slow/aastar_planner/set_obstacles")
+        done = threading.Event()
+        # Exact A* (epsilon 1) on a long move: runs into its 2 s budget.
+        future = plan.call_async(plan_request(start=(-2.5, 0.2, 1.5, 1.0, 0.5, 1.0),
+                                              goal=(2.5, 0.6, 0.8, -1.0, 1.0, -1.0), timeout=2.0))
+        future.add_done_callback(lambda _: done.set())
+        floor = SolidPrimitive(type=SolidPrimitive.BOX, dimensions=[4.0, 4.0, 0.1])
+        answer = ros.call(set_obstacles, SetObstacles.Request(names=["floor"], primitives=[floor],
+                                                              poses=[_pose(0.0, 0.0, -0.05)]), timeout=1.5)
+        assert answer.success
+        short = ros.call(plan, plan_request(goal=(0.1, 0.3, 1.2, 0.0, 0.5, 0.0)), timeout=1.5)
+        assert short.error_code == R.SUCCESS, short.message
+        assert not done.is_set(), "the long plan ended first; the test proves nothing"
+        assert done.wait(30)
+        assert future.result().error_code == R.TIMED_OUT, future.result().message
+    finally:
+        ros.stop_planner(node)
+
+
+def test_no_path_for_matrix(ros, tmp_path):
+    """Rows longer than every joint range: only the straight connection is tried, and it hits the box."""
+    tasks = load_tasks(paths.config_dir() / "tasks" / "table.yaml")
+    task = tasks.tasks[0]
+    robot = RobotModel.manutec_r2()
+    checker = CollisionChecker(robot, tasks.scene())
+    assert checker.explain(task.start) is None and checker.explain(task.goal) is None
+    assert not checker.is_motion_valid(np.array(task.start), np.array(task.goal))
+    node = ros.start_planner("coarse", scene_file="table.yaml", resolution=6.0, matrix_file=str(tmp_path / "m.json"))
+    try:
+        response = ros.call(ros.client(PlanPath, "/coarse/aastar_planner/plan"),
+                            plan_request(start=task.start, goal=task.goal))
+        assert response.error_code == R.NO_PATH_FOR_MATRIX, response.message
+        assert "resolution 6.0" in response.message
+    finally:
+        ros.stop_planner(node)
+
+
+def test_planning_failed_when_no_trajectory_passes_the_check(ros, tmp_path):
+    """Limits at full value, no tolerance, no retries: toppra's grid-point limits are exceeded in between."""
+    node = ros.start_planner("strict", scene_file="free.yaml", matrix_file=str(tmp_path / "m.json"),
+                             **{"trajectory.max_attempts": 1, "trajectory.stop_at_corners": False,
+                                "trajectory.headroom": 1.0, "trajectory.rate_retries": 0,
+                                "trajectory.limit_tolerance": 0.0})
+    try:
+        response = ros.call(ros.client(PlanPath, "/strict/aastar_planner/plan"), plan_request(learn=True))
+        assert response.error_code == R.PLANNING_FAILED, response.message
+        assert "exceeds its limit" in response.message and "joint_" in response.message
+        assert len(response.trajectory.points) == 0
+        assert response.learning_step == 0, "a refused plan must not be learned from"
+    finally:
+        ros.stop_planner(node)
+
+
+def test_matrix_file_error_when_the_file_cannot_be_written(ros, tmp_path):
+    folder = tmp_path / "gone"
+    node = ros.start_planner("readonly", scene_file="free.yaml", matrix_file=str(folder / "m.json"))
+    try:
+        shutil.rmtree(folder)
+        folder.write_text("a file where the matrix folder was\n")
+        response = ros.call(ros.client(PlanPath, "/readonly/aastar_planner/plan"), plan_request(learn=True))
+        assert response.error_code == R.MATRIX_FILE_ERROR, response.message
+        assert str(folder / "m.json") in response.message
+        assert len(response.trajectory.points) > 0   # the plan itself is good
+    finally:
+        ros.stop_planner(node)
