@@ -109,7 +109,7 @@ class MatrixStore:
     def _fresh(self) -> LearnedMatrix:
         return LearnedMatrix.fresh(self.initial, self.rule)
 
-    def _load(self) -> LearnedMatrix:
+    def _load(self, quiet: bool = False) -> LearnedMatrix:
         """Load the file (the caller holds the file lock); move a bad file aside and start fresh."""
         if not self.path.exists():
             self._log("info", f"no matrix file at {self.path}: starting from the initial matrix "
@@ -129,14 +129,15 @@ class MatrixStore:
             return self._fresh()
         if learned.rule != self.rule:
             learned = replace(learned, rule=self.rule)
-        self._log("info", f"loaded matrix file {self.path} at learning step {learned.step}")
+        if not quiet:
+            self._log("info", f"loaded matrix file {self.path} at learning step {learned.step}")
         return learned
 
     def _refresh(self) -> None:
         """Re-read the file if another process changed it (the caller holds both locks)."""
         now = _file_id(self.path)
         if now is not None and now != self._seen:
-            self._learned = self._load()
+            self._learned = self._load(quiet=True)
             self._seen = _file_id(self.path)
 
     # -- use ---------------------------------------------------------------------------------------------------------

@@ -196,8 +196,14 @@ class PlannerNode(Node):
             f"({len(scene.obstacles)} obstacles), matrix {self.matrix_file} at learning step {self.store.learned.step}")
 
     def _log(self, level: str, message: str) -> None:
+        # rclpy refuses one call site logging at different severities: one call per level.
         logger = self.get_logger()
-        {"info": logger.info, "warn": logger.warning, "error": logger.error}[level](message)
+        if level == "error":
+            logger.error(message)
+        elif level == "warn":
+            logger.warning(message)
+        else:
+            logger.info(message)
 
     def destroy_node(self):
         self.store.close()

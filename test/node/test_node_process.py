@@ -1,0 +1,146 @@
+"""The node as users start it: the aastar_planner console script with --params-file, in a child process.
+
+Covers the learned matrix surviving a restart, a corrupt matrix file moved aside, two nodes sharing one file,
+and a clean exit on SIGINT.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from aastar_interfaces.srv import PlanPath
+from aastar_ros import paths
+from aastar_ros.core import load_matrix
+from node_harness import plan_request, wait_for
+
+R = PlanPath.Response
+SCRIPT = Path(sys.executable).with_name("aastar_planner")
+
+
+class Child:
+    """One aastar_planner process on the harness's domain; its output goes to a file."""
+
+    def __init__(self, ros, tmp_path: Path, matrix: Path, name: str = "aastar_planner", namespace: str = ""):
+        assert SCRIPT.is_file(), f"{SCRIPT} missing: the console script is not installed"
+        self.log = tmp_path / f"{namespace or 'root'}_{time.monotonic_ns()}.log"
+        env = {k: v for k, v in os.environ.items() if k != "_ROS_WHEELS_BOOTSTRAP_COMPLETE"}
+        env["ROS_DOMAIN_ID"] = str(ros.domain_id)
+        args = [str(SCRIPT), "--ros-args", "--params-file", str(paths.config_dir() / "aastar_planner.yaml"),
+                "-p", "scene_file:=free.yaml", "-p", f"matrix_file:={matrix}"]
+        if namespace:
+            args += ["-r", f"__ns:=/{namespace}"]
+        self._out = open(self.log, "w")
+        self.proc = subprocess.Popen(args, env=env, stdout=self._out, stderr=subprocess.STDOUT)
+        self.prefix = f"/{namespace}" if namespace else ""
+        self.ros = ros
+
+    def plan_client(self):
+        client = self.ros.client_node.create_client(PlanPath, f"{self.prefix}/aastar_planner/plan")
+        deadline = time.monotonic() + 30
+        while not client.wait_for_service(timeout_sec=0.2):
+            assert self.proc.poll() is None, f"node exited with {self.proc.returncode}:\n{self.output()}"
+            assert time.monotonic() < deadline, f"no plan service after 30 s:\n{self.output()}"
+        return client
+
+    def output(self) -> str:
+        if not self._out.closed:
+            self._out.flush()
+        return self.log.read_text(errors="replace")
+
+    def stop(self) -> int:
+        if self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGINT)
+            try:
+                self.proc.wait(15)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait()
+                pytest.fail(f"node did not exit on SIGINT:\n{self.output()}")
+        self._out.close()
+        return self.proc.returncode
+
+
+def test_learned_matrix_survives_a_restart(ros, tmp_path):
+    matrix = tmp_path / "m.json"
+    first = Child(ros, tmp_path, matrix)
+    try:
+        client = first.plan_client()
+        steps = [ros.call(client, plan_request(learn=True)).learning_step for _ in range(2)]
+    finally:
+        assert first.stop() == 0, first.output()
+    assert steps == [1, 2]
+    assert load_matrix(matrix).step == 2
+
+    second = Child(ros, tmp_path, matrix)
+    try:
+        client = second.plan_client()
+        response = ros.call(client, plan_request(learn=True))
+    finally:
+        assert second.stop() == 0, second.output()
+    assert response.error_code == R.SUCCESS, response.message
+    assert response.learning_step == 3, "learning must continue from the saved step"
+    assert "at learning step 2" in second.output()
+    assert load_matrix(matrix).step == 3
+
+
+def test_corrupt_matrix_file_is_moved_aside_and_reported(ros, tmp_path):
+    matrix = tmp_path / "m.json"
+    matrix.write_text('{"format": "aastar_ros/learned-matrix", "version": 1, "names": [')   # cut off mid-write
+    child = Child(ros, tmp_path, matrix)
+    try:
+        response = ros.call(child.plan_client(), plan_request(learn=True))
+    finally:
+        assert child.stop() == 0, child.output()
+    moved = list(tmp_path.glob("m.json.corrupt-*"))
+    assert len(moved) == 1, list(tmp_path.iterdir())
+    assert moved[0].read_text().endswith('"names": [')   # kept as it was
+    out = child.output()
+    assert "ERROR" in out and "not valid JSON" in out and str(moved[0]) in out
+    assert response.error_code == R.SUCCESS and response.learning_step == 1   # started from the initial matrix
+    assert load_matrix(matrix).step == 1
+
+
+def test_mismatched_matrix_file_is_moved_aside(ros, tmp_path):
+    matrix = tmp_path / "m.json"
+    data_file = tmp_path / "other.json"
+    from aastar_ros.core import AdaptiveMatrix, LearnedMatrix, save_matrix
+
+    save_matrix(data_file, LearnedMatrix.fresh(AdaptiveMatrix.unit([0.1] * 3, names=["a", "b", "c"])))
+    data_file.rename(matrix)
+    child = Child(ros, tmp_path, matrix)
+    try:
+        child.plan_client()
+    finally:
+        assert child.stop() == 0
+    assert list(tmp_path.glob("m.json.corrupt-*"))
+    assert "belongs to dimensions ['a', 'b', 'c']" in child.output()
+
+
+def test_two_nodes_sharing_a_file_lose_no_update(ros, tmp_path):
+    matrix = tmp_path / "shared.json"
+    first = Child(ros, tmp_path, matrix, namespace="one")
+    second = None
+    try:
+        c1 = first.plan_client()
+        second = Child(ros, tmp_path, matrix, namespace="two")
+        c2 = second.plan_client()
+        steps = []
+        for client in (c1, c2, c1, c2):
+            response = ros.call(client, plan_request(learn=True))
+            assert response.error_code == R.SUCCESS, response.message
+            steps.append(response.learning_step)
+    finally:
+        codes = [first.stop()] + ([second.stop()] if second else [])
+    assert steps == [1, 2, 3, 4], "each node must re-read the other's update before its own"
+    assert load_matrix(matrix).step == 4
+    assert "shared with another running process" in second.output()
+    assert "shared with another" not in first.output()
+    assert codes == [0, 0]
