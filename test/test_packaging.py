@@ -288,3 +288,68 @@ def test_colcon_install_space_provides_services_and_data(colcon_install, tmp_pat
     )
     assert help_out.returncode == 0, help_out.stderr
     assert "paper" in help_out.stdout
+
+
+def test_node_from_the_install_space_answers_a_plan_request(colcon_install, tmp_path):
+    """Start aastar_planner where `ros2 run` finds it and plan through a real client over DDS."""
+    import signal
+    import threading
+    import time
+
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+
+    from aastar_interfaces.srv import PlanPath
+
+    domain_id = (int(os.environ.get("ROS_DOMAIN_ID", "10")) + 41) % 90 + 10
+    env = install_env(colcon_install)
+    env.update(ROS_DOMAIN_ID=str(domain_id), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
+               ROS_LOG_DIR=str(tmp_path / "log"), ROS_HOME=str(tmp_path / "home"))
+    script = colcon_install / "aastar_ros" / "lib" / "aastar_ros" / "aastar_planner"
+    params = colcon_install / "aastar_ros" / "share" / "aastar_ros" / "config" / "aastar_planner.yaml"
+    log = open(tmp_path / "node.log", "w")
+    node_proc = subprocess.Popen([str(script), "--ros-args", "--params-file", str(params),
+                                  "-p", "scene_file:=free.yaml"],
+                                 cwd=tmp_path, env=env, stdout=log, stderr=subprocess.STDOUT)
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=domain_id)
+    client_node = rclpy.create_node("packaging_client", context=context)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(client_node)
+    spinner = threading.Thread(target=executor.spin, daemon=True)
+    spinner.start()
+    try:
+        client = client_node.create_client(PlanPath, "/aastar_planner/plan")
+        deadline = time.monotonic() + 60
+        while not client.wait_for_service(timeout_sec=0.2):
+            assert node_proc.poll() is None, (tmp_path / "node.log").read_text()
+            assert time.monotonic() < deadline, (tmp_path / "node.log").read_text()
+        joints = [f"joint_{i}" for i in range(1, 7)]
+        request = PlanPath.Request(learn=True, timeout=5.0)
+        request.start.name = request.goal.name = joints
+        request.start.position = [0.0, 0.3, 1.2, 0.0, 0.5, 0.0]
+        request.goal.position = [0.6, 0.5, 1.0, 0.0, 0.8, 0.0]
+        done = threading.Event()
+        future = client.call_async(request)
+        future.add_done_callback(lambda _: done.set())
+        assert done.wait(60), "no answer from the installed node"
+        response = future.result()
+    finally:
+        executor.shutdown()
+        client_node.destroy_node()
+        rclpy.try_shutdown(context=context)
+        if node_proc.poll() is None:
+            node_proc.send_signal(signal.SIGINT)
+            try:
+                node_proc.wait(15)
+            except subprocess.TimeoutExpired:
+                node_proc.kill()
+                node_proc.wait()
+        log.close()
+    output = (tmp_path / "node.log").read_text()
+    assert response.error_code == PlanPath.Response.SUCCESS, response.message
+    assert len(response.trajectory.points) >= 2 and response.learning_step == 1
+    # The installed node read its data from the install space, and kept its matrix under ROS_HOME.
+    assert str(colcon_install / "aastar_ros" / "share" / "aastar_ros" / "config" / "scenes" / "free.yaml") in output
+    assert (tmp_path / "home" / "aastar_ros" / "manutec_r2_matrix.json").is_file()
+    assert node_proc.returncode == 0, output
