@@ -15,6 +15,10 @@ Writes ``paper3d.json`` (all figures, every learning step with its matrix), ``fi
 and ``fig4_learning.png`` into the output folder, and prints the paper's Table 1 beside ours.
 
 Run: ``aastar paper [--out runs/paper]`` or ``python -m aastar_ros.experiments.paper3d``.
+
+The default rule (top_k = 1) is the one that reproduces the paper's learning curve and A_14.
+``--top-k 0`` rewards every row used by P_opt instead: it learns faster and cuts #r_C far more,
+but its long rows end in plans that need the fallback to A_0 after about a dozen steps.
 """
 
 from __future__ import annotations
@@ -55,10 +59,16 @@ PAPER_A14 = np.array([
 #: Learning steps drawn in Fig. 3 and listed in Table 1.
 FIGURE_STEPS = (1, 3, 14)
 
-#: The paper's behaviour is reproduced by the core's rule with these parameters: one unit on
-#: the weight vector of the row with the largest share of P_opt per step. Measured on the paper
-#: world, A_13 = the paper's A_14 row for row (see the README of the experiment figures).
+#: The rule setting that reproduces the paper: one unit on the weight vector of the row with the
+#: largest share of P_opt per step. Measured on the paper world (against top_k 2, all rows,
+#: proportional, decay with pruning): #P_opt 137 -> 109 -> 76 -> 32 after 1, 3, 14 steps (paper:
+#: 137 -> 133 -> 77 -> 33), and A_13 equals the paper's A_14 row for row.
 DEFAULT_RULE = LearningRule(increment=1.0, top_k=1)
+
+#: A second series run beside the paper's rule: the three rows of largest share gain one unit per
+#: step. Measured on the paper world it learns faster and computes far fewer reference points; its
+#: matrices are no longer the paper's.
+COMPARE_RULE = LearningRule(increment=1.0, top_k=3)
 
 DIM_NAMES = ("x", "y", "theta")
 
@@ -75,6 +85,7 @@ class ExperimentOptions:
     figures: bool = True
     progress: bool = True
     rule: LearningRule = DEFAULT_RULE
+    compare_rule: LearningRule | None = COMPARE_RULE
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -93,12 +104,17 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     g = parser.add_argument_group("learning rule (core LearningRule)")
     g.add_argument("--increment", type=float, default=r.increment, help=f"default {r.increment}")
-    g.add_argument("--top-k", type=int, default=r.top_k, help=f"rows rewarded per step, 0 = all used (default {r.top_k})")
+    g.add_argument("--top-k", type=int, default=r.top_k,
+                   help=f"rows rewarded per step, 0 = every row used (default {r.top_k})")
     g.add_argument("--min-share", type=float, default=r.min_share, help=f"default {r.min_share}")
     g.add_argument("--proportional", action="store_true", help="scale the increment by the row's share")
     g.add_argument("--decay", type=float, default=r.decay, help=f"default {r.decay}")
     g.add_argument("--prune-threshold", type=float, default=r.prune_threshold, help="Phi (default none)")
     g.add_argument("--seed", type=int, default=r.seed, help=f"default {r.seed}")
+    g.add_argument("--compare-top-k", type=int, default=COMPARE_RULE.top_k,
+                   help=f"top_k of a second learning series run beside the first, 0 = every row used "
+                        f"(default {COMPARE_RULE.top_k})")
+    g.add_argument("--no-compare", action="store_true", help="run the first learning series only")
 
 
 def options_from_args(args: argparse.Namespace) -> ExperimentOptions:
@@ -108,9 +124,13 @@ def options_from_args(args: argparse.Namespace) -> ExperimentOptions:
     rule = LearningRule(increment=args.increment, top_k=None if args.top_k == 0 else args.top_k,
                         min_share=args.min_share, proportional=args.proportional, decay=args.decay,
                         prune_threshold=args.prune_threshold, seed=args.seed)
+    compare = None if args.no_compare else LearningRule(
+        increment=args.increment, top_k=None if args.compare_top_k == 0 else args.compare_top_k,
+        min_share=args.min_share, proportional=args.proportional, decay=args.decay,
+        prune_threshold=args.prune_threshold, seed=args.seed)
     return ExperimentOptions(world=args.world, steps=args.steps, out=args.out, precompute=not args.lazy,
                              run_bfs=not args.no_bfs, figures=not args.no_figures,
-                             progress=not args.no_progress, rule=rule)
+                             progress=not args.no_progress, rule=rule, compare_rule=compare)
 
 
 # ---------------------------------------------------------------------------------------------- run
@@ -121,17 +141,17 @@ class _Worlds:
         self.spec, self.precompute = spec, precompute
         self.shared = World3D(spec)
         self.precompute_time_s = self.shared.precompute() if precompute else 0.0
-        self.coal_time_s = 0.0
 
     def get(self) -> World3D:
         return self.shared if self.precompute else World3D(self.spec)
 
 
 def _record(result: PlanResult, world: World3D, before: int, name: str) -> dict:
-    rec = {"algorithm": name, **result.stats(),
-           "grid_points_computed": int(world.stats.states_computed - before),
-           "rows": list(result.rows), "path": np.asarray(result.path).tolist()}
-    return rec
+    # grid_points_computed: reference points whose collision Coal computed during this plan
+    # (0 when the grid was precomputed).
+    return {"algorithm": name, **result.stats(),
+            "grid_points_computed": int(world.stats.states_computed - before),
+            "rows": list(result.rows), "path": np.asarray(result.path).tolist()}
 
 
 def run_experiment(opts: ExperimentOptions) -> dict:
@@ -145,7 +165,7 @@ def run_experiment(opts: ExperimentOptions) -> dict:
     worlds = _Worlds(spec, opts.precompute)
     a0 = AdaptiveMatrix.unit([1.0, 1.0, 1.0], names=DIM_NAMES)
     exact = SearchOptions(epsilon=1.0)
-    total = opts.steps + 1 + (1 if opts.run_bfs else 0)
+    total = opts.steps * (2 if opts.compare_rule else 1) + 1 + (1 if opts.run_bfs else 0)
     bar = tqdm(total=total, desc="aastar paper", unit="plan", disable=not opts.progress,
                file=sys.stderr) if tqdm else None
 
@@ -167,36 +187,49 @@ def run_experiment(opts: ExperimentOptions) -> dict:
                             "breadth-first search")
     result, out["astar"] = one(lambda s, g, w: plan(a0, s, g, w.is_state_valid, w.is_motion_valid, exact),
                                "standard A*")
-    learned = LearnedMatrix.fresh(a0, opts.rule)
-    # Step 0 of the learning run is the plan with A_0, which is standard A* itself.
-    steps = [{"step": 0, **{k: v for k, v in out["astar"].items() if k != "algorithm"},
-              "A": a0.table().tolist(), "rewarded": []}]
-    for n in range(1, opts.steps + 1):
-        learned = learned.update(result)
-        matrix = learned.matrix
-        result, rec = one(lambda s, g, w: plan_with_fallback(learned, s, g, w.is_state_valid,
-                                                            w.is_motion_valid, exact), f"AA* step {n}")
-        rec.pop("algorithm")
-        steps.append({"step": n, **rec, "A": matrix.table().tolist(),
-                      "rewarded": learned.history[-1]["rewarded"],
-                      "pruned": learned.history[-1]["pruned"]})
+
+    def series(rule: LearningRule, label: str) -> list[dict]:
+        learned = LearnedMatrix.fresh(a0, rule)
+        # Step 0 of a learning run is the plan with A_0, which is standard A* itself.
+        last = first
+        steps = [{"step": 0, **{k: v for k, v in out["astar"].items() if k != "algorithm"},
+                  "A": a0.table().tolist(), "rewarded": [], "pruned": []}]
+        for n in range(1, opts.steps + 1):
+            learned = learned.update(last)
+            matrix = learned.matrix
+            last, rec = one(lambda s, g, w: plan_with_fallback(learned, s, g, w.is_state_valid,
+                                                              w.is_motion_valid, exact), f"{label} step {n}")
+            rec.pop("algorithm")
+            steps.append({"step": n, **rec, "A": matrix.table().tolist(),
+                          "rewarded": learned.history[-1]["rewarded"],
+                          "pruned": learned.history[-1]["pruned"]})
+        return steps
+
+    first = result
+    out["steps"] = series(opts.rule, "AA*")
+    out["best_step"] = best_step(out["steps"])
+    out["targets"] = targets(out["astar"], out["steps"])
+    if opts.compare_rule is not None:
+        steps = series(opts.compare_rule, f"AA* top_k={opts.compare_rule.top_k}")
+        out["compare"] = {"rule": opts.compare_rule.to_dict(), "steps": steps, "best_step": best_step(steps),
+                          "targets": targets(out["astar"], steps)}
     if bar:
         bar.close()
-    out["steps"] = steps
-    out["best_step"] = int(min(range(1, len(steps)), key=lambda i: (steps[i]["path_points"], i))) \
-        if len(steps) > 1 else 0
     out["total_time_s"] = time.perf_counter() - started
-    out["targets"] = targets(out)
     out["paper"] = {"table1": {k: list(v) for k, v in PAPER_TABLE.items()}, "A14": PAPER_A14.tolist()}
     out["machine"] = {"python": platform.python_version(), "platform": platform.platform(),
                       "cpus": os.cpu_count()}
     return out
 
 
-def targets(out: dict) -> dict:
-    """Return the issue's two targets as measured in this run (steps 1..20 against A_0)."""
-    base = out["astar"]
-    learned = out["steps"][1:21]
+def best_step(steps: list[dict]) -> int:
+    """Return the learning step (>= 1) with the fewest #P_opt, 0 if there is none."""
+    return int(min(range(1, len(steps)), key=lambda i: (steps[i]["path_points"], i))) if len(steps) > 1 else 0
+
+
+def targets(base: dict, steps: list[dict]) -> dict:
+    """Return the issue's two targets as measured in one learning series (steps 1..20 against A_0)."""
+    learned = [s for s in steps[1:21] if s.get("matrix", "adaptive") == "adaptive"]
     if not learned:
         return {}
     p_best = min(learned, key=lambda s: (s["path_points"], s["step"]))
@@ -232,6 +265,17 @@ def table_rows(out: dict) -> list[tuple]:
     last = len(steps) - 1
     if last > 0 and last not in FIGURE_STEPS and last != best:
         rows.append((f"AA* ({last} learning steps)", None, steps[last]))
+    comp = out.get("compare")
+    if comp:
+        name = f"AA* top_k={comp['rule']['top_k']}"
+        csteps, t = comp["steps"], comp["targets"]
+        picks = []
+        for n, why in ((t.get("path_points_step"), "fewest P_opt"), (t.get("reference_points_step"), "fewest r_C"),
+                       (len(csteps) - 1, "last")):
+            if n and n not in [p for p, _ in picks]:
+                picks.append((n, why))
+        for n, why in sorted(picks):
+            rows.append((f"{name} ({n} learning step{'s' if n > 1 else ''}, {why})", None, csteps[n]))
     return rows
 
 
@@ -242,6 +286,8 @@ def markdown_table(out: dict) -> str:
     lines = [head, "|" + "---|" * 9]
     for name, paper, rec in table_rows(out):
         p = paper or (None, None, None)
+        if rec.get("matrix") == "initial":
+            name += " [fell back to A_0]"
         lines.append(f"| {name} | {_fmt_int(p[0])} | {rec['path_points']} | {_fmt_int(p[1])} | "
                      f"{_fmt_int(rec['reference_points'])} | {_fmt_int(p[2])} | {rec['time']:.2f} | "
                      f"{_fmt_int(rec['expansions'])} | {rec['cost']:g} |")
@@ -272,13 +318,27 @@ def report(out: dict) -> str:
     n = 14 if len(steps) > 14 else len(steps) - 1
     parts.append(f"A_{n} (after {n} updates) beside the paper's A_14:")
     parts.append(matrix_text(steps[n]["A"]))
-    t = out.get("targets") or {}
-    if t:
-        parts += ["", "Targets (learning steps 1..20 against standard A*):",
+    same = [s["step"] for s in steps if np.array_equal(np.asarray(s["A"]), PAPER_A14)]
+    if same:
+        parts.append(f"The paper's A_14 is our A_{same[0]} exactly (learning step {same[0]}: "
+                     f"#P_opt {steps[same[0]]['path_points']}).")
+    series = [(f"paper rule (top_k={out['rule']['top_k']})", out.get("targets") or {})]
+    if out.get("compare"):
+        series.append((f"top_k={out['compare']['rule']['top_k']}", out["compare"]["targets"]))
+    for name, t in series:
+        if not t:
+            continue
+        parts += ["", f"Targets, {name}, learning steps 1..20 against standard A* (plans with the learned matrix):",
                   f"  #P_opt {t['path_points_ratio']:.2f}x smaller (step {t['path_points_step']}; target >= 3x): "
                   f"{'met' if t['path_points_met'] else 'NOT met'}",
                   f"  #r_C   {t['reference_points_ratio']:.2f}x smaller (step {t['reference_points_step']}; "
                   f"target >= 10x): {'met' if t['reference_points_met'] else 'NOT met'}"]
+    for name, steps_of in ((series[0][0], out["steps"]), *(((series[1][0], out["compare"]["steps"]),)
+                                                             if out.get("compare") else ())):
+        fallbacks = [s["step"] for s in steps_of if s.get("matrix") == "initial"]
+        if fallbacks:
+            parts.append(f"{name}: the learned matrix exhausted the search at steps {fallbacks}; "
+                         f"those plans fell back to A_0.")
     parts.append(f"Total run time {out['total_time_s']:.1f} s.")
     return "\n".join(parts)
 
@@ -331,16 +391,26 @@ def draw_figures(out: dict, folder: Path) -> list[Path]:
 
     fig, ax = plt.subplots(figsize=(7, 4.2))
     xs = [s["step"] for s in steps]
-    ax.plot(xs, [s["path_points"] for s in steps], "-o", color="tab:blue", label="#P_opt")
+    ax.plot(xs, [s["path_points"] for s in steps], "-o", color="tab:blue", label="#P_opt, paper rule")
     ax.set_xlabel("learning step")
     ax.set_ylabel("#P_opt (reference points on the optimal path)", color="tab:blue")
     ax.set_xticks(xs)
     ax.grid(alpha=0.3)
     ax2 = ax.twinx()
     ax2.plot(xs, [s["reference_points"] for s in steps], "--s", color="tab:orange", markersize=3,
-             label="#r_C")
+             label="#r_C, paper rule")
     ax2.set_ylabel("#r_C (reference points computed)", color="tab:orange")
     ax2.set_ylim(bottom=0)
+    comp = out.get("compare")
+    if comp:
+        cs = comp["steps"]
+        label = f"top_k={comp['rule']['top_k']}"
+        ax.plot([s["step"] for s in cs], [s["path_points"] for s in cs], ":o", color="tab:blue", alpha=0.45,
+                markersize=3, label=f"#P_opt, {label}")
+        ax2.plot([s["step"] for s in cs], [s["reference_points"] for s in cs], ":s", color="tab:orange",
+                 alpha=0.45, markersize=3, label=f"#r_C, {label}")
+    lines = ax.get_lines() + ax2.get_lines()
+    ax.legend(lines, [ln.get_label() for ln in lines], fontsize=8, loc="upper right")
     ax.set_title("Learning progress (step 0 = A_0, standard A*)")
     fig.tight_layout()
     f4 = folder / "fig4_learning.png"

@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import coal
 import numpy as np
@@ -118,7 +118,6 @@ class CollisionStats:
     cache_hits: int = 0
     motion_checks: int = 0
     precompute_time_s: float = 0.0
-    extra: dict = field(default_factory=dict)
 
 
 class World3D:

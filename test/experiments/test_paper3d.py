@@ -28,10 +28,14 @@ def test_writes_strict_json_with_every_step(run_dir):
     a0 = np.array(data["steps"][0]["A"])
     np.testing.assert_array_equal(a0, np.array(data["initial_matrix"]))
     np.testing.assert_array_equal(np.abs(a0[:, :3]).sum(axis=1), np.ones(6))
-    # Each update rewards one row (top_k = 1) by one unit on every entry of its weight vector.
-    for before, after in zip(data["steps"], data["steps"][1:]):
-        changed = np.flatnonzero(np.any(np.array(after["A"]) != np.array(before["A"]), axis=1))
-        assert changed.tolist() == after["rewarded"]
+    # Each update rewards top_k rows by one unit on every entry of their weight vectors.
+    for series, top_k in ((data["steps"], 1), (data["compare"]["steps"], 3)):
+        for before, after in zip(series, series[1:]):
+            a, b = np.array(before["A"]), np.array(after["A"])
+            changed = np.flatnonzero(np.any(a != b, axis=1))
+            assert sorted(after["rewarded"]) == changed.tolist() and len(changed) <= top_k
+            for i in changed:
+                np.testing.assert_allclose(b[i], a[i] / np.abs(a[i]).max() * (np.abs(a[i]).max() + 1))
     # Standard A* is optimal, BFS is not allowed to beat it.
     assert data["astar"]["cost"] <= data["bfs"]["cost"]
     assert data["steps"][0]["path_points"] == data["astar"]["path_points"]

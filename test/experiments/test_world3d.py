@@ -103,7 +103,9 @@ def test_bottleneck_forces_rotation(spec):
              lambda a, b: world.is_motion_valid([a[0], a[1], t0], [b[0], b[1], t0]))
     if spec is SMALL_WORLD:
         result = plan(AdaptiveMatrix.unit([1.0, 1.0, 1.0]), start, goal, world.is_state_valid, world.is_motion_valid)
-        wall_rows = (result.path[:, 1] + 0.5 > spec.wall_y_min_units) & (result.path[:, 1] - 0.5 < spec.wall_y_max_units)
+        y = result.path[:, 1]
+        wall_rows = (y + 0.5 > spec.wall_y_min_units) & (y - 0.5 < spec.wall_y_max_units)
+        assert wall_rows.any()
         assert np.all(np.abs(result.path[wall_rows, 2] - t0) * spec.theta_step_deg >= 30)
 
 
