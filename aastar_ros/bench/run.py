@@ -542,6 +542,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--anytime-budget", type=float,
                         help=f"budget of anytime AA* and the optimising OMPL planner [s] (default {d.anytime_budget_s})")
     parser.add_argument("--learning-steps", type=int, help=f"learning steps (default {d.learning_steps})")
+    parser.add_argument("--learn-budget", type=float, help=f"budget per plan while learning [s] (default {d.learn_budget_s})")
+    parser.add_argument("--bfs-expansions", type=int, help=f"BFS expansion budget (default {d.bfs_max_expansions})")
+    parser.add_argument("--astar-expansions", type=int,
+                        help=f"exact A* expansion budget (default {d.astar_max_expansions})")
     parser.add_argument("--rules", help=f"comma-separated learning rules to compare (known: {', '.join(DEFAULT_RULES)})")
     parser.add_argument("--ompl-optimal", help=f"optimising OMPL planner (default {d.ompl_optimal})")
     parser.add_argument("--planners", help=f"comma-separated subset of: {', '.join(PLANNERS)}")
@@ -554,7 +558,8 @@ def options_from_args(args) -> BenchOptions:
     options = BenchOptions(**QUICK) if args.quick else BenchOptions()
     overrides = {"repetitions": args.repetitions, "seed": args.seed, "budget_s": args.budget,
                  "anytime_budget_s": args.anytime_budget, "learning_steps": args.learning_steps,
-                 "ompl_optimal": args.ompl_optimal, "save_paths": True if args.save_paths else None}
+                 "ompl_optimal": args.ompl_optimal, "learn_budget_s": args.learn_budget,
+                 "bfs_max_expansions": args.bfs_expansions, "astar_max_expansions": args.astar_expansions, "save_paths": True if args.save_paths else None}
     if args.rules:
         names = tuple(n.strip() for n in args.rules.split(",") if n.strip())
         unknown = [n for n in names if n not in DEFAULT_RULES]
