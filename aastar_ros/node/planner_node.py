@@ -92,6 +92,14 @@ def np_path_for_warmup(robot: RobotModel):
     return np.vstack([mid, mid + 0.01])
 
 
+def names_code(code: int) -> str:
+    """Return the PlanPath.Response constant name of an error code."""
+    for name in dir(R):
+        if name.isupper() and getattr(R, name) == code:
+            return name
+    return str(code)
+
+
 class ConfigError(ValueError):
     """A parameter value is unusable; the message names the parameter."""
 
@@ -282,6 +290,7 @@ class PlannerNode(Node):
         response.matrix_used = result.matrix
         response.validity_checks = int(result.state_checks + result.motion_checks)
 
+        searched = time.perf_counter()
         try:
             traj = time_parameterize(result.path, self.limits, checker.is_state_valid, checker.explain,
                                      self.trajectory_options)
@@ -309,6 +318,10 @@ class PlannerNode(Node):
         response.error_code = code
         response.message = message
         self.trajectory_pub.publish(response.trajectory)
+        self.get_logger().info(
+            f"plan: {names_code(code)}, search {searched - started:.3f} s ({result.expansions} expansions, "
+            f"{result.path_points} points), trajectory {time.perf_counter() - searched:.3f} s "
+            f"(attempt {traj.attempts}, {len(traj.times)} points, {traj.duration:.2f} s long), step {step}")
 
     @staticmethod
     def _fill_stats(response, stats: dict) -> None:

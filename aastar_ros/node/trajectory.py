@@ -195,7 +195,7 @@ def geometric_candidates(path: np.ndarray, max_attempts: int) -> list[np.ndarray
 # -- timing ------------------------------------------------------------------------------------------------------
 
 
-def _toppra_trajectory(waypoints: np.ndarray, limits: JointLimits, headroom: float):
+def _toppra_trajectory(waypoints: np.ndarray, limits: JointLimits, headroom: float, min_grid: int = 100):
     import toppra
     import toppra.algorithm
     import toppra.constraint
@@ -210,7 +210,7 @@ def _toppra_trajectory(waypoints: np.ndarray, limits: JointLimits, headroom: flo
         geometric = toppra.SplineInterpolator(ss, waypoints)
     constraints = [toppra.constraint.JointVelocityConstraint(limits.velocity * headroom),
                    toppra.constraint.JointAccelerationConstraint(limits.acceleration * headroom)]
-    n_grid = int(min(1000, max(100, 10 * len(waypoints))))
+    n_grid = int(min(1000, max(min_grid, 10 * len(waypoints))))
     gridpoints = np.linspace(0.0, 1.0, n_grid + 1)
     # Constant path acceleration between grid points: the trajectory is smooth inside each grid interval,
     # so points placed at the grid times are joined almost exactly by a controller's cubic interpolation
@@ -344,7 +344,8 @@ def _timed_polyline(polyline, limits, headroom, start, goal, options):
     times, positions, velocities = [np.zeros(1)], [polyline[:1]], [np.zeros((1, polyline.shape[1]))]
     offset = 0.0
     for q0, q1 in zip(polyline[:-1], polyline[1:]):
-        timed, grid = _toppra_trajectory(np.vstack([q0, q1]), limits, headroom)
+        # A straight rest-to-rest segment is simple: a coarser grid keeps the point count down.
+        timed, grid = _toppra_trajectory(np.vstack([q0, q1]), limits, headroom, min_grid=40)
         if timed is None:
             return None
         part = sample(timed, grid, q0, q1, options.min_period_s)
