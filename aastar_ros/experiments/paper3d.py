@@ -185,8 +185,8 @@ def run_experiment(opts: ExperimentOptions) -> dict:
     if opts.run_bfs:
         _, out["bfs"] = one(lambda s, g, w: breadth_first_search(a0, s, g, w.is_state_valid, w.is_motion_valid),
                             "breadth-first search")
-    result, out["astar"] = one(lambda s, g, w: plan(a0, s, g, w.is_state_valid, w.is_motion_valid, exact),
-                               "standard A*")
+    first, out["astar"] = one(lambda s, g, w: plan(a0, s, g, w.is_state_valid, w.is_motion_valid, exact),
+                              "standard A*")
 
     def series(rule: LearningRule, label: str) -> list[dict]:
         learned = LearnedMatrix.fresh(a0, rule)
@@ -205,7 +205,6 @@ def run_experiment(opts: ExperimentOptions) -> dict:
                           "pruned": learned.history[-1]["pruned"]})
         return steps
 
-    first = result
     out["steps"] = series(opts.rule, "AA*")
     out["best_step"] = best_step(out["steps"])
     out["targets"] = targets(out["astar"], out["steps"])

@@ -36,6 +36,8 @@ def test_writes_strict_json_with_every_step(run_dir):
             assert sorted(after["rewarded"]) == changed.tolist() and len(changed) <= top_k
             for i in changed:
                 np.testing.assert_allclose(b[i], a[i] / np.abs(a[i]).max() * (np.abs(a[i]).max() + 1))
+    # Learning shortens P_opt on this task (the paper's Fig. 4): fewer points after 4 steps than with A_0.
+    assert data["steps"][STEPS]["path_points"] < data["steps"][0]["path_points"]
     # Standard A* is optimal, BFS is not allowed to beat it.
     assert data["astar"]["cost"] <= data["bfs"]["cost"]
     assert data["steps"][0]["path_points"] == data["astar"]["path_points"]
