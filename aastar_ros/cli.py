@@ -17,8 +17,10 @@ import sys
 SUBCOMMANDS = {
     "paper": ("aastar_ros.experiments.paper3d", "reproduce the paper's 3D experiment (Table 1, Fig. 3, Fig. 4)"),
     "plan": ("aastar_ros.robot.cli_plan", "plan one manutec r2 task and print its statistics"),
+    "learn": ("aastar_ros.robot.cli_learn", "learn a matrix over a task set; write the matrix file and a learning curve"),
     "demo": ("aastar_ros.node.demo", "start the planner node and send it a task set with learning on"),
     "bench": ("aastar_ros.bench.run", "benchmark Adaptive AA* against BFS, A* and OMPL on task sets"),
+    "soak": ("aastar_ros.node.soak", "soak the planner node: load of valid and invalid requests, SIGKILLs while learning"),
 }
 
 

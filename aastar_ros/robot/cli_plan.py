@@ -313,7 +313,10 @@ def _run(args) -> int:
     if learned is None:
         label = f"unit ({opts.joint_step:g} rad)"
     else:
-        label = f"{args.matrix} step {learned.step} ({result.matrix})"
+        same = learned.best is not None and learned.matrix == learned.best
+        label = (f"{args.matrix}: {learned.step} steps learned, current matrix"
+                 + (f" = best of step {learned.best_step}" if same else "")
+                 + (", fell back to the initial matrix" if result.matrix != "adaptive" else ""))
     print(format_table(_stats_rows(result, label, checker, time.perf_counter() - t_total)))
     report = verify_path(checker, result.path, args.verify_step)
     step = args.verify_step if args.verify_step is not None else checker.resolution / 4
