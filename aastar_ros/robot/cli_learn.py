@@ -70,7 +70,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                       help="preset the options below start from (default: paper)")
     for option, (name, kind, text) in RULE_OPTIONS.items():
         extra = {"choices": ("path_points", "expansions", "cost", "time")} if option == "keep-best-by" else {}
-        rule.add_argument(f"--{option}", dest=f"rule_{name}", type=kind, default=None, help=text, **extra)
+        metavar = None if extra else {int: "N", float: "X"}.get(kind)
+        rule.add_argument(f"--{option}", dest=f"rule_{name}", type=kind, default=None, metavar=metavar, help=text,
+                          **extra)
     rule.add_argument("--proportional", dest="rule_proportional", action="store_const", const=True, default=None,
                       help="scale the increment by the row's share of the paths' steps")
     add_robot_arguments(parser)
