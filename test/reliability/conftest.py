@@ -1,0 +1,22 @@
+"""Fixtures of the reliability tests: each module gets a ROS domain the node tests do not use."""
+
+import os
+
+import pytest
+
+# Offsets from the run's domain: the node tests take 0..36 (by module name) and the packaging test 41.
+_OFFSETS = {"test_fuzz_plan": 45, "test_crash_safety": 46, "test_concurrency": 47, "test_scene_swap": 48,
+            "test_trajectory_validator": 49}
+
+
+@pytest.fixture(scope="module")
+def domain_id(request):
+    """Return this module's ROS_DOMAIN_ID (10..99)."""
+    base = int(os.environ.get("ROS_DOMAIN_ID", "10"))
+    name = request.module.__name__.rsplit(".", 1)[-1]
+    return (base + _OFFSETS[name]) % 90 + 10
+
+
+@pytest.fixture(scope="module")
+def work(tmp_path_factory):
+    return tmp_path_factory.mktemp("reliability")
