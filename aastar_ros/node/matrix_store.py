@@ -84,6 +84,7 @@ class MatrixStore:
             self._log("warn", f"matrix file {self.path} is shared with another running process; "
                               "it is re-read before every update so that no learning step is lost")
         with self._file_lock():
+            self._remove_orphans()
             self._learned = self._load()
             self._seen = _file_id(self.path)
 
@@ -103,6 +104,24 @@ class MatrixStore:
         if self._owner_fd is not None:
             os.close(self._owner_fd)
             self._owner_fd = None
+
+    def _remove_orphans(self, min_age_s: float = 30.0) -> None:
+        """Delete temporary files of saves that a crash interrupted (the caller holds the file lock).
+
+        Every store saves under the file lock, so while it is held no temporary file belongs to a live store's
+        save; the age limit spares a save by a program that does not take the lock (a save takes milliseconds).
+        """
+        now = time.time()
+        orphans = []
+        for candidate in sorted(self.path.parent.glob(f".{self.path.name}.*.tmp")):
+            try:
+                if now - candidate.stat().st_mtime >= min_age_s:
+                    candidate.unlink()
+                    orphans.append(candidate)
+            except FileNotFoundError:
+                pass
+        if orphans:
+            self._log("warn", f"removed {len(orphans)} temporary file(s) of interrupted saves next to {self.path}")
 
     # -- loading -----------------------------------------------------------------------------------------------------
 

@@ -16,6 +16,7 @@ lost or applied twice, the matrix file was unusable after a kill, or the node di
 from __future__ import annotations
 
 import argparse
+import itertools
 import math
 import os
 import random
@@ -112,6 +113,9 @@ class NodeChild:
 # -- clients -----------------------------------------------------------------------------------------------------
 
 
+_SERIAL = itertools.count()
+
+
 class Clients:
     """A context on `domain_id` with `count` client nodes (one PlanPath client each), spun in a thread."""
 
@@ -124,7 +128,8 @@ class Clients:
         self.context = rclpy.Context()
         rclpy.init(context=self.context, domain_id=domain_id)
         self.executor = MultiThreadedExecutor(num_threads=max(2, count), context=self.context)
-        self.nodes = [rclpy.create_node(f"aastar_soak_client_{os.getpid()}_{i}", context=self.context)
+        serial = next(_SERIAL)
+        self.nodes = [rclpy.create_node(f"aastar_soak_client_{os.getpid()}_{serial}_{i}", context=self.context)
                       for i in range(count)]
         self.clients = [node.create_client(PlanPath, service) for node in self.nodes]
         for node in self.nodes:
@@ -512,8 +517,12 @@ class KillReport:
 
 
 def run_kills(work: Path, domain_id: int, mix: RequestMix, scene: Path, kills: int, seed: int,
-              window_s: float = 1.5, log=print, matrix: Path | None = None) -> KillReport:
-    """Start, load and SIGKILL the node `kills` times; check the matrix file after each kill."""
+              window_s: float = 1.5, log=print, matrix: Path | None = None, write_share: float = 0.3) -> KillReport:
+    """Start, load and SIGKILL the node `kills` times; check the matrix file after each kill.
+
+    window_s: kills at a random moment come within this many seconds after the first answer.
+    write_share: share of kills aimed at a save (sent the moment a temporary file of the matrix appears).
+    """
     from ..core import MatrixFileError, load_matrix
 
     matrix = matrix or work / "kill_matrix.json"
@@ -528,7 +537,10 @@ def run_kills(work: Path, domain_id: int, mix: RequestMix, scene: Path, kills: i
     try:
         for trial in range(kills):
             node = NodeChild(domain_id, work / f"kill_node_{trial}.log", matrix, str(scene), mix.timeout_s)
-            early = rng.random() < 0.2        # some kills hit the start-up (loading the file), most the learning
+            # Some kills hit the start-up (loading the file), some the save itself (the moment its temporary file
+            # appears), the rest a random moment of the learning loop.
+            draw = rng.random()
+            early, at_write = draw < 0.2, 0.2 <= draw < 0.2 + write_share
             acked = last_file_step
             sent_learn = 0
             first_ack = None
@@ -565,7 +577,10 @@ def run_kills(work: Path, domain_id: int, mix: RequestMix, scene: Path, kills: i
                     break
                 th = threading.Thread(target=sender, daemon=True)
                 th.start()
-                time.sleep(rng.uniform(0.0, window_s))
+                if at_write:
+                    _wait_for_temp_file(matrix, before, 3 * window_s + mix.timeout_s)
+                else:
+                    time.sleep(rng.uniform(0.0, window_s))
             node.kill()
             report.kills += 1
             stop.set()
@@ -604,6 +619,19 @@ def run_kills(work: Path, domain_id: int, mix: RequestMix, scene: Path, kills: i
         report.problems.append(str(exc))
     report.seconds = time.monotonic() - t0
     return report
+
+
+def _wait_for_temp_file(matrix: Path, before: set, timeout_s: float) -> bool:
+    """Poll (about every 0.2 ms) until a new temporary file of `matrix` exists: a save is under way."""
+    prefix, folder = f".{matrix.name}.", str(matrix.parent)
+    old = {p.name for p in before}
+    end = time.monotonic() + timeout_s
+    while time.monotonic() < end:
+        for name in os.listdir(folder):
+            if name.startswith(prefix) and name.endswith(".tmp") and name not in old:
+                return True
+        time.sleep(0.0002)
+    return False
 
 
 def _answered(node: NodeChild) -> bool:
