@@ -140,12 +140,14 @@ def test_hostile_requests_all_get_a_defined_code_in_time(node):
     @settings(max_examples=MAX_EXAMPLES, deadline=None, derandomize=True, database=None,
               suppress_health_check=list(HealthCheck))
     @given(start=joint_state(bases), goal=joint_state(bases), timeout=TIMEOUT, learn=st.booleans(),
-           same=st.booleans())
-    def fuzz(start, goal, timeout, learn, same):
+           pairing=st.sampled_from(["independent"] * 4 + ["same", "into_collision"]))
+    def fuzz(start, goal, timeout, learn, pairing):
         if time.monotonic() > t_end:
             return   # the storm's time bound: later examples are not sent
-        if same:
+        if pairing == "same":
             goal = start
+        elif pairing == "into_collision":   # a valid start, so that the goal's collision is what gets reported
+            start, goal = (list(JOINTS), list(tasks.tasks[0].start)), (list(JOINTS), list(collision))
         request = plan_request(start[1], goal[1], learn, timeout, start_names=start[0], goal_names=goal[0])
         budget = DEFAULT_TIMEOUT_S if timeout == 0 else timeout
         deadline = (min(budget, 30.0) if math.isfinite(budget) and budget > 0 else 0.0) + MARGIN_S
