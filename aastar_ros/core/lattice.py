@@ -17,6 +17,7 @@ which is still an admissible, consistent bound (each y.d is), only less informed
 
 from __future__ import annotations
 
+import functools
 import itertools
 import math
 
@@ -38,6 +39,12 @@ class Lattice:
         quantum: lattice quantum, in the units of the dimensions (> 0).
     """
 
+    @staticmethod
+    @functools.lru_cache(maxsize=64)
+    def of(matrix, quantum: float) -> "Lattice":
+        """Return the lattice of an AdaptiveMatrix (immutable, so built once and kept)."""
+        return Lattice(matrix.moves, matrix.costs, quantum)
+
     def __init__(self, moves: np.ndarray, costs: np.ndarray, quantum: float):
         if not (quantum > 0 and math.isfinite(quantum)):
             raise MatrixError(f"quantum must be finite and > 0, got {quantum!r}")
@@ -51,13 +58,16 @@ class Lattice:
         self.m, self.k = self.steps.shape
         self.step_tuples = [tuple(row) for row in self.steps.tolist()]
         # Goal region: an offset the matrix can cover within one step in every dimension.
-        self.reach_lo = np.minimum(0, self.steps.min(axis=0)) - 1e-9
-        self.reach_hi = np.maximum(0, self.steps.max(axis=0)) + 1e-9
+        # (with a tolerance of 1e-6 quanta, the same as for a goal that lies on the lattice)
+        self.reach_lo = np.minimum(0, self.steps.min(axis=0)) - 1e-6
+        self.reach_hi = np.maximum(0, self.steps.max(axis=0)) + 1e-6
         self._check_positive_span()
         self.duals = self._dual_vertices()
         self.exact = self._exact
-        # Per quantum of offset, so h(key) = max(duals_q @ (goal_key - key)).
+        # Per quantum of offset, so h(key) = max(duals_q @ (goal_key - key)); for the successors of a
+        # point, h = max over duals of (duals_q @ (goal_key - key) - duals_q @ step_i).
         self.duals_q = self.duals * self.quantum
+        self.dual_steps = self.duals_q @ self.steps.T             # (n_duals, m)
 
     # -- positive span ---------------------------------------------------------------------------
     def _check_positive_span(self) -> None:
@@ -115,6 +125,11 @@ class Lattice:
         """Return the lower bound of the cost from each key (rows of `keys`) to the goal key (float)."""
         d = goal_key - keys                      # (n, k) in quanta
         h = (d @ self.duals_q.T).max(axis=1)
+        return np.maximum(h, 0.0)
+
+    def successor_heuristic(self, goal_key: np.ndarray, key: np.ndarray) -> np.ndarray:
+        """Return the lower bound from each successor key + step_i of `key` (one per row) to the goal."""
+        h = ((self.duals_q @ (goal_key - key))[:, None] - self.dual_steps).max(axis=0)
         return np.maximum(h, 0.0)
 
     def in_goal_region(self, offset_q: np.ndarray) -> bool:

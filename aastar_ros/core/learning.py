@@ -47,8 +47,13 @@ class LearningRule:
         prune_threshold: Phi; a row whose smallest weight falls below it is replaced (None = never).
         seed: seed of the random rows that replace pruned ones.
         keep_best_by: score of the best matrix kept, one of "path_points", "expansions", "cost", "time"
-            (smaller is better, summed over the results of an update).
+            (smaller is better, summed over the results of an update; fewer failed tasks always wins).
         max_weight: upper limit of any weight, so one row cannot grow without bound (None = no limit).
+        on_fallback: when a task needed the initial matrix (the learned one exhausted its search):
+            "rollback" makes the best matrix current again (the initial one if the best is the current),
+            "keep" goes on with the current matrix.
+        random_rows: "real" draws replacement rows with real components; "grid" draws integer multiples
+            of each dimension's base step, so grid worlds stay on their grid.
     """
 
     increment: float = 1.0
@@ -60,26 +65,44 @@ class LearningRule:
     seed: int = 0
     keep_best_by: str = "path_points"
     max_weight: float | None = None
+    on_fallback: str = "rollback"
+    random_rows: str = "real"
 
     def __post_init__(self):
         def bad(name, why):
             raise InvalidInputError(f"LearningRule.{name} = {getattr(self, name)!r}: {why}")
-        if not (isinstance(self.increment, (int, float)) and math.isfinite(self.increment)
-                and self.increment > 0):
-            bad("increment", "must be a finite number > 0")
-        if self.top_k is not None and (not isinstance(self.top_k, int) or self.top_k < 1):
+
+        def number(name, optional=False):
+            value = getattr(self, name)
+            if value is None and optional:
+                return None
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+                bad(name, "must be a finite number" + (" or None" if optional else ""))
+            return value
+
+        if number("increment") <= 0:
+            bad("increment", "must be > 0")
+        if self.top_k is not None and (isinstance(self.top_k, bool) or not isinstance(self.top_k, int)
+                                       or self.top_k < 1):
             bad("top_k", "must be a positive integer or None")
-        if not 0.0 <= self.min_share <= 1.0:
+        if not 0.0 <= number("min_share") <= 1.0:
             bad("min_share", "must be between 0 and 1")
-        if not (math.isfinite(self.decay) and self.decay >= 0):
+        if number("decay") < 0:
             bad("decay", "must be >= 0")
-        if self.prune_threshold is not None and not (math.isfinite(self.prune_threshold)
-                                                     and self.prune_threshold > 0):
+        threshold = number("prune_threshold", optional=True)
+        if threshold is not None and threshold <= 0:
             bad("prune_threshold", "must be > 0 or None")
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
+            bad("seed", "must be an integer >= 0")
         if self.keep_best_by not in SCORES:
             bad("keep_best_by", f"must be one of {SCORES}")
-        if self.max_weight is not None and not (math.isfinite(self.max_weight) and self.max_weight >= 1):
+        cap = number("max_weight", optional=True)
+        if cap is not None and cap < 1:
             bad("max_weight", "must be >= 1 or None")
+        if self.on_fallback not in ("rollback", "keep"):
+            bad("on_fallback", "must be 'rollback' or 'keep'")
+        if self.random_rows not in ("real", "grid"):
+            bad("random_rows", "must be 'real' or 'grid'")
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -119,6 +142,7 @@ class LearnedMatrix:
     best: AdaptiveMatrix | None = None
     best_step: int = 0
     best_score: float = math.inf
+    best_failed: int = 0
     quantum: float = 1e-6
     meta: dict = field(default_factory=dict, compare=False)
 
@@ -133,30 +157,44 @@ class LearnedMatrix:
     def names(self) -> tuple[str, ...]:
         return self.initial.names
 
-    def update(self, results: PlanResult | Iterable[PlanResult]) -> "LearnedMatrix":
+    def update(self, results: PlanResult | Iterable[PlanResult], failures: int = 0) -> "LearnedMatrix":
         """Return the state after one learning step from the results of plans made with `self.matrix`.
 
-        Results solved by the initial matrix (the fallback) carry no information on the current rows and
-        are only recorded.
+        Args:
+            results: the solved tasks of this step.
+            failures: tasks of this step that were not solved at all (they count against the matrix).
+
+        Results solved by the initial matrix (the fallback) carry no information on the current rows: they
+        are recorded and count as failed for the choice of the best matrix.
         """
         if isinstance(results, PlanResult):
             results = [results]
         results = list(results)
-        if not results:
-            raise InvalidInputError("update needs at least one PlanResult")
+        if not isinstance(failures, int) or failures < 0:
+            raise InvalidInputError(f"failures must be an integer >= 0, got {failures!r}")
+        if not results and not failures:
+            raise InvalidInputError("update needs at least one PlanResult or failure")
         used = [r for r in results if r.matrix == "adaptive"]
         rule, matrix = self.rule, self.matrix
         score = float(sum(getattr(r, rule.keep_best_by) for r in results))
-        entry = {"step": self.step + 1, "tasks": len(results), "score": score,
+        failed = failures + len(results) - len(used)
+        entry = {"step": self.step + 1, "tasks": len(results) + failures, "failed": failed, "score": score,
                  "path_points": [int(r.path_points) for r in results],
                  "expansions": [int(r.expansions) for r in results],
                  "cost": [float(r.cost) for r in results],
                  "matrix_used": [r.matrix for r in results], "rewarded": [], "pruned": []}
 
-        # The best matrix is judged on the plans it made (those before this update).
-        best, best_step, best_score = self.best, self.best_step, self.best_score
-        if len(used) == len(results) and score < best_score:
-            best, best_step, best_score = matrix, self.step, score
+        # The best matrix is judged on the plans it made (those before this update): fewest failed
+        # tasks first, then the score.
+        best, best_step, best_score, best_failed = self.best, self.best_step, self.best_score, self.best_failed
+        if self.step == 0 or (failed, score) < (best_failed, best_score):
+            best, best_step, best_score, best_failed = matrix, self.step, score, failed
+
+        if failed and rule.on_fallback == "rollback":
+            back = best if best != matrix else self.initial
+            entry["rolled_back_to"] = best_step if best != matrix else "initial"
+            return replace(self, matrix=back, step=self.step + 1, history=self.history + (entry,),
+                           best=best, best_step=best_step, best_score=best_score, best_failed=best_failed)
 
         weights = matrix.weights.copy()
         moves, costs = matrix.base_moves.copy(), matrix.base_costs.copy()
@@ -173,19 +211,19 @@ class LearnedMatrix:
         if used and rule.decay > 0:
             unused = uses == 0
             weights[unused] -= rule.decay
+        # A decayed weight is held at a small positive floor, never <= 0.
+        np.maximum(weights, 1e-3, out=weights)
         if used and rule.prune_threshold is not None:
             rng = np.random.default_rng([rule.seed, self.step + 1])
             for i in np.flatnonzero(weights.min(axis=1) < rule.prune_threshold):
-                new = _random_row(matrix, moves, costs, int(i), rng, self.quantum)
+                new = _random_row(matrix, moves, costs, weights, int(i), rng, self.quantum, rule.random_rows)
                 if new is not None:
                     moves[i], costs[i] = new
                     weights[i] = 1.0
                     entry["pruned"].append(int(i))
-        # A decayed weight that was not pruned is held at a small positive floor, never <= 0.
-        np.maximum(weights, 1e-3, out=weights)
         new_matrix = matrix.with_rows(moves, costs, weights)
         return replace(self, matrix=new_matrix, step=self.step + 1, history=self.history + (entry,),
-                       best=best, best_step=best_step, best_score=best_score)
+                       best=best, best_step=best_step, best_score=best_score, best_failed=best_failed)
 
     def rollback(self) -> "LearnedMatrix":
         """Return the state with the best matrix seen as the current matrix."""
@@ -196,19 +234,31 @@ class LearnedMatrix:
         return LearnedMatrix.fresh(self.initial, self.rule, self.quantum)
 
 
-def _random_row(matrix: AdaptiveMatrix, moves, costs, i: int, rng, quantum: float):
-    """Draw a random row for row i that keeps the rows positively spanning; None after 20 tries."""
-    scale = np.abs(matrix.base_moves).max(axis=0)
-    rate = float(np.min(matrix.base_costs / np.abs(matrix.base_moves).sum(axis=1)))
+def _random_row(matrix: AdaptiveMatrix, moves, costs, weights, i: int, rng, quantum: float,
+                kind: str = "real"):
+    """Draw a random row for row i that keeps the rows (with `weights`) positively spanning.
+
+    Its cost is the cheapest cost per unit length (L1) of the base rows times its length. Return
+    (move, cost), or None after 20 tries.
+    """
+    base = np.abs(matrix.base_moves)
+    scale = base.max(axis=0)
+    rate = float(np.min(matrix.base_costs / base.sum(axis=1)))
+    # Each dimension's base step: the smallest non-zero component in that column.
+    step = np.where(base > 0, base, np.inf).min(axis=0)
     for _ in range(20):
-        move = rng.uniform(-1.0, 1.0, size=matrix.k) * scale
+        if kind == "grid":
+            reach = np.maximum(1, np.rint(scale / step)).astype(int)
+            move = rng.integers(-reach, reach + 1) * step
+        else:
+            move = rng.uniform(-1.0, 1.0, size=matrix.k) * scale
         if np.all(np.abs(move) < quantum):
             continue
         cost = rate * float(np.abs(move).sum())
         trial_moves = moves.copy()
         trial_costs = costs.copy()
         trial_moves[i], trial_costs[i] = move, cost
-        eff = matrix.weights.copy()
+        eff = weights.copy()
         eff[i] = 1.0
         try:
             Lattice(eff[:, :-1] * trial_moves, eff[:, -1] * trial_costs, quantum)
@@ -219,7 +269,8 @@ def _random_row(matrix: AdaptiveMatrix, moves, costs, i: int, rng, quantum: floa
 
 
 def plan_with_fallback(learned: LearnedMatrix | AdaptiveMatrix, start, goal, is_state_valid: Callable,
-                       is_motion_valid: Callable, options: SearchOptions = SearchOptions()) -> PlanResult:
+                       is_motion_valid: Callable, options: SearchOptions = SearchOptions(),
+                       guide: Callable | None = None) -> PlanResult:
     """Plan with the current matrix; if it exhausts the search, retry with the initial matrix.
 
     Learning must never make a solvable task unsolvable: long learned rows can skip over the only narrow
@@ -231,7 +282,7 @@ def plan_with_fallback(learned: LearnedMatrix | AdaptiveMatrix, start, goal, is_
         current, initial = learned, learned.initial()
     started = time.perf_counter()
     try:
-        return plan(current, start, goal, is_state_valid, is_motion_valid, options)
+        return plan(current, start, goal, is_state_valid, is_motion_valid, options, guide)
     except SearchExhaustedError as exhausted:
         if current == initial:
             raise
@@ -241,7 +292,7 @@ def plan_with_fallback(learned: LearnedMatrix | AdaptiveMatrix, start, goal, is_
     if options.max_expansions is not None:
         left = options.max_expansions - first.get("expansions", 0)
         options = replace(options, max_expansions=max(1, left))
-    result = plan(initial, start, goal, is_state_valid, is_motion_valid, options)
+    result = plan(initial, start, goal, is_state_valid, is_motion_valid, options, guide)
     return replace(result, matrix="initial",
                    expansions=result.expansions + first.get("expansions", 0),
                    state_checks=result.state_checks + first.get("state_checks", 0),

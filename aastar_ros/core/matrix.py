@@ -23,6 +23,10 @@ def _as_float_array(value, name: str, ndim: int) -> np.ndarray:
     try:
         array = np.array(value, dtype=float)
     except (TypeError, ValueError) as exc:
+        if isinstance(value, (list, tuple)) and ndim == 2:
+            lengths = {len(row) if isinstance(row, (list, tuple, np.ndarray)) else 1 for row in value}
+            if len(lengths) > 1:
+                raise MatrixError(f"{name} rows have different lengths {sorted(lengths)}") from None
         raise MatrixError(f"{name} must be numeric: {exc}") from None
     if array.ndim != ndim:
         raise MatrixError(f"{name} must be a {ndim}-D array, got shape {array.shape}")
@@ -55,7 +59,7 @@ class AdaptiveMatrix:
             raise MatrixError(f"costs must have one entry per row ({m}), got shape {costs.shape}")
         bad = np.flatnonzero(costs <= 0.0)
         if bad.size:
-            raise MatrixError(f"row {bad[0]} has cost {costs[bad[0]]!r}; every cost must be > 0")
+            raise MatrixError(f"row {bad[0]} has cost {float(costs[bad[0]])}; every cost must be > 0")
         zero = np.flatnonzero(~np.any(moves != 0.0, axis=1))
         if zero.size:
             raise MatrixError(f"row {zero[0]} does not move (all differences are 0)")
@@ -67,7 +71,7 @@ class AdaptiveMatrix:
         bad_w = np.argwhere(weights <= 0.0)
         if bad_w.size:
             i, j = bad_w[0]
-            raise MatrixError(f"weight ({i}, {j}) is {weights[i, j]!r}; every weight must be > 0")
+            raise MatrixError(f"weight ({i}, {j}) is {float(weights[i, j])}; every weight must be > 0")
         if names is None:
             names = tuple(f"x{j}" for j in range(k))
         names = tuple(str(n) for n in names)

@@ -50,6 +50,7 @@ def to_dict(learned: LearnedMatrix) -> dict:
     best_data = _matrix_dict(best)
     best_data["step"] = learned.best_step
     best_data["score"] = None if math.isinf(learned.best_score) else learned.best_score
+    best_data["failed"] = learned.best_failed
     return {"format": FORMAT, "version": VERSION, "names": list(learned.names),
             "quantum": learned.quantum, "step": learned.step, "rule": learned.rule.to_dict(),
             "initial": _matrix_dict(learned.initial, weights=False),
@@ -117,9 +118,12 @@ def from_dict(data: dict, names: Sequence[str] | None = None) -> LearnedMatrix:
 
     def matrix(section: str) -> AdaptiveMatrix:
         raw = _need(data, section, dict, "")
-        result = AdaptiveMatrix(_need(raw, "moves", list, f"{section}."),
-                                _need(raw, "costs", list, f"{section}."),
-                                _need(raw, "weights", list, f"{section}."), names=file_names)
+        try:
+            result = AdaptiveMatrix(_need(raw, "moves", list, f"{section}."),
+                                    _need(raw, "costs", list, f"{section}."),
+                                    _need(raw, "weights", list, f"{section}."), names=file_names)
+        except AAStarError as exc:
+            raise ValueError(f"section '{section}': {exc}") from None
         if result.base_moves.shape != initial.base_moves.shape:
             raise ValueError(f"'{section}' has shape {result.base_moves.shape}, "
                              f"'initial' has {initial.base_moves.shape}")
@@ -129,11 +133,17 @@ def from_dict(data: dict, names: Sequence[str] | None = None) -> LearnedMatrix:
     best_raw = data["best"]
     best_step = _need(best_raw, "step", int, "best.")
     score = best_raw.get("score")
+    failed = best_raw.get("failed", 0)
+    if not isinstance(failed, int) or failed < 0:
+        raise ValueError(f"field 'best.failed' is {failed!r}, must be an integer >= 0")
     history = _need(data, "history", list, "")
     if len(history) != step:
         raise ValueError(f"'history' has {len(history)} entries but 'step' is {step}")
+    bad = next((i for i, h in enumerate(history) if not isinstance(h, dict)), None)
+    if bad is not None:
+        raise ValueError(f"'history' entry {bad} is not an object")
     return LearnedMatrix(initial=initial, matrix=current, rule=rule, step=step, history=tuple(history),
-                         best=best, best_step=best_step,
+                         best=best, best_step=best_step, best_failed=failed,
                          best_score=math.inf if score is None else float(score), quantum=quantum)
 
 

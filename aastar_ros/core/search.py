@@ -44,6 +44,7 @@ CONNECT = -1
 
 StateCheck = Callable[[np.ndarray], bool]
 MotionCheck = Callable[[np.ndarray, np.ndarray], bool]
+Guide = Callable[[np.ndarray], np.ndarray]
 
 _GOAL = ("goal",)  # key of the goal node; no lattice key is a 1-tuple of str
 
@@ -60,6 +61,8 @@ class SearchOptions:
         max_expansions: expansion budget over all passes (None = unlimited).
         timeout: wall-clock budget of the whole call in seconds (None = unlimited).
         quantum: lattice quantum in dimension units; rows are rounded to multiples of it.
+        guide_after: expansions made before a guide given to `plan` is consulted (easy tasks are solved
+            before it would pay for itself).
     """
 
     epsilon: float = 1.0
@@ -69,6 +72,7 @@ class SearchOptions:
     max_expansions: int | None = None
     timeout: float | None = None
     quantum: float = 1e-6
+    guide_after: int = 0
 
     def __post_init__(self):
         def bad(name, why):
@@ -88,6 +92,8 @@ class SearchOptions:
         if self.max_expansions is not None and (not isinstance(self.max_expansions, int)
                                                 or self.max_expansions < 1):
             bad("max_expansions", "must be a positive integer or None")
+        if not isinstance(self.guide_after, int) or self.guide_after < 0:
+            bad("guide_after", "must be an integer >= 0")
         if self.timeout is not None and (not isinstance(self.timeout, (int, float))
                                          or math.isnan(self.timeout) or self.timeout < 0):
             bad("timeout", "must be >= 0 seconds or None")
@@ -146,7 +152,7 @@ def _vector(value, k: int, name: str) -> np.ndarray:
         raise InvalidInputError(f"{name} has {q.size} values, the matrix has {k} dimensions")
     bad = np.flatnonzero(~np.isfinite(q))
     if bad.size:
-        raise InvalidInputError(f"{name}[{bad[0]}] is {q[bad[0]]!r}; values must be finite")
+        raise InvalidInputError(f"{name}[{bad[0]}] is {float(q[bad[0]])}; values must be finite")
     return q
 
 
@@ -164,9 +170,11 @@ class _Counters:
 class _Search:
     """State of one call of `plan`: lattice, costs, lists, caches and counters."""
 
-    def __init__(self, matrix, start, goal, is_state_valid, is_motion_valid, options, started):
+    def __init__(self, matrix, start, goal, is_state_valid, is_motion_valid, options, started,
+                 guide=None):
         self.options = options
-        self.lattice = Lattice(matrix.moves, matrix.costs, options.quantum)
+        self.guide = guide
+        self.lattice = Lattice.of(matrix, float(options.quantum))
         self.start, self.goal = start, goal
         self.state_ok, self.motion_ok = is_state_valid, is_motion_valid
         self.goal_off = (goal - start) / options.quantum           # goal offset in quanta (float)
@@ -217,8 +225,14 @@ class _Search:
         return None
 
     # -- one ARA* pass ------------------------------------------------------------------------------
-    def improve(self, open_list: list, incons: list, eps: float) -> str | None:
-        """Expand until the goal's cost is <= the smallest f; return a budget reason if one ran out."""
+    def improve(self, lists: list, incons: list, eps: float) -> str | None:
+        """Expand until the goal's cost is <= the smallest key; return a budget reason if one ran out.
+
+        `lists` is [anchor] or [anchor, guided]: heaps of the same entries keyed by g + eps * h and by
+        g + eps * max(h, guide); the guided heap is added once `guide_after` expansions are made. With a guide the pass pops from the two in turn (shared multi-heuristic
+        A*, Aine et al. 2014): a point expanded from either is closed for both, so a misleading guide
+        costs at most every other expansion while a good one leads straight to the goal.
+        """
         lat = self.lattice
         g, parent, count = self.g, self.parent, self.count
         closed: set = set()
@@ -228,13 +242,27 @@ class _Search:
         heappush, heappop = heapq.heappush, heapq.heappop
         state_cache, seen = self.state_cache, self.seen
         inf = math.inf
-        while open_list:
-            if open_list[0][0] >= g.get(_GOAL, inf):
+        anchor = lists[0]
+        guided = lists[1] if len(lists) > 1 else None
+        guide = self.guide if guided is not None else None
+        start, quantum = self.start, self.options.quantum
+        wants_guide = self.guide is not None and eps > 1.0 and guided is None
+        turn = 0
+        while anchor:
+            if wants_guide and count.expansions >= self.options.guide_after:
+                wants_guide = False
+                self.add_guided(lists, incons, eps)
+                anchor, guided, guide = lists[0], lists[1], self.guide
+            goal_g = g.get(_GOAL, inf)
+            if anchor[0][0] >= goal_g or (guided and guided[0][0] >= goal_g):
                 return None
             reason = self.budget_hit()
             if reason:
                 return reason
-            _f, _neg_g, _tie, g_new, _h, key, from_key, row = heappop(open_list)
+            turn ^= 1
+            source = guided if (turn and guided) else anchor
+            entry = heappop(source)
+            g_new, key, from_key, row = entry[3], entry[6], entry[7], entry[8]
             if g_new >= g.get(key, inf) or key in closed:
                 continue
             if from_key is not None and not self.edge_valid(from_key, row, key):
@@ -242,14 +270,16 @@ class _Search:
             g[key] = g_new
             parent[key] = (from_key, row)
             if key is _GOAL:
-                continue  # the loop test ends the pass: f(goal) = g(goal) <= every f left
+                continue  # the loop test ends the pass: key(goal) = g(goal) <= every key left
             closed.add(key)
             count.expansions += 1
             base = np.array(key, dtype=np.int64)
             succ = base + steps
             g_list = (g_new + costs).tolist()
-            h_list = lat.heuristic(goal_off, succ).tolist()
-            goal_g = g.get(_GOAL, inf)
+            h = lat.successor_heuristic(goal_off, base)
+            h_list = h.tolist()
+            hp_list = (h_list if guide is None else
+                       np.maximum(h, guide(start + succ * quantum)).tolist())
             for i, skey in enumerate(map(tuple, succ.tolist())):
                 if skey == goal_lattice_key:
                     skey = _GOAL
@@ -262,32 +292,56 @@ class _Search:
                     seen.add(skey)
                     count.generated += 1
                 self.tie += 1
-                entry = (gi + eps * hi, -gi, self.tie, gi, hi, skey, key, i)
+                item = (gi + eps * hi, -gi, self.tie, gi, hi, hp_list[i], skey, key, i)
                 if skey in closed:
-                    incons.append(entry)
-                else:
-                    heappush(open_list, entry)
-            offset_q = goal_off - base
-            if lat.in_goal_region(offset_q):
+                    incons.append(item)
+                    continue
+                heappush(anchor, item)
+                if guided is not None:
+                    heappush(guided, (gi + eps * hp_list[i],) + item[1:])
+            if lat.in_goal_region(goal_off - base):
                 gi = g_new + lat.connect_cost(self.goal - self.config(key))
-                if gi < g.get(_GOAL, inf):
+                if gi < goal_g:
                     self.tie += 1
-                    heappush(open_list, (gi, -gi, self.tie, gi, 0.0, _GOAL, key, CONNECT))
+                    item = (gi, -gi, self.tie, gi, 0.0, 0.0, _GOAL, key, CONNECT)
+                    heappush(anchor, item)
+                    if guided is not None:
+                        heappush(guided, item)
         return None
 
     def frontier_bound(self, entries) -> float:
         """Return min(g + h) over the non-stale entries: a lower bound of the optimal cost."""
         g, inf = self.g, math.inf
-        return min((e[3] + e[4] for e in entries if e[3] < g.get(e[5], inf)), default=inf)
+        return min((e[3] + e[4] for e in entries if e[3] < g.get(e[6], inf)), default=inf)
 
-    def reopen(self, open_list: list, incons: list, eps: float) -> list:
-        """Merge open and inconsistent entries under a new epsilon, dropping stale ones."""
+    def add_guided(self, lists: list, incons: list, eps: float) -> None:
+        """Give every entry its guided key and add the guided heap to `lists` (in place)."""
+        entries = lists[0] + incons
+        keys = [e[6] for e in entries if e[6] is not _GOAL]
+        values = iter(self.guide(np.array([self.config(k) for k in keys])).tolist() if keys else [])
+        rekeyed = [e if e[6] is _GOAL else e[:5] + (max(e[4], next(values)),) + e[6:] for e in entries]
+        anchor = rekeyed[:len(lists[0])]
+        incons[:] = rekeyed[len(lists[0]):]
+        heapq.heapify(anchor)
+        guided = [(e[3] + eps * e[5],) + e[1:] for e in anchor]
+        heapq.heapify(guided)
+        lists[:] = [anchor, guided]
+
+    def reopen(self, anchor: list, incons: list, eps: float) -> list:
+        """Rebuild the lists under a new epsilon from the anchor and inconsistent entries, dropping stale ones.
+
+        Every live entry is in the anchor list (the guided list holds copies), so the anchor and the
+        inconsistent entries are all there is.
+        """
         g, inf = self.g, math.inf
-        merged = [(g_new + eps * h, ng, tie, g_new, h, key, from_key, row)
-                  for _f, ng, tie, g_new, h, key, from_key, row in open_list + incons
-                  if g_new < g.get(key, inf)]
-        heapq.heapify(merged)
-        return merged
+        live = [e for e in anchor + incons if e[3] < g.get(e[6], inf)]
+        new_anchor = [(e[3] + eps * e[4],) + e[1:] for e in live]
+        heapq.heapify(new_anchor)
+        if self.guide is None or eps <= 1.0 or self.count.expansions < self.options.guide_after:
+            return [new_anchor]
+        new_guided = [(e[3] + eps * e[5],) + e[1:] for e in live]
+        heapq.heapify(new_guided)
+        return [new_anchor, new_guided]
 
     def path_cost(self, path: np.ndarray, rows: tuple) -> float:
         lat = self.lattice
@@ -312,8 +366,13 @@ class _Search:
 
 
 def plan(matrix: AdaptiveMatrix, start, goal, is_state_valid: StateCheck, is_motion_valid: MotionCheck,
-         options: SearchOptions = SearchOptions()) -> PlanResult:
+         options: SearchOptions = SearchOptions(), guide: Guide | None = None) -> PlanResult:
     """Plan a path from start to goal with the effective rows of `matrix`.
+
+    guide: optional informed estimate of the cost to go, (n, k) configurations -> (n,) costs, that need
+    not be admissible (for example a workspace distance around obstacles). Passes with epsilon > 1 order
+    the open list by g + epsilon * max(h, guide); the pass at epsilon 1 uses h alone, so the anytime
+    search still ends optimal. The bound of a guided pass is the frontier bound alone.
 
     Raises:
         InvalidInputError: start or goal malformed.
@@ -328,7 +387,7 @@ def plan(matrix: AdaptiveMatrix, start, goal, is_state_valid: StateCheck, is_mot
         raise InvalidInputError(f"options must be SearchOptions, got {type(options).__name__}")
     start = _vector(start, matrix.k, "start")
     goal = _vector(goal, matrix.k, "goal")
-    search = _Search(matrix, start, goal, is_state_valid, is_motion_valid, options, started)
+    search = _Search(matrix, start, goal, is_state_valid, is_motion_valid, options, started, guide)
     count = search.count
 
     search.state_cache[(0,) * matrix.k] = True
@@ -354,15 +413,15 @@ def plan(matrix: AdaptiveMatrix, start, goal, is_state_valid: StateCheck, is_mot
 
     eps = float(options.epsilon)
     h0 = float(search.lattice.heuristic(search.goal_off, np.zeros((1, matrix.k)))[0])
-    open_list = [(eps * h0, 0.0, 0, 0.0, h0, start_key, None, None)]
+    lists = [[(eps * h0, 0.0, 0, 0.0, h0, h0, start_key, None, None)]]
     incons: list = []
     solutions = []
     best = None
     eps_proved = math.inf  # epsilon of the last pass that ran to its end
     while True:
-        reason = search.improve(open_list, incons, eps)
-        if not reason:
-            eps_proved = eps
+        reason = search.improve(lists, incons, eps)
+        if not reason and (guide is None or eps <= 1.0):
+            eps_proved = min(eps_proved, eps)
         if _GOAL not in search.g:
             stats = count.as_dict()
             if reason:
@@ -377,8 +436,10 @@ def plan(matrix: AdaptiveMatrix, start, goal, is_state_valid: StateCheck, is_mot
         if best is None or cost < best[2]:
             best = (path, rows, cost)
         # With epsilon 1 a finished pass is optimal (consistent heuristic); else bound by the frontier.
-        lower = math.inf if eps_proved == 1.0 else search.frontier_bound(open_list + incons)
+        lower = math.inf if eps_proved == 1.0 else search.frontier_bound(lists[0] + incons)
         bound = 1.0 if lower == math.inf else max(1.0, min(eps_proved, best[2] / lower))
+        if bound <= 1.0 + 1e-12:
+            bound = 1.0  # rounding noise of the connect cost, not a gap
         solutions.append((time.perf_counter() - started, best[2], bound))
         if reason:
             termination = reason
@@ -393,7 +454,7 @@ def plan(matrix: AdaptiveMatrix, start, goal, is_state_valid: StateCheck, is_mot
             termination = "final_epsilon"
             break
         eps = max(options.final_epsilon, min(eps - options.epsilon_step, bound))
-        open_list = search.reopen(open_list, incons, eps)
+        lists = search.reopen(lists[0], incons, eps)
         incons = []
     path, rows, cost = best
     return PlanResult(path=path, rows=rows, cost=float(cost), epsilon=float(bound), path_points=len(path),

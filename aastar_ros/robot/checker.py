@@ -65,6 +65,7 @@ class CollisionChecker:
         self.max_displacement = None if max_displacement is None else float(max_displacement)
         self._lower = robot.lower.copy()
         self._upper = robot.upper.copy()
+        self._lower_list, self._upper_list = self._lower.tolist(), self._upper.tolist()
         self._model = robot.model
         self._data = robot.model.createData()
         self.levers = self._lever_arms()
@@ -157,8 +158,10 @@ class CollisionChecker:
     def is_state_valid(self, q: np.ndarray) -> bool:
         """Return True if `q` is inside the joint limits and collision-free (with the margins)."""
         self.state_checks += 1
-        if (q < self._lower).any() or (q > self._upper).any():
-            return False
+        # Plain floats: two numpy comparisons cost as much as a Coal call on primitive shapes.
+        for value, lower, upper in zip(q.tolist(), self._lower_list, self._upper_list):
+            if value < lower or value > upper:
+                return False
         t0 = time.perf_counter()
         hit = pin.computeCollisions(self._model, self._data, self._geom, self._gdata, q, True)
         self.collision_time += time.perf_counter() - t0

@@ -9,6 +9,7 @@ import numpy as np
 from ..core import (AdaptiveMatrix, InvalidGoalError, InvalidStartError, LearnedMatrix, PlanResult, SearchOptions,
                     plan_with_fallback)
 from .checker import CollisionChecker
+from .guide import GuideOptions, WorkspaceGrid
 from .model import RobotModel
 
 
@@ -21,6 +22,10 @@ class PlannerOptions:
     final_epsilon, epsilon_step, anytime: ARA*-style improvement after the first solution.
     timeout: wall-clock budget [s] per plan call (None = unlimited).
     max_expansions: expansion budget per plan call (None = unlimited).
+    guide: order passes with epsilon > 1 by the workspace guide too (robot/guide.py); the bound of each
+        answer is still proved with the admissible heuristic.
+    guide_after: expansions before the guide is built and consulted (easy tasks never pay for it).
+    guide_options: voxel size [m], clearance [m] and lever [m/rad] of the guide.
     """
 
     joint_step: float = 0.1
@@ -30,12 +35,16 @@ class PlannerOptions:
     anytime: bool = False
     timeout: float | None = 30.0
     max_expansions: int | None = None
+    guide: bool = True
+    guide_after: int = 200
+    guide_options: GuideOptions = GuideOptions()
 
     def search_options(self) -> SearchOptions:
         """Return the core search options."""
         return SearchOptions(epsilon=self.epsilon, final_epsilon=min(self.final_epsilon, self.epsilon),
                              epsilon_step=self.epsilon_step, anytime=self.anytime,
-                             max_expansions=self.max_expansions, timeout=self.timeout)
+                             max_expansions=self.max_expansions, timeout=self.timeout,
+                             guide_after=self.guide_after)
 
 
 class JointSpacePlanner:
@@ -49,6 +58,7 @@ class JointSpacePlanner:
         self.checker = checker
         self.options = options
         self.matrix = matrix if matrix is not None else self.unit_matrix(robot, options.joint_step)
+        self._grid: WorkspaceGrid | None = None
         mat = self.matrix.matrix if isinstance(self.matrix, LearnedMatrix) else self.matrix
         if mat.k != robot.dof:
             raise ValueError(f"matrix has {mat.k} dimensions, robot {robot.name!r} has {robot.dof} joints")
@@ -77,5 +87,31 @@ class JointSpacePlanner:
         why = self.checker.explain(goal)
         if why:
             raise InvalidGoalError(f"goal is not a valid state: {why}")
+        guide = _LazyGuide(self, goal, opts) if opts.guide and opts.epsilon > 1.0 else None
         return plan_with_fallback(self.matrix, start, goal, self.checker.is_state_valid,
-                                  self.checker.is_motion_valid, opts.search_options())
+                                  self.checker.is_motion_valid, opts.search_options(), guide)
+
+    def guide(self, goal, opts: PlannerOptions | None = None):
+        """Return the workspace guide towards `goal` (the scene's voxel grid is built once and kept)."""
+        opts = opts or self.options
+        if self._grid is None or self._grid.scene is not self.checker.scene or \
+                self._grid.options != opts.guide_options:
+            self._grid = WorkspaceGrid.for_scene(self.robot, self.checker.scene, opts.guide_options)
+        mat = self.matrix.matrix if isinstance(self.matrix, LearnedMatrix) else self.matrix
+        # Cost per radian of the cheapest row: the rate that converts route metres into cost.
+        rate = float(np.min(mat.costs / np.abs(mat.moves).sum(axis=1)))
+        return self._grid.guide(goal, rate)
+
+
+class _LazyGuide:
+    """The workspace guide towards a goal, built on its first call (the search may never need it)."""
+
+    def __init__(self, planner: JointSpacePlanner, goal, opts: PlannerOptions):
+        self._args = (planner, goal, opts)
+        self._guide = None
+
+    def __call__(self, configs: np.ndarray) -> np.ndarray:
+        if self._guide is None:
+            planner, goal, opts = self._args
+            self._guide = planner.guide(goal, opts)
+        return self._guide(configs)

@@ -98,19 +98,40 @@ def test_history_entry_fields():
     lm = LearnedMatrix.fresh(UNIT).update(result([PX, PX, CONNECT], expansions=42, cost=2.5))
     assert lm.step == 1 and len(lm.history) == 1
     entry = lm.history[0]
-    assert entry == {"step": 1, "tasks": 1, "score": 4.0, "path_points": [4], "expansions": [42],
+    assert entry == {"step": 1, "tasks": 1, "failed": 0, "score": 4.0, "path_points": [4], "expansions": [42],
                      "cost": [2.5], "matrix_used": ["adaptive"], "rewarded": [PX], "pruned": []}
     assert LearnedMatrix.fresh(UNIT, LearningRule(keep_best_by="expansions")).update(
         result([PX], expansions=42)).history[0]["score"] == 42.0
 
 
 def test_fallback_results_are_recorded_but_do_not_reward():
-    lm = LearnedMatrix.fresh(UNIT).update(result([PX, PX], matrix="initial"))
+    keep = LearningRule(on_fallback="keep")
+    lm = LearnedMatrix.fresh(UNIT, keep).update(result([PX, PX], matrix="initial"))
     assert np.all(lm.matrix.weights == 1.0)
     assert lm.step == 1 and lm.history[0]["matrix_used"] == ["initial"] and lm.history[0]["rewarded"] == []
-    mixed = LearnedMatrix.fresh(UNIT).update([result([PY, PY, PY], matrix="initial"), result([PX, PY, PX])])
+    assert lm.history[0]["failed"] == 1
+    mixed = LearnedMatrix.fresh(UNIT, keep).update([result([PY, PY, PY], matrix="initial"),
+                                                     result([PX, PY, PX])])
     assert mixed.history[0]["rewarded"] == [PX]
     assert mixed.history[0]["matrix_used"] == ["initial", "adaptive"]
+
+
+def test_a_fallback_rolls_back_to_the_best_matrix_by_default():
+    """Step 1 rewards +x (best so far is A_0 with 10 points); a fallback at step 2 rolls back to A_0."""
+    lm1 = LearnedMatrix.fresh(UNIT).update(result([PX], path_points=10))
+    assert lm1.matrix != UNIT
+    lm2 = lm1.update([result([PX], path_points=4, matrix="initial"), result([PX], path_points=3)])
+    assert lm2.matrix == UNIT and lm2.history[-1]["rewarded"] == [] and lm2.history[-1]["rolled_back_to"] == 0
+    # With the best equal to the current matrix, the rollback goes to the initial matrix.
+    lm3 = lm2.update(result([PX], path_points=2), failures=1)
+    assert lm3.matrix == UNIT and lm3.history[-1]["failed"] == 1
+
+
+def test_unsolved_tasks_count_against_the_best_matrix():
+    """A step that solves fewer tasks never becomes the best, whatever its score."""
+    lm1 = LearnedMatrix.fresh(UNIT, LearningRule(on_fallback="keep")).update(result([PX], path_points=10))
+    lm2 = lm1.update(result([PX], path_points=1), failures=1)
+    assert lm2.best == UNIT and lm2.best_step == 0 and lm2.best_failed == 0
 
 
 def test_best_matrix_kept_and_rollback():
@@ -173,7 +194,8 @@ def test_plan_with_fallback_uses_the_initial_matrix_through_a_one_cell_passage()
     assert res.expansions == alone.expansions + attempt["expansions"]
     # The next update records the fallback and rewards nothing.
     after = lm.update(res)
-    assert after.matrix == lm.matrix and after.history[-1]["matrix_used"] == ["initial"]
+    assert after.history[-1]["matrix_used"] == ["initial"] and after.history[-1]["rewarded"] == []
+    assert after.matrix == lm.best  # the default rule rolls back to the best matrix
     # A plain AdaptiveMatrix falls back to its own rows with weights 1.
     res2 = plan_with_fallback(lm.matrix, (0, 0), (2, 0), w.is_state_valid, w.is_motion_valid)
     assert res2.matrix == "initial" and res2.cost == 6.0

@@ -1,0 +1,172 @@
+"""A workspace guide for the joint-space search: how far the tool point still has to travel around obstacles.
+
+Joint-space heuristics are blind to obstacles: in front of a wall with a window, the cheapest-looking joint
+motion drives the arm straight into the wall and the search must fill the whole pocket before it finds the
+window. Search-based arm planners (SBPL/SMPL, Cohen, Chitta and Likhachev) add a breadth-first search of the
+end effector's voxel grid from the goal around the obstacles. We do the same: a 6-connected wavefront over
+voxels free of (inflated) obstacles gives, for every voxel, the length of a collision-free route of the tool
+point to the goal. `WorkspaceGuide.__call__` maps joint configurations to that length in cost units.
+
+The guide is not admissible (it is an estimate, not a bound); the core uses it only to order passes with
+epsilon > 1 and proves each answer's bound with its own admissible heuristic.
+"""
+
+from __future__ import annotations
+
+import threading
+from collections import OrderedDict
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from .model import RobotModel
+from .scene import Scene
+
+
+@dataclass(frozen=True)
+class GuideOptions:
+    """Options of the workspace guide.
+
+    voxel: edge of a voxel [m].
+    clearance: obstacles are inflated by this distance [m] for the tool point's route.
+    lever: tool travel assumed per radian of joint motion [m/rad]; one metre of route costs
+        cost_per_radian / lever. Measured on the bundled scenes: 0.4 (see README, Robot and scenes).
+    frame: robot frame whose origin is the tool point; None = the last frame of the model.
+    """
+
+    voxel: float = 0.08
+    clearance: float = 0.05
+    lever: float = 0.4
+    frame: str | None = None
+
+
+def _inside(obstacle, points: np.ndarray, inflate: float) -> np.ndarray:
+    """Return which points [m, base frame] lie inside the obstacle grown by `inflate` [m]."""
+    placement = obstacle.placement()
+    local = (points - placement.translation) @ placement.rotation  # R^T (p - t), row-wise
+    if obstacle.shape == "box":
+        half = np.array(obstacle.params, dtype=float) / 2 + inflate
+        return np.all(np.abs(local) <= half, axis=1)
+    if obstacle.shape == "sphere":
+        return np.linalg.norm(local, axis=1) <= obstacle.params[0] + inflate
+    if obstacle.shape == "cylinder":
+        radius, length = obstacle.params
+        return ((np.hypot(local[:, 0], local[:, 1]) <= radius + inflate)
+                & (np.abs(local[:, 2]) <= length / 2 + inflate))
+    # Meshes: their axis-aligned bounding box in the local frame (conservative for a guide).
+    geometry = obstacle.geometry()
+    geometry.computeLocalAABB()
+    box = geometry.aabb_local
+    lo, hi = np.array(box.min_) - inflate, np.array(box.max_) + inflate
+    return np.all((local >= lo) & (local <= hi), axis=1)
+
+
+class WorkspaceGrid:
+    """The voxels around a robot that its tool point may cross in a scene; built once per scene."""
+
+    def __init__(self, robot: RobotModel, scene: Scene, options: GuideOptions = GuideOptions()):
+        self.robot, self.scene, self.options = robot, scene, options
+        model = robot.model
+        frame = options.frame if options.frame is not None else model.frames[len(model.frames) - 1].name
+        self.frame_id = model.getFrameId(frame)
+        reach = sum(float(np.linalg.norm(p.translation)) for p in model.jointPlacements[1:])
+        reach += float(np.linalg.norm(model.frames[self.frame_id].placement.translation)) + 0.1
+        voxel = options.voxel
+        n = int(np.ceil(2 * reach / voxel)) + 1
+        self.origin = np.full(3, -reach)
+        self.shape = np.array([n, n, n])
+        axes = [self.origin[j] + voxel * np.arange(n) for j in range(3)]
+        self.centres = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
+        occupied = np.zeros(len(self.centres), dtype=bool)
+        for obstacle in scene.obstacles:
+            occupied |= _inside(obstacle, self.centres, options.clearance)
+        self.free = ~occupied.reshape(tuple(self.shape))
+
+    _cache: "OrderedDict[tuple, WorkspaceGrid]" = OrderedDict()
+    _cache_lock = threading.Lock()
+
+    @classmethod
+    def for_scene(cls, robot: RobotModel, scene: Scene, options: GuideOptions = GuideOptions()) -> "WorkspaceGrid":
+        """Return the grid of (robot, scene, options), built once and kept for the last few scenes."""
+        key = (id(robot.model), scene.obstacles, options)
+        with cls._cache_lock:
+            grid = cls._cache.get(key)
+            if grid is not None and grid.robot.model is robot.model:
+                cls._cache.move_to_end(key)
+                return grid
+        grid = cls(robot, scene, options)
+        with cls._cache_lock:
+            cls._cache[key] = grid
+            while len(cls._cache) > 8:
+                cls._cache.popitem(last=False)
+        return grid
+
+    def index(self, points: np.ndarray) -> np.ndarray:
+        idx = np.rint((points - self.origin) / self.options.voxel).astype(int)
+        return np.clip(idx, 0, self.shape - 1)
+
+    def guide(self, goal, cost_per_radian: float) -> "WorkspaceGuide":
+        """Return the guide towards the goal configuration `goal` [rad]."""
+        return WorkspaceGuide(self, goal, cost_per_radian)
+
+
+class WorkspaceGuide:
+    """Tool-point route length to the goal around the obstacles, in cost units, as a search guide.
+
+    Args:
+        grid: the scene's workspace grid.
+        goal: goal configuration [rad], robot.joint_names order.
+        cost_per_radian: cost rate of the matrix (cost per radian of joint motion).
+    """
+
+    def __init__(self, grid: WorkspaceGrid, goal, cost_per_radian: float):
+        self.grid = grid
+        self.model = grid.robot.model
+        self.data = self.model.createData()
+        self.frame_id = grid.frame_id
+        self.scale = cost_per_radian / grid.options.lever
+        goal_point = self.tool_points(np.asarray(goal, dtype=float)[None, :])[0]
+        self.distance = self._wavefront(goal_point)
+
+    def tool_points(self, configs: np.ndarray) -> np.ndarray:
+        """Return the tool point [m] of each configuration (rows of `configs`)."""
+        model, data, fid = self.model, self.data, self.frame_id
+        out = np.empty((len(configs), 3))
+        for i, q in enumerate(configs):
+            pin.forwardKinematics(model, data, q)
+            out[i] = pin.updateFramePlacement(model, data, fid).translation
+        return out
+
+    def _wavefront(self, goal_point: np.ndarray) -> np.ndarray:
+        grid = self.grid
+        voxel, shape = grid.options.voxel, tuple(grid.shape)
+        # The goal may sit close to a surface: free its neighbourhood so the wave can leave it.
+        near_goal = np.linalg.norm(grid.centres - goal_point, axis=1) <= grid.options.clearance + 1.5 * voxel
+        free = grid.free | near_goal.reshape(shape)
+        source = tuple(grid.index(goal_point[None, :])[0])
+        steps = np.full(shape, -1, dtype=np.int32)
+        frontier = np.zeros(shape, dtype=bool)
+        frontier[source] = True
+        steps[source] = 0
+        n = 0
+        while frontier.any():
+            n += 1
+            grown = np.zeros(shape, dtype=bool)
+            for axis in range(3):
+                lo = [slice(None)] * 3
+                hi = [slice(None)] * 3
+                lo[axis], hi[axis] = slice(1, None), slice(None, -1)
+                grown[tuple(lo)] |= frontier[tuple(hi)]
+                grown[tuple(hi)] |= frontier[tuple(lo)]
+            frontier = grown & free & (steps < 0)
+            steps[frontier] = n
+        distance = steps.astype(float) * voxel
+        # Unreachable voxels (inside obstacles, enclosed): beyond every reachable one.
+        distance[steps < 0] = (n + 1) * voxel
+        return distance
+
+    def __call__(self, configs: np.ndarray) -> np.ndarray:
+        """Return the guide value [cost units] of each configuration (rows of `configs`)."""
+        idx = self.grid.index(self.tool_points(configs))
+        return self.scale * self.distance[idx[:, 0], idx[:, 1], idx[:, 2]]
