@@ -369,6 +369,10 @@ class PlannerNode(Node):
         except OSError as exc:
             response.success = False
             response.message = f"cannot reset the matrix file {self.matrix_file}: {exc}"
+        except Exception as exc:  # noqa: BLE001 - the service edge: an escaping exception would stop the executor
+            self.get_logger().error(f"reset_matrix failed unexpectedly: {traceback.format_exc()}")
+            response.success = False
+            response.message = f"internal error: {type(exc).__name__}: {exc}"
         return response
 
 
