@@ -16,6 +16,8 @@ aastar_planner:
     anytime: false
     timeout: 10.0                 # s, default planning budget (request timeout 0)
     max_expansions: 0             # 0 = unlimited
+    guide: true                   # workspace guide (tool-point route around obstacles) in passes with epsilon > 1
+    guide_after: 200              # expansions before the guide is consulted
     learning:
       enabled: true
       increment: 1.0

@@ -33,6 +33,7 @@ from ..core import (AAStarError, BudgetExceededError, InvalidGoalError, InvalidI
 from ..robot.checker import CollisionChecker
 from ..robot.errors import RobotError, SceneError
 from ..robot.model import RobotModel
+from ..robot.guide import WorkspaceGrid
 from ..robot.planner import JointSpacePlanner, PlannerOptions
 from ..robot.scene import Scene, load_scene
 from . import conversions
@@ -61,6 +62,9 @@ PARAMETERS = {
     "anytime": (False, "Keep improving after the first solution until final_epsilon or the timeout."),
     "timeout": (10.0, "Default planning budget [s] when a request gives timeout 0."),
     "max_expansions": (0, "Expansion budget per plan; 0 = unlimited."),
+    "guide": (True, "Also order the search by the workspace guide (tool-point route around the obstacles); "
+                    "the bound of each answer is still proved with the admissible heuristic."),
+    "guide_after": (200, "Expansions before the workspace guide is consulted (easy tasks never pay for it)."),
     "learning.enabled": (True, "Apply a learning step after plans requested with learn = true."),
     "learning.increment": (1.0, "Added to each weight of a rewarded row per learning step."),
     "learning.top_k": (1, "Rows rewarded per learning step (by contribution to the path); 0 = every used row."),
@@ -161,7 +165,8 @@ class PlannerNode(Node):
         self.planner_options = PlannerOptions(
             joint_step=p["resolution"], epsilon=p["epsilon"], final_epsilon=p["final_epsilon"],
             anytime=p["anytime"], timeout=p["timeout"],
-            max_expansions=p["max_expansions"] if p["max_expansions"] > 0 else None)
+            max_expansions=p["max_expansions"] if p["max_expansions"] > 0 else None,
+            guide=p["guide"], guide_after=max(0, p["guide_after"]))
         self.planner_options.search_options()   # validates epsilon and friends now, naming the field
 
         scene_path = _resolve(p["scene_file"], paths.config_dir() / "scenes", "scene_file")
@@ -169,6 +174,7 @@ class PlannerNode(Node):
         checker = CollisionChecker(self.robot, scene, margin=p["margin"], resolution=p["motion_check_step"])
         self._world = World(scene, checker)
         self._world_lock = threading.Lock()
+        self._warm_guide(scene)
 
         rule = LearningRule(increment=p["learning.increment"],
                             top_k=p["learning.top_k"] if p["learning.top_k"] > 0 else None,
@@ -340,6 +346,7 @@ class PlannerNode(Node):
                 checker = current.checker.with_scene(scene)
                 self._world = World(scene, checker, current.version + 1)
             self._publish_markers()
+            self._warm_guide(scene)
             response.success = True
             response.message = (f"{len(scene.obstacles)} obstacles now "
                                 f"({'added' if request.append else 'replaced with'} {len(request.names)})")
@@ -352,6 +359,13 @@ class PlannerNode(Node):
             response.success = False
             response.message = f"internal error: {type(exc).__name__}: {exc}"
         return response
+
+    def _warm_guide(self, scene) -> None:
+        """Build the scene's workspace grid in the background, so no plan request waits for it (~1 s)."""
+        if not self.planner_options.guide:
+            return
+        threading.Thread(target=WorkspaceGrid.for_scene, name="aastar-guide-grid", daemon=True,
+                         args=(self.robot, scene, self.planner_options.guide_options)).start()
 
     def _publish_markers(self) -> None:
         self.marker_pub.publish(conversions.scene_markers(self.world.scene, self.params["frame_id"],

@@ -151,14 +151,15 @@ def test_set_obstacles_changes_the_answer_and_markers_follow(ros, learner):
 
 def test_long_plan_does_not_block_other_services(ros, tmp_path):
     """While a long plan runs, set_obstacles and a second, short plan are answered."""
-    node = ros.start_planner("slow", scene_file="free.yaml", epsilon=1.0, matrix_file=str(tmp_path / "m.json"))
+    node = ros.start_planner("slow", scene_file="shelf.yaml", epsilon=1.0, matrix_file=str(tmp_path / "m.json"))
     try:
         plan = ros.client(PlanPath, "/slow/aastar_planner/plan")
         set_obstacles = ros.client(SetObstacles, "/slow/aastar_planner/set_obstacles")
         done = threading.Event()
-        # Exact A* (epsilon 1) on a long move: runs into its 2 s budget.
-        future = plan.call_async(plan_request(start=(-2.5, 0.2, 1.5, 1.0, 0.5, 1.0),
-                                              goal=(2.5, 0.6, 0.8, -1.0, 1.0, -1.0), timeout=2.0))
+        # Exact A* (epsilon 1) between shelf compartments: runs into its 2 s budget.
+        hard = next(t for t in load_tasks(paths.config_dir() / "tasks" / "shelf.yaml").tasks
+                    if t.name == "low_to_upper_front")
+        future = plan.call_async(plan_request(start=hard.start, goal=hard.goal, timeout=2.0))
         future.add_done_callback(lambda _: done.set())
         floor = SolidPrimitive(type=SolidPrimitive.BOX, dimensions=[4.0, 4.0, 0.1])
         answer = ros.call(set_obstacles, SetObstacles.Request(names=["floor"], primitives=[floor],
