@@ -196,6 +196,15 @@ class _Search:
             return self.goal
         return self.start + np.array(key, dtype=float) * self.options.quantum
 
+    def check_ends(self) -> None:
+        """Check the start and the goal states; raise InvalidStartError / InvalidGoalError."""
+        self.count.state_checks += 2
+        if not self.state_ok(self.start):
+            raise InvalidStartError(f"start {self.start.tolist()} is not a valid state")
+        if not self.state_ok(self.goal):
+            raise InvalidGoalError(f"goal {self.goal.tolist()} is not a valid state")
+        self.state_cache[(0,) * len(self.start)] = True
+
     def state_valid(self, key) -> bool:
         ok = self.state_cache.get(key)
         if ok is None:
@@ -389,13 +398,7 @@ def plan(matrix: AdaptiveMatrix, start, goal, is_state_valid: StateCheck, is_mot
     goal = _vector(goal, matrix.k, "goal")
     search = _Search(matrix, start, goal, is_state_valid, is_motion_valid, options, started, guide)
     count = search.count
-
-    search.state_cache[(0,) * matrix.k] = True
-    count.state_checks += 2
-    if not is_state_valid(start):
-        raise InvalidStartError(f"start {start.tolist()} is not a valid state")
-    if not is_state_valid(goal):
-        raise InvalidGoalError(f"goal {goal.tolist()} is not a valid state")
+    search.check_ends()
 
     start_key = (0,) * matrix.k
     search.seen.add(start_key)
@@ -478,13 +481,8 @@ def breadth_first_search(matrix: AdaptiveMatrix, start, goal, is_state_valid: St
     goal = _vector(goal, matrix.k, "goal")
     search = _Search(matrix, start, goal, is_state_valid, is_motion_valid, options, started)
     lat, count = search.lattice, search.count
-    count.state_checks += 2
-    if not is_state_valid(start):
-        raise InvalidStartError(f"start {start.tolist()} is not a valid state")
-    if not is_state_valid(goal):
-        raise InvalidGoalError(f"goal {goal.tolist()} is not a valid state")
+    search.check_ends()
     start_key = (0,) * matrix.k
-    search.state_cache[start_key] = True
     search.parent[start_key] = (None, None)
     queue = deque([start_key])
     count.generated = 1
