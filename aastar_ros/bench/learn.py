@@ -32,13 +32,13 @@ class LearningRun:
         return self.curve[self.best_step]
 
 
-def _score(entry: dict) -> tuple:
-    # Solving more tasks comes first; among equals, fewer expansions.
-    return (entry["tasks"] - entry["solved"], entry["expansions"])
-
-
 def plan_task_set(planner_for, tasks, learned) -> tuple[list[PlanResult], dict]:
-    """Plan every task with the current matrix of `learned`; return the results that solved and a curve entry."""
+    """Plan every task with the current matrix of `learned`; return the results that solved and a curve entry.
+
+    The entry: "solved", "tasks", "expansions" (sum; an unsolved task counts with the expansions it spent),
+    "time" (s), "fallback" (tasks solved only by the initial matrix), "failed" (unsolved + fallback, the
+    count LearnedMatrix.update judges a matrix by) and "score" (expansions of the solved tasks).
+    """
     planner = planner_for(learned)
     results, expansions, solved, spent = [], 0, 0, 0.0
     for task in tasks:
@@ -53,7 +53,10 @@ def plan_task_set(planner_for, tasks, learned) -> tuple[list[PlanResult], dict]:
         results.append(result)
         expansions += result.expansions
         solved += 1
-    return results, {"solved": solved, "tasks": len(tasks), "expansions": expansions, "time": spent}
+    fallback = sum(1 for r in results if r.matrix != "adaptive")
+    return results, {"solved": solved, "tasks": len(tasks), "expansions": expansions, "time": spent,
+                     "fallback": fallback, "failed": len(tasks) - solved + fallback,
+                     "score": int(sum(r.expansions for r in results))}
 
 
 def learn(planner_for, initial: AdaptiveMatrix, tasks, rule: LearningRule, steps: int,
@@ -61,31 +64,29 @@ def learn(planner_for, initial: AdaptiveMatrix, tasks, rule: LearningRule, steps
     """Run `steps` learning steps over `tasks`: plan all with the current matrix, update once with all results.
 
     planner_for(learned) returns an object with plan(start, goal) -> PlanResult using that matrix (with fallback to
-    the initial matrix). The best matrix is the one of the step with the fewest unsolved tasks, then the fewest
-    total expansions (ties: the earlier step); step 0 is the initial matrix.
+    the initial matrix). Every step, the last one included, goes to LearnedMatrix.update with the unsolved tasks as
+    `failures`, so the core picks the best matrix: fewest failed tasks (unsolved or solved only by the fallback),
+    then the smallest score of rule.keep_best_by (ties: the earlier step); step 0 is the initial matrix.
     """
     t0 = time.perf_counter()
     learned = LearnedMatrix.fresh(initial, rule)
-    curve, matrices = [], []
+    curve = []
     for step in range(steps + 1):
+        planned = learned.matrix
         results, entry = plan_task_set(planner_for, tasks, learned)
         entry["step"] = step
-        entry["weights_max"] = float(np.max(learned.matrix.weights))
+        entry["weights_max"] = float(np.max(planned.weights))
         curve.append(entry)
-        matrices.append(learned.matrix)
         if progress is not None:
             progress.update(1)
-        if step == steps:
-            break
-        used = [r for r in results if r.matrix == "adaptive"]
-        if not used:
-            break  # nothing to learn from: every task failed or fell back to the initial matrix
         try:
-            learned = learned.update(results)
+            learned = learned.update(results, failures=entry["tasks"] - entry["solved"])
         except AAStarError:
             break  # the rule produced an unusable matrix; keep what was measured so far
-    best_step = min(range(len(curve)), key=lambda i: (_score(curve[i]), i))
-    return LearningRun(rule=rule, best=matrices[best_step], best_step=best_step, curve=tuple(curve),
+        entry["rewarded"] = list(learned.history[-1].get("rewarded", []))
+        entry["rolled_back"] = learned.history[-1].get("rolled_back_to")
+    best = learned.best if learned.best is not None else learned.initial
+    return LearningRun(rule=rule, best=best, best_step=int(learned.best_step), curve=tuple(curve),
                        learning_time=time.perf_counter() - t0, final=learned)
 
 

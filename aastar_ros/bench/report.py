@@ -54,11 +54,12 @@ def rules_table(report: dict) -> str:
     return "\n".join(lines)
 
 
-def targets_table(report: dict) -> str:
-    """Return issue 5's targets with the measured values."""
+def targets_table(report: dict, key: str = "targets") -> str:
+    """Return issue 5's targets (or another list of target rows, by report key) with the measured values."""
     lines = ["| target | measured | goal | met |", "|---|---|---|---|"]
-    for row in report["targets"]:
-        lines.append(f"| {row['target']} | {row['measured']} | {row['goal']} | {'yes' if row['met'] else 'no'} |")
+    for row in report.get(key, []):
+        met = "-" if row["met"] is None else ("yes" if row["met"] else "no")
+        lines.append(f"| {row['target']} | {row['measured']} | {row['goal']} | {met} |")
     return "\n".join(lines)
 
 
@@ -78,7 +79,8 @@ def markdown(report: dict) -> str:
         "",
         f"Settings: checker resolution {report['checker'].get('resolution_rad')} rad (OMPL's longest valid segment "
         f"set to it), AA* unit step {po.get('joint_step')} rad, starting eps {po.get('epsilon')} (single pass: "
-        f"time to first solution), first-solution budget {o['budget_s']} s, anytime and optimising-OMPL budget "
+        f"time to first solution), workspace guide {'on' if po.get('guide') else 'off'} after "
+        f"{po.get('guide_after')} expansions (one row with it off), first-solution budget {o['budget_s']} s, anytime and optimising-OMPL budget "
         f"{o['anytime_budget_s']} s, BFS <= {o['bfs_max_expansions']} and exact A* <= {o['astar_max_expansions']} "
         f"expansions, OMPL simplifier {o['simplify_time_s']} s (timed separately; also applied to AA* paths for "
         f"the 'simplified' column), {o['learning_steps']} learning steps.",
@@ -95,6 +97,10 @@ def markdown(report: dict) -> str:
         "## Targets (issue 5)",
         "",
         targets_table(report),
+        "",
+        "## Targets (issue 3)",
+        "",
+        targets_table(report, "targets_issue3"),
         "",
         "## Learning rules (training tasks only; best step kept by fewest unsolved, then total expansions)",
         "",

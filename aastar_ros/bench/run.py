@@ -28,6 +28,7 @@ PLANNERS = {
     "bfs": "BFS, unit matrix",
     "astar": "A*, unit matrix, exact (eps 1)",
     "aastar_unit": "AA* before learning (unit matrix)",
+    "aastar_unit_noguide": "AA* before learning (unit matrix), workspace guide off",
     "aastar_trained": "AA* learned on training tasks",
     "aastar_trained_anytime": "AA* learned on training tasks, anytime to budget",
     "aastar_same": "AA* learned on the measured tasks (paper setting)",
@@ -48,6 +49,8 @@ class BenchOptions:
     learning_steps: updates per learning run; learn_budget_s: budget of each plan call while learning.
     train_per_task, train_jitter_rad: generated training tasks: per measured task, this many copies of its start
         and goal moved by a uniform offset in [-jitter, +jitter] per joint (used when no <name>_train.yaml exists).
+    train_augment: jittered copies added per task of a <name>_train.yaml (the bundled window and shelf training
+        sets have 3 tasks each).
     rules: names of learning rules (learn.DEFAULT_RULES) compared on the training tasks; the best is used.
     ompl_optimal: OMPL optimising planner (ompl_planners.PLANNERS key).
     simplify_time_s: budget of OMPL's path simplifier (also applied to AA* paths for a like-for-like column).
@@ -65,6 +68,7 @@ class BenchOptions:
     learn_budget_s: float = 5.0
     train_per_task: int = 2
     train_jitter_rad: float = 0.15
+    train_augment: int = 0
     rules: tuple = tuple(DEFAULT_RULES)
     ompl_optimal: str = "bitstar"
     simplify_time_s: float = 1.0
@@ -129,31 +133,49 @@ def versions() -> dict:
 
 # -- tasks ---------------------------------------------------------------------------------------------------------
 
-def training_tasks(task_file: Path, tasks, checker, options: BenchOptions, rng: np.random.Generator):
-    """Return (training tasks, description): <stem>_train.yaml beside the file, else jittered copies."""
-    from ..robot.tasks import Task, load_tasks
+def _jittered(tasks, copies: int, jitter: float, checker, rng: np.random.Generator, tag: str) -> list:
+    """Return `copies` copies of every task with start and goal moved by U(-jitter, jitter) per joint (valid only)."""
+    from ..robot.tasks import Task
 
-    sibling = task_file.with_name(task_file.stem + "_train.yaml")
-    if sibling.is_file():
-        ts = load_tasks(sibling, checker.robot, checker)
-        return list(ts.tasks), f"file {sibling.name}"
     robot = checker.robot
     out = []
     for task in tasks:
-        for copy in range(options.train_per_task):
+        for copy in range(copies):
             pair = []
             for q in (task.start, task.goal):
                 for _ in range(200):
-                    cand = np.clip(np.asarray(q) + rng.uniform(-options.train_jitter_rad, options.train_jitter_rad,
-                                                               robot.dof), robot.lower, robot.upper)
+                    cand = np.clip(np.asarray(q) + rng.uniform(-jitter, jitter, robot.dof), robot.lower, robot.upper)
                     if checker.explain(cand) is None:
                         pair.append(tuple(float(v) for v in np.round(cand, 4)))
                         break
             if len(pair) == 2:
-                out.append(Task(f"{task.name}~train{copy}", pair[0], pair[1]))
+                out.append(Task(f"{task.name}~{tag}{copy}", pair[0], pair[1]))
+    return out
+
+
+def training_tasks(task_file: Path, tasks, checker, options: BenchOptions, rng: np.random.Generator):
+    """Return (training tasks, description): <stem>_train.yaml beside the file, else jittered copies.
+
+    With options.train_augment > 0, that many jittered copies of every task of the training file are added
+    (copies of training tasks only, never of the measured ones).
+    """
+    from ..robot.tasks import load_tasks
+
+    sibling = task_file.with_name(task_file.stem + "_train.yaml")
+    jit = options.train_jitter_rad
+    if sibling.is_file():
+        ts = list(load_tasks(sibling, checker.robot, checker).tasks)
+        source = f"file {sibling.name}"
+        if options.train_augment > 0:
+            ts += _jittered(ts, options.train_augment, jit, checker, rng, "aug")
+            source += (f" ({len(ts)} tasks with {options.train_augment} copies per task, start and goal moved "
+                       f"by U(-{jit:g}, {jit:g}) rad per joint)")
+        checker.reset_counters()
+        return ts, source
+    out = _jittered(tasks, options.train_per_task, jit, checker, rng, "train")
     checker.reset_counters()
     return out, (f"generated: {options.train_per_task} per measured task, start and goal moved by "
-                 f"U(-{options.train_jitter_rad:g}, {options.train_jitter_rad:g}) rad per joint, valid states only")
+                 f"U(-{jit:g}, {jit:g}) rad per joint, valid states only")
 
 
 # -- one plan call per planner ------------------------------------------------------------------------------------
@@ -282,6 +304,9 @@ class SceneBench:
         if key == "aastar_trained_anytime":
             return self.planner(self.matrices["aastar_trained"], anytime=True,
                                 timeout=opts.anytime_budget_s).plan(task.start, task.goal)
+        if key == "aastar_unit_noguide":
+            return self.planner(self.unit, anytime=False, timeout=opts.budget_s, guide=False).plan(task.start,
+                                                                                                   task.goal)
         return self.planner(self.matrices[key], anytime=False, timeout=opts.budget_s).plan(task.start, task.goal)
 
 
@@ -400,6 +425,48 @@ def targets(records: list[dict]) -> list[dict]:
     return rows
 
 
+#: Issue 3's limits on the median time to the first solution after learning, per scene [s].
+FIRST_SOLUTION_LIMITS_S = {"free": 0.5, "table": 0.5, "window": 2.0, "shelf": 2.0}
+
+
+def targets_issue3(records: list[dict], budget_s: float) -> list[dict]:
+    """Evaluate issue 3's targets on the records (per scene, AA* learned on the training tasks)."""
+    rows = []
+    scenes = sorted({r["scene"] for r in records})
+    for scene in scenes:
+        sel = [r for r in records if r["scene"] == scene]
+        unit_x = _median([r["expansions"] for r in sel if r["planner"] == "aastar_unit" and r["success"]])
+        tr_x = _median([r["expansions"] for r in sel if r["planner"] == "aastar_trained" and r["success"]])
+        if unit_x and tr_x:
+            rows.append({"target": f"{scene}: median expansions unit / trained",
+                         "measured": f"{unit_x / tr_x:.2f}x ({unit_x:.0f} / {tr_x:.0f})", "goal": ">= 5x",
+                         "met": unit_x / tr_x >= 5})
+    trained = [r for r in records if r["planner"] == "aastar_trained"]
+    if trained:
+        solved = sum(r["success"] for r in trained)
+        invalid = sum(r["success"] and r["path_valid"] is False for r in trained)
+        rows.append({"target": f"AA* trained: bundled tasks solved within the {budget_s:g} s budget (all runs)",
+                     "measured": f"{solved}/{len(trained)}", "goal": "all, budget 30 s",
+                     "met": solved == len(trained) and budget_s <= 30})
+        rows.append({"target": "AA* trained: paths failing the dense re-check", "measured": str(invalid),
+                     "goal": "0", "met": invalid == 0})
+    for scene in scenes:
+        limit = FIRST_SOLUTION_LIMITS_S.get(scene)
+        sel = [r for r in trained if r["scene"] == scene and r["success"]]
+        first = _median([r["first_time"] for r in sel])
+        if limit is not None and first is not None:
+            rows.append({"target": f"{scene}: median time to first solution, AA* trained",
+                         "measured": f"{first * 1e3:.0f} ms", "goal": f"< {limit:g} s", "met": first < limit})
+    for scene in scenes:
+        sel = [r for r in records if r["planner"] == "aastar_trained_anytime" and r["scene"] == scene
+               and r["success"]]
+        eps = _median([r["epsilon"] for r in sel])
+        if eps is not None:
+            rows.append({"target": f"{scene}: median eps at the end of the anytime budget", "measured": f"{eps:.2f}",
+                         "goal": "report", "met": None})
+    return rows
+
+
 # -- driver --------------------------------------------------------------------------------------------------------
 
 def choose_rule(scenes: list[SceneBench], runs: dict) -> str:
@@ -503,6 +570,7 @@ def run_bench(task_files, options: BenchOptions, out_dir: Path, command: str, pl
         "records": records,
         "summary": summarise(records, {k: PLANNERS[k] for k in keys}),
         "targets": targets(records),
+        "targets_issue3": targets_issue3(records, options.budget_s),
     }
     import json
 
@@ -543,6 +611,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help=f"budget of anytime AA* and the optimising OMPL planner [s] (default {d.anytime_budget_s})")
     parser.add_argument("--learning-steps", type=int, help=f"learning steps (default {d.learning_steps})")
     parser.add_argument("--learn-budget", type=float, help=f"budget per plan while learning [s] (default {d.learn_budget_s})")
+    parser.add_argument("--train-augment", type=int,
+                        help=f"jittered copies added per training-file task (default {d.train_augment})")
     parser.add_argument("--bfs-expansions", type=int, help=f"BFS expansion budget (default {d.bfs_max_expansions})")
     parser.add_argument("--astar-expansions", type=int,
                         help=f"exact A* expansion budget (default {d.astar_max_expansions})")
@@ -559,7 +629,8 @@ def options_from_args(args) -> BenchOptions:
     overrides = {"repetitions": args.repetitions, "seed": args.seed, "budget_s": args.budget,
                  "anytime_budget_s": args.anytime_budget, "learning_steps": args.learning_steps,
                  "ompl_optimal": args.ompl_optimal, "learn_budget_s": args.learn_budget,
-                 "bfs_max_expansions": args.bfs_expansions, "astar_max_expansions": args.astar_expansions, "save_paths": True if args.save_paths else None}
+                 "bfs_max_expansions": args.bfs_expansions, "astar_max_expansions": args.astar_expansions, "save_paths": True if args.save_paths else None,
+                 "train_augment": args.train_augment}
     if args.rules:
         names = tuple(n.strip() for n in args.rules.split(",") if n.strip())
         unknown = [n for n in names if n not in DEFAULT_RULES]

@@ -103,9 +103,12 @@ def test_learning_records_every_rule_and_step(quick_report):
     for run in info["rules"].values():
         assert [c["step"] for c in run["curve"]] == list(range(len(run["curve"])))
         assert len(run["curve"]) <= steps + 1
+        # The core's choice: fewest failed tasks (unsolved or solved only by the fallback), then fewest
+        # expansions of the solved ones.
         best = run["curve"][run["best_step"]]
-        assert all((best["tasks"] - best["solved"], best["expansions"]) <= (c["tasks"] - c["solved"], c["expansions"])
-                   for c in run["curve"])
+        for c in run["curve"]:
+            assert c["failed"] == c["tasks"] - c["solved"] + c["fallback"]
+            assert (best["failed"], best["score"]) <= (c["failed"], c["score"])
     # Training tasks are never the measured ones.
     measured = {(tuple(t["start"]), tuple(t["goal"])) for t in _tasks()}
     assert not measured & {(tuple(t["start"]), tuple(t["goal"])) for t in info["training_tasks"]}
