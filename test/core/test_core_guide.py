@@ -225,6 +225,16 @@ def test_guide_after_beyond_the_expansions_needed_never_calls_the_guide():
         assert res.cost == plain.cost and res.epsilon == plain.epsilon
 
 
+def test_guide_after_equal_to_the_expansions_needed_never_calls_the_guide():
+    """The search that finds the goal with exactly guide_after expansions is done: asking the guide then
+    (for the robot: building the voxel grid and its wavefront) is wasted work."""
+    plain = _open_plan()
+    guide = CountingGuide(2, repelling((6, 3), 5.0))
+    res = _open_plan(guide, guide_after=plain.expansions)
+    assert res.expansions == plain.expansions and res.path.tolist() == plain.path.tolist()
+    assert guide.calls == 0, f"guide asked for {len(guide.points)} points after the goal was reached"
+
+
 def test_guide_after_within_the_expansions_needed_calls_the_guide():
     needed = _open_plan().expansions
     for after in (0, 1, needed - 1):
