@@ -258,13 +258,13 @@ class _Search:
         wants_guide = self.guide is not None and eps > 1.0 and guided is None
         turn = 0
         while anchor:
+            goal_g = g.get(_GOAL, inf)
+            if anchor[0][0] >= goal_g or (guided and guided[0][0] >= goal_g):
+                return None
             if wants_guide and count.expansions >= self.options.guide_after:
                 wants_guide = False
                 self.add_guided(lists, incons, eps)
                 anchor, guided, guide = lists[0], lists[1], self.guide
-            goal_g = g.get(_GOAL, inf)
-            if anchor[0][0] >= goal_g or (guided and guided[0][0] >= goal_g):
-                return None
             reason = self.budget_hit()
             if reason:
                 return reason
