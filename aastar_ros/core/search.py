@@ -261,10 +261,6 @@ class _Search:
             goal_g = g.get(_GOAL, inf)
             if anchor[0][0] >= goal_g or (guided and guided[0][0] >= goal_g):
                 return None
-            if wants_guide and count.expansions >= self.options.guide_after:
-                wants_guide = False
-                self.add_guided(lists, incons, eps)
-                anchor, guided, guide = lists[0], lists[1], self.guide
             reason = self.budget_hit()
             if reason:
                 return reason
@@ -280,6 +276,11 @@ class _Search:
             parent[key] = (from_key, row)
             if key is _GOAL:
                 continue  # the loop test ends the pass: key(goal) = g(goal) <= every key left
+            if wants_guide and count.expansions >= self.options.guide_after:
+                # Only now that one more expansion is needed does the guide pay for itself.
+                wants_guide = False
+                self.add_guided(lists, incons, eps)
+                anchor, guided, guide = lists[0], lists[1], self.guide
             closed.add(key)
             count.expansions += 1
             base = np.array(key, dtype=np.int64)
