@@ -245,12 +245,11 @@ def test_guide_after_within_the_expansions_needed_calls_the_guide():
 
 
 def test_guide_after_zero_guides_from_the_first_expansion():
-    """guide_after=0 rekeys the open list before the first pop (just the start), then every successor."""
+    """guide_after=0 adds the guided list at the first expansion (the start's): its four successors come first."""
     guide = CountingGuide(2, hashed(7, 3.0))
     _open_plan(guide, guide_after=0)
     assert guide.calls >= 2
-    assert guide.points[0] == (0.0, 0.0)
-    assert set(guide.points[1:5]) == {(-1.0, 0.0), (1.0, 0.0), (0.0, -1.0), (0.0, 1.0)}
+    assert set(guide.points[0:4]) == {(-1.0, 0.0), (1.0, 0.0), (0.0, -1.0), (0.0, 1.0)}
 
 
 def test_the_epsilon_one_search_never_calls_the_guide():
