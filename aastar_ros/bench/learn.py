@@ -91,6 +91,9 @@ def learn(planner_for, initial: AdaptiveMatrix, tasks, rule: LearningRule, steps
 
 
 #: Rules compared by default (chosen by measurement, see the README): the paper's rule and variants.
+#: all_inc2_cap10 and all_unit_cap8 (every used row grows, capped) transfer from the training to the measured
+#: free and table tasks (about 7-9x fewer expansions after 3-6 steps); on window and shelf no rule measured
+#: transferred, and the best-matrix choice keeps (or nearly keeps) the unit matrix there.
 DEFAULT_RULES = {
     "paper": LearningRule(increment=1.0, top_k=1),
     "top2": LearningRule(increment=1.0, top_k=2),
@@ -98,6 +101,8 @@ DEFAULT_RULES = {
     "all_prop_cap": LearningRule(increment=4.0, top_k=None, proportional=True, max_weight=6.0),
     "top3_decay": LearningRule(increment=1.0, top_k=3, decay=0.25, max_weight=8.0),
     "all_unit_cap": LearningRule(increment=1.0, top_k=None, max_weight=5.0),
+    "all_unit_cap8": LearningRule(increment=1.0, top_k=None, max_weight=8.0),
+    "all_inc2_cap10": LearningRule(increment=2.0, top_k=None, max_weight=10.0),
 }
 
 
@@ -112,6 +117,8 @@ def rule_label(rule: LearningRule) -> str:
         parts.append(f"max_w={rule.max_weight:g}")
     if rule.min_share:
         parts.append(f"min_share={rule.min_share:g}")
+    if rule.on_fallback != "rollback":
+        parts.append(f"on_fallback={rule.on_fallback}")
     return ", ".join(parts)
 
 

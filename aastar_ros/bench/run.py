@@ -470,7 +470,7 @@ def targets_issue3(records: list[dict], budget_s: float) -> list[dict]:
 # -- driver --------------------------------------------------------------------------------------------------------
 
 def choose_rule(scenes: list[SceneBench], runs: dict) -> str:
-    """Return the rule whose best matrices leave the fewest training tasks unsolved, then cost fewest expansions.
+    """Return the rule whose best matrices fail the fewest training tasks, then cost fewest expansions.
 
     Expansions are compared as the geometric mean over task sets of (best / step 0), so one scene's large
     counts do not drown the others.
@@ -480,7 +480,7 @@ def choose_rule(scenes: list[SceneBench], runs: dict) -> str:
         for sb in scenes:
             run = runs[name][sb.name]
             best, first = run.best_entry(), run.curve[0]
-            unsolved += best["tasks"] - best["solved"]
+            unsolved += best.get("failed", best["tasks"] - best["solved"])
             logs.append(math.log(max(best["expansions"], 1) / max(first["expansions"], 1)))
         return (unsolved, float(np.mean(logs)))
     return min(runs, key=lambda n: (score(n), list(runs).index(n)))
@@ -611,6 +611,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help=f"budget of anytime AA* and the optimising OMPL planner [s] (default {d.anytime_budget_s})")
     parser.add_argument("--learning-steps", type=int, help=f"learning steps (default {d.learning_steps})")
     parser.add_argument("--learn-budget", type=float, help=f"budget per plan while learning [s] (default {d.learn_budget_s})")
+    parser.add_argument("--simplify-time", type=float,
+                        help=f"budget of OMPL's path simplifier per path [s] (default {d.simplify_time_s})")
     parser.add_argument("--train-augment", type=int,
                         help=f"jittered copies added per training-file task (default {d.train_augment})")
     parser.add_argument("--bfs-expansions", type=int, help=f"BFS expansion budget (default {d.bfs_max_expansions})")
@@ -630,7 +632,7 @@ def options_from_args(args) -> BenchOptions:
                  "anytime_budget_s": args.anytime_budget, "learning_steps": args.learning_steps,
                  "ompl_optimal": args.ompl_optimal, "learn_budget_s": args.learn_budget,
                  "bfs_max_expansions": args.bfs_expansions, "astar_max_expansions": args.astar_expansions, "save_paths": True if args.save_paths else None,
-                 "train_augment": args.train_augment}
+                 "train_augment": args.train_augment, "simplify_time_s": args.simplify_time}
     if args.rules:
         names = tuple(n.strip() for n in args.rules.split(",") if n.strip())
         unknown = [n for n in names if n not in DEFAULT_RULES]
