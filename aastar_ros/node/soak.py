@@ -69,6 +69,7 @@ class NodeChild:
         env = {k: v for k, v in os.environ.items() if k != "_ROS_WHEELS_BOOTSTRAP_COMPLETE"}
         env["ROS_DOMAIN_ID"] = str(domain_id)
         env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+        env["PYTHONFAULTHANDLER"] = "1"   # SIGABRT then dumps every thread's stack into the log
         self.log_path = Path(log_path)
         self.log_path.parent.mkdir(parents=True, exist_ok=True)
         self._log = open(self.log_path, "w", encoding="utf-8")
@@ -93,14 +94,21 @@ class NodeChild:
         self._log.close()
 
     def stop(self, timeout_s: float = 15.0) -> int:
-        """SIGINT (a clean shutdown); SIGKILL if it hangs. Return the exit code."""
+        """SIGINT (a clean shutdown); if it hangs, SIGABRT (a stack dump in the log), then SIGKILL.
+
+        Return the exit code (negative: the signal that ended it).
+        """
         if self.alive():
             self.proc.send_signal(signal.SIGINT)
             try:
                 self.proc.wait(timeout_s)
             except subprocess.TimeoutExpired:
-                self.proc.kill()
-                self.proc.wait()
+                self.proc.send_signal(signal.SIGABRT)
+                try:
+                    self.proc.wait(5.0)
+                except subprocess.TimeoutExpired:
+                    self.proc.kill()
+                    self.proc.wait()
         self._log.close()
         return self.proc.returncode
 
@@ -166,6 +174,11 @@ class Clients:
                 if client.wait_for_service(timeout_sec=0.2) and self.call(client, probe_request(), 2.0) is not None:
                     break
         return time.monotonic() - t0
+
+    def servers(self, settle_s: float = 1.5) -> int:
+        """Return how many servers of the plan service are on the domain (after `settle_s` of discovery)."""
+        time.sleep(settle_s)
+        return self.nodes[0].count_services(self.clients[0].srv_name)
 
     def close(self) -> None:
         import rclpy
@@ -365,12 +378,25 @@ def matrix_problems(path: Path):
         problems.append(f"history steps are not 1..n: {numbers[:10]}...")
     rule = learned.rule
     if rule.decay == 0 and rule.prune_threshold is None and rule.max_weight is None and not rule.proportional:
-        expected = learned.initial.weights.copy()
+        # Replay the history: each step adds the increment to its rewarded rows, or goes back to the weights
+        # after an earlier step ("rolled_back_to", after a fallback to the initial matrix).
+        states = [learned.initial.weights.copy()]
         for entry in learned.history:
-            for row in entry.get("rewarded", []):
-                expected[int(row)] += rule.increment
-        if not np.allclose(learned.matrix.weights, expected, rtol=0, atol=1e-9):
-            problems.append("weights differ from the initial weights plus the history's rewards (a mixed state)")
+            back = entry.get("rolled_back_to")
+            if back is not None:
+                target = 0 if back == "initial" else int(back)
+                if not 0 <= target < len(states):
+                    problems.append(f"step {entry.get('step')} rolls back to step {back}, which is not earlier")
+                    break
+                weights = states[target].copy()
+            else:
+                weights = states[-1].copy()
+                for row in entry.get("rewarded", []):
+                    weights[int(row)] += rule.increment
+            states.append(weights)
+        else:
+            if not np.allclose(learned.matrix.weights, states[-1], rtol=0, atol=1e-9):
+                problems.append("weights differ from the replayed history (a mixed state)")
     return learned, problems
 
 
@@ -403,6 +429,7 @@ class LoadReport:
     node_died: str | None = None
     exit_code: int | None = None
     seconds: float = 0.0
+    max_servers: int = 1                                   # plan servers seen on the domain (ours = 1)
 
     def lost_steps(self) -> list[str]:
         out = []
@@ -424,6 +451,9 @@ class LoadReport:
         out += self.lost_steps() + self.matrix_problems
         if self.node_died:
             out.append(self.node_died)
+        if self.max_servers > 1:
+            out.append(f"another planner joined the domain ({self.max_servers} plan servers): answers may have come "
+                       "from it, so the counts above are not the node's alone; rerun on a free --domain-id")
         return out
 
 
@@ -469,6 +499,7 @@ def run_load(work: Path, domain_id: int, mix: RequestMix, scene: Path, requests:
                     report.learn_acks.append(int(response.learning_step))
                 if report.answered % 25 == 0:
                     report.rss_kib.append((report.answered, rss_kib(node.pid)))
+                    report.max_servers = max(report.max_servers, pool.nodes[0].count_services(client.srv_name))
                     log(f"  {report.answered} answered, RSS {report.rss_kib[-1][1]} KiB, "
                         f"{time.monotonic() - t0:.0f} s")
 
@@ -696,6 +727,7 @@ def format_load(report: LoadReport) -> str:
         out.append(f"- unexpected: {kind}: {names.get(code, code)}: {message}")
     for kind, deadline in report.unanswered[:10]:
         out.append(f"- unanswered: {kind} within {deadline:.1f} s")
+    out += [f"- {line}" for line in report.lost_steps()]
     return "\n\n".join(out)
 
 
@@ -732,6 +764,17 @@ def run(args: argparse.Namespace) -> int:
         return 2
     print(f"aastar soak: ROS_DOMAIN_ID {domain_id} (discovery {os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE']}), "
           f"scene {scene.name}, {args.clients} clients, work folder {work}", flush=True)
+    # A request reaches every server of its name on the domain, and the first answer wins: another planner on
+    # this domain would answer in ours' place. Refuse to share the domain.
+    probe = Clients(domain_id, 1)
+    try:
+        busy = probe.servers()
+    finally:
+        probe.close()
+    if busy:
+        print(f"aastar soak: ROS_DOMAIN_ID {domain_id} already has {busy} server(s) of /aastar_planner/plan; "
+              "choose another with --domain-id", file=sys.stderr)
+        return 2
     failures = []
     if args.requests or args.minutes:
         load = run_load(work, domain_id, mix, scene, args.requests, args.minutes, args.clients, args.seed,
