@@ -1,9 +1,10 @@
 """OMPL planners (the ``ompl`` wheel) in the joint space of a robot, on the project's collision checker.
 
-The space is the box of the joint limits (one window per joint, never +-2 pi copies). OMPL's discrete motion
-validator samples a segment so that no gap exceeds the longest valid segment length, measured in OMPL's L2
-distance; that length is set to the checker's resolution, so OMPL never leaves a gap the checker's own
-inf-norm sampling would check (in a diagonal motion OMPL checks up to sqrt(dof) times as densely).
+The space is the box of the joint limits (one window per joint, never +-2 pi copies). Motions are checked by
+the project's checker (CollisionChecker.is_motion_valid: joint-space resolution and the Cartesian displacement
+bound per sample), through a MotionValidator, so OMPL and AA* sample every segment by the same rule. The
+space's longest valid segment (used by OMPL for other purposes, e.g. the simplifier's interpolation) is set to
+the checker's resolution.
 """
 
 from __future__ import annotations
@@ -93,7 +94,7 @@ class OmplResult:
     simplified: np.ndarray | None  # after PathSimplifier
     simplify_time: float           # s
     state_checks: int              # checker.is_state_valid calls during solve
-    motion_checks: int             # OMPL motion checks during solve
+    motion_checks: int             # motion checks (checker.is_motion_valid) during solve
     collision_time: float          # s inside Pinocchio/Coal collision calls during solve
     vertices: int                  # states in the planner's graph(s) (sampled and kept)
     status: str
@@ -116,6 +117,7 @@ class OmplJointPlanner:
         self.dof = checker.robot.dof
         self.lower = np.asarray(checker.robot.lower, dtype=float)
         self.upper = np.asarray(checker.robot.upper, dtype=float)
+        self._validators: list = []
 
     def _space(self):
         from ompl import base as ob
@@ -139,6 +141,24 @@ class OmplJointPlanner:
         dof = self.dof
         return np.array([[path.getState(i)[j] for j in range(dof)] for i in range(path.getStateCount())])
 
+    def _motion_validator(self, si):
+        """Return a MotionValidator for `si` that checks segments with the checker (kept alive on self)."""
+        from ompl import base as ob
+
+        checker, dof = self.checker, self.dof
+
+        class CheckerMotionValidator(ob.MotionValidator):
+            def checkMotion(self, s1, s2, *last_valid):
+                # OMPL's contract: s1 is valid, s2 is not known to be.
+                q1 = np.array([s1[j] for j in range(dof)])
+                q2 = np.array([s2[j] for j in range(dof)])
+                return checker.is_state_valid(q2) and checker.is_motion_valid(q1, q2)
+
+        validator = CheckerMotionValidator(si)
+        self._validators.append(validator)
+        del self._validators[:-4]  # the bindings hold no Python reference; keep the recent ones alive
+        return validator
+
     def _setup(self):
         from ompl import geometric as og
 
@@ -150,6 +170,8 @@ class OmplJointPlanner:
             return checker.is_state_valid(np.array([state[j] for j in range(dof)]))
 
         ss.setStateValidityChecker(valid)
+        si = ss.getSpaceInformation()
+        si.setMotionValidator(self._motion_validator(si))
         return space, ss
 
     def simplify(self, path, time_s: float) -> tuple[np.ndarray, float]:
@@ -164,6 +186,7 @@ class OmplJointPlanner:
         # A bare SpaceInformation: SimpleSetup.setup() without start and goal states crashes the bindings.
         si = ob.SpaceInformation(space)
         si.setStateValidityChecker(lambda state: checker.is_state_valid(np.array([state[j] for j in range(dof)])))
+        si.setMotionValidator(self._motion_validator(si))
         si.setup()
         geometric = og.PathGeometric(si)
         for q in path:
@@ -191,13 +214,13 @@ class OmplJointPlanner:
         if options.range_rad is not None and hasattr(planner, "setRange"):
             planner.setRange(float(options.range_rad))
         ss.setPlanner(planner)
-        checks0, collision0 = checker.state_checks, checker.collision_time
+        checks0, motions0, collision0 = checker.state_checks, checker.motion_checks, checker.collision_time
         t0 = time.perf_counter()
         status = ss.solve(float(options.time_limit_s))
         elapsed = time.perf_counter() - t0
         state_checks = checker.state_checks - checks0
         collision_time = checker.collision_time - collision0
-        motion_checks = int(si.getCheckedMotionCount())
+        motion_checks = checker.motion_checks - motions0
         data = ob.PlannerData(si)
         ss.getPlannerData(data)
         vertices = int(data.numVertices())
