@@ -433,14 +433,15 @@ def targets_issue3(records: list[dict], budget_s: float) -> list[dict]:
     """Evaluate issue 3's targets on the records (per scene, AA* learned on the training tasks)."""
     rows = []
     scenes = sorted({r["scene"] for r in records})
-    for scene in scenes:
-        sel = [r for r in records if r["scene"] == scene]
-        unit_x = _median([r["expansions"] for r in sel if r["planner"] == "aastar_unit" and r["success"]])
-        tr_x = _median([r["expansions"] for r in sel if r["planner"] == "aastar_trained" and r["success"]])
-        if unit_x and tr_x:
-            rows.append({"target": f"{scene}: median expansions unit / trained",
-                         "measured": f"{unit_x / tr_x:.2f}x ({unit_x:.0f} / {tr_x:.0f})", "goal": ">= 5x",
-                         "met": unit_x / tr_x >= 5})
+    for key, label in (("aastar_trained", "trained"), ("aastar_same", "learned on the measured tasks")):
+        for scene in scenes:
+            sel = [r for r in records if r["scene"] == scene]
+            unit_x = _median([r["expansions"] for r in sel if r["planner"] == "aastar_unit" and r["success"]])
+            tr_x = _median([r["expansions"] for r in sel if r["planner"] == key and r["success"]])
+            if unit_x and tr_x:
+                rows.append({"target": f"{scene}: median expansions unit / {label}",
+                             "measured": f"{unit_x / tr_x:.2f}x ({unit_x:.0f} / {tr_x:.0f})", "goal": ">= 5x",
+                             "met": unit_x / tr_x >= 5})
     trained = [r for r in records if r["planner"] == "aastar_trained"]
     if trained:
         solved = sum(r["success"] for r in trained)

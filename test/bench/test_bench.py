@@ -162,3 +162,19 @@ def test_summary_uses_successes_and_counts_failures():
     assert row["time_median"] == 2.5
     assert row["time_p95"] == pytest.approx(3.85)
     assert row["collision_share"] == pytest.approx(2.0 / 10.0)
+
+
+def test_issue3_targets_per_scene():
+    from aastar_ros.bench.run import targets_issue3
+
+    base = {"task_set": "table", "scene": "table", "task": "t", "path_valid": True, "epsilon": 1.5, "rep": 0}
+    recs = [dict(base, planner="aastar_unit", success=True, expansions=100, first_time=0.2, time=0.2),
+            dict(base, planner="aastar_trained", success=True, expansions=10, first_time=0.6, time=0.6),
+            dict(base, planner="aastar_trained", success=False, expansions=5, first_time=None, time=30.0),
+            dict(base, planner="aastar_trained_anytime", success=True, expansions=10, first_time=0.1, time=2.0)]
+    rows = {r["target"]: r for r in targets_issue3(recs, 30.0)}
+    assert rows["table: median expansions unit / trained"]["met"] is True
+    assert rows["AA* trained: bundled tasks solved within the 30 s budget (all runs)"]["measured"] == "1/2"
+    assert rows["AA* trained: bundled tasks solved within the 30 s budget (all runs)"]["met"] is False
+    assert rows["table: median time to first solution, AA* trained"]["met"] is False  # 0.6 s >= 0.5 s
+    assert rows["table: median eps at the end of the anytime budget"]["measured"] == "1.50"
