@@ -61,6 +61,10 @@ def rss_kib(pid: int) -> int | None:
     return None
 
 
+def _default_sigint() -> None:
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 class NodeChild:
     """One aastar_planner process on `domain_id`; stdout and stderr go to `log_path`."""
 
@@ -77,7 +81,9 @@ class NodeChild:
                                  "-p", f"scene_file:={scene}", "-p", f"matrix_file:={matrix_file}",
                                  "-p", f"timeout:={float(timeout_s)}", *extra]
         self.started = time.monotonic()
-        self.proc = subprocess.Popen(args, env=env, stdout=self._log, stderr=subprocess.STDOUT)
+        # A shell's background job inherits SIGINT ignored, and so would the node: stop() relies on SIGINT.
+        self.proc = subprocess.Popen(args, env=env, stdout=self._log, stderr=subprocess.STDOUT,
+                                     preexec_fn=_default_sigint)
 
     @property
     def pid(self) -> int:
