@@ -105,6 +105,9 @@ DEFAULT_RULES = {
     "all_inc2_cap10": LearningRule(increment=2.0, top_k=None, max_weight=10.0),
 }
 
+#: Rules `aastar bench` compares by default (the measured run of the README).
+BENCH_RULES = ("all_inc2_cap10", "all_unit_cap8", "paper")
+
 
 def rule_label(rule: LearningRule) -> str:
     """Return a short description of a rule's parameters."""

@@ -21,7 +21,7 @@ import numpy as np
 
 from ..core import (AAStarError, AdaptiveMatrix, BudgetExceededError, SearchExhaustedError, SearchOptions,
                     breadth_first_search, plan)
-from .learn import DEFAULT_RULES, LearningRun, learn, rule_label
+from .learn import BENCH_RULES, DEFAULT_RULES, LearningRun, learn, rule_label
 
 #: Planner keys in table order, with their labels.
 PLANNERS = {
@@ -51,7 +51,8 @@ class BenchOptions:
         and goal moved by a uniform offset in [-jitter, +jitter] per joint (used when no <name>_train.yaml exists).
     train_augment: jittered copies added per task of a <name>_train.yaml (the bundled window and shelf training
         sets have 3 tasks each).
-    rules: names of learning rules (learn.DEFAULT_RULES) compared on the training tasks; the best is used.
+    rules: names of learning rules (learn.DEFAULT_RULES) compared on the training tasks; the best is used
+        (default learn.BENCH_RULES; the defaults are the README's measured run, about 10 min on 2 cores).
     ompl_optimal: OMPL optimising planner (ompl_planners.PLANNERS key).
     simplify_time_s: budget of OMPL's path simplifier (also applied to AA* paths for a like-for-like column).
     joint_step_rad, epsilon: AA* unit-matrix step and starting epsilon (defaults of the robot planner).
@@ -60,25 +61,25 @@ class BenchOptions:
 
     repetitions: int = 3
     seed: int = 1
-    budget_s: float = 10.0
+    budget_s: float = 30.0
     anytime_budget_s: float = 2.0
-    bfs_max_expansions: int = 5000
-    astar_max_expansions: int = 20000
-    learning_steps: int = 8
+    bfs_max_expansions: int = 2000
+    astar_max_expansions: int = 10000
+    learning_steps: int = 6
     learn_budget_s: float = 5.0
     train_per_task: int = 2
     train_jitter_rad: float = 0.15
     train_augment: int = 0
-    rules: tuple = tuple(DEFAULT_RULES)
+    rules: tuple = BENCH_RULES
     ompl_optimal: str = "bitstar"
-    simplify_time_s: float = 1.0
+    simplify_time_s: float = 0.5
     joint_step_rad: float | None = None
     epsilon: float | None = None
     save_paths: bool = False
 
 
 QUICK = dict(repetitions=1, budget_s=2.0, anytime_budget_s=0.5, bfs_max_expansions=300, astar_max_expansions=1500,
-             learning_steps=2, learn_budget_s=2.0, train_per_task=1, rules=("paper", "all_prop_cap"),
+             learning_steps=2, learn_budget_s=2.0, train_per_task=1, rules=("paper", "all_inc2_cap10"),
              simplify_time_s=0.2)
 
 
