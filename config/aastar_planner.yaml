@@ -15,6 +15,7 @@ aastar_planner:
     final_epsilon: 1.0            # anytime target
     anytime: false
     timeout: 10.0                 # s, default planning budget (request timeout 0)
+    max_timeout: 60.0             # s, largest budget a request may ask for
     max_expansions: 0             # 0 = unlimited
     guide: true                   # workspace guide (tool-point route around obstacles) in passes with epsilon > 1
     guide_after: 200              # expansions before the guide is consulted

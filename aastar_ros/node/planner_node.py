@@ -7,6 +7,7 @@ times the path, and the result goes back into messages. Every failure becomes an
 from __future__ import annotations
 
 import math
+import signal
 import os
 import sys
 import threading
@@ -61,6 +62,8 @@ PARAMETERS = {
     "final_epsilon": (1.0, "Anytime target inflation (>= 1, <= epsilon)."),
     "anytime": (False, "Keep improving after the first solution until final_epsilon or the timeout."),
     "timeout": (10.0, "Default planning budget [s] when a request gives timeout 0."),
+    "max_timeout": (60.0, "Largest planning budget [s] a request may ask for; longer ones are refused, so a few "
+                          "requests cannot hold every executor thread for hours."),
     "max_expansions": (0, "Expansion budget per plan; 0 = unlimited."),
     "guide": (True, "Also order the search by the workspace guide (tool-point route around the obstacles); "
                     "the bound of each answer is still proved with the admissible heuristic."),
@@ -252,6 +255,9 @@ class PlannerNode(Node):
             return self._fail(response, R.INVALID_REQUEST,
                               f"timeout must be 0 (the node's default, {self.planner_options.timeout} s) or a finite "
                               f"number of seconds > 0, got {timeout}")
+        if timeout > self.params["max_timeout"]:
+            return self._fail(response, R.INVALID_REQUEST,
+                              f"timeout {timeout} s is above the node's max_timeout {self.params['max_timeout']} s")
         if timeout == 0:
             timeout = self.planner_options.timeout
         try:
@@ -395,6 +401,8 @@ def main(args=None) -> int:
     from .ros_env import local_ros_defaults
 
     local_ros_defaults()
+    # A process started in the background inherits SIGINT ignored; Ctrl-C and `kill -INT` must still stop it.
+    signal.signal(signal.SIGINT, signal.default_int_handler)
     rclpy.init(args=args)
     node = None
     code = 0

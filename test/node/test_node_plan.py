@@ -139,6 +139,7 @@ CASES = [
     ("goal in collision", dict(goal=IN_FLOOR), R.GOAL_IN_COLLISION, ["link_4", "floor"]),
     ("negative timeout", dict(timeout=-1.0), R.INVALID_REQUEST, ["timeout", "-1"]),
     ("NaN timeout", dict(timeout=math.nan), R.INVALID_REQUEST, ["timeout"]),
+    ("timeout above max_timeout", dict(timeout=1e300), R.INVALID_REQUEST, ["max_timeout"]),
     ("tiny budget", dict(timeout=1e-6, start=(-2.5, 0.2, 1.5, 1.0, 0.5, 1.0), goal=(2.5, 0.6, 0.8, -1.0, 1.0, -1.0)),
      R.TIMED_OUT, ["budget"]),
 ]

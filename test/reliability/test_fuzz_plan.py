@@ -25,6 +25,7 @@ R = PlanPath.Response
 CODES = code_names()
 DEFAULT_TIMEOUT_S = 2.0      # the node's default budget (request timeout 0)
 MARGIN_S = 15.0              # answer deadline beyond the budget: trajectory timing and a loaded machine
+MAX_TIMEOUT_S = 60.0          # the node's max_timeout default
 FUZZ_BUDGET_S = 70.0         # wall-clock bound of the storm; examples after it are not sent
 MAX_EXAMPLES = 1500
 
@@ -88,7 +89,7 @@ def joint_state(draw, bases):
 def expected_codes(oracle: Oracle, start, goal, timeout: float) -> frozenset:
     """Return the codes a request's defects call for (any one is right when it has several)."""
     codes = set()
-    if not math.isfinite(timeout) or timeout < 0:
+    if not math.isfinite(timeout) or timeout < 0 or timeout > MAX_TIMEOUT_S:
         codes.add(R.INVALID_REQUEST)
     qs = []
     for (names, values), limit_code in ((start, R.START_STATE_INVALID), (goal, R.GOAL_STATE_INVALID)):
@@ -140,7 +141,7 @@ def test_hostile_requests_all_get_a_defined_code_in_time(node):
     @settings(max_examples=MAX_EXAMPLES, deadline=None, derandomize=True, database=None,
               suppress_health_check=list(HealthCheck))
     @given(start=joint_state(bases), goal=joint_state(bases), timeout=TIMEOUT, learn=st.booleans(),
-           pairing=st.sampled_from(["independent"] * 4 + ["same", "into_collision"]))
+           pairing=st.sampled_from(["independent"] * 4 + ["same", "into_collision", "past_a_limit"]))
     def fuzz(start, goal, timeout, learn, pairing):
         if time.monotonic() > t_end:
             return   # the storm's time bound: later examples are not sent
@@ -148,6 +149,8 @@ def test_hostile_requests_all_get_a_defined_code_in_time(node):
             goal = start
         elif pairing == "into_collision":   # a valid start, so that the goal's collision is what gets reported
             start, goal = (list(JOINTS), list(tasks.tasks[0].start)), (list(JOINTS), list(collision))
+        elif pairing == "past_a_limit":     # a valid start, so that the goal's limit is what gets reported
+            start, goal = (list(JOINTS), list(tasks.tasks[0].start)), (list(JOINTS), list(oracle.robot.upper + 0.5))
         request = plan_request(start[1], goal[1], learn, timeout, start_names=start[0], goal_names=goal[0])
         budget = DEFAULT_TIMEOUT_S if timeout == 0 else timeout
         deadline = (min(budget, 30.0) if math.isfinite(budget) and budget > 0 else 0.0) + MARGIN_S
