@@ -69,7 +69,7 @@ class BenchOptions:
     learn_budget_s: float = 5.0
     train_per_task: int = 2
     train_jitter_rad: float = 0.15
-    train_augment: int = 0
+    train_augment: int = 3
     rules: tuple = BENCH_RULES
     ompl_optimal: str = "bitstar"
     simplify_time_s: float = 0.5
