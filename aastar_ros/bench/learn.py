@@ -106,7 +106,7 @@ DEFAULT_RULES = {
 }
 
 #: Rules `aastar bench` compares by default (the measured run of the README).
-BENCH_RULES = ("all_inc2_cap10", "all_unit_cap8", "paper")
+BENCH_RULES = ("all_inc2_cap10", "paper")
 
 
 def rule_label(rule: LearningRule) -> str:
