@@ -10,7 +10,7 @@ aastar_planner:
     frame_id: "base_link"
     resolution: 0.1               # rad, step of the initial unit matrix rows
     motion_check_step: 0.05       # rad, collision checks along a motion
-    margin: 0.0                   # m, safety distance to obstacles
+    margin: 0.011                 # m, safety distance to obstacles (> half the 2 cm sample displacement)
     epsilon: 3.0                  # heuristic inflation of the first solution
     final_epsilon: 1.0            # anytime target
     anytime: false
