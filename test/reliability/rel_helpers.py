@@ -6,6 +6,7 @@ import numpy as np
 
 from aastar_ros import paths
 from aastar_ros.node.conversions import trajectory_arrays
+from aastar_ros.node.planner_node import PARAMETERS
 from aastar_ros.node.trajectory import Trajectory, TrajectoryOptions, load_joint_limits, verify_trajectory
 from aastar_ros.robot.checker import CollisionChecker
 from aastar_ros.robot.model import RobotModel
@@ -24,6 +25,8 @@ class Oracle:
         self.robot = RobotModel.manutec_r2()
         self.scene = load_scene(paths.config_dir() / "scenes" / scene) if isinstance(scene, str) else scene
         self.checker = CollisionChecker(self.robot, self.scene)
+        # What the node refuses as a start or goal in collision: states inside its safety margin too.
+        self.margin_checker = CollisionChecker(self.robot, self.scene, margin=PARAMETERS["margin"][0])
         self.limits = load_joint_limits(paths.config_dir() / "joint_limits.yaml", self.robot.joint_names,
                                         self.robot.lower, self.robot.upper,
                                         self.robot.velocity).scaled(velocity_scaling, acceleration_scaling)
@@ -32,6 +35,7 @@ class Oracle:
         other = object.__new__(Oracle)
         other.robot, other.scene, other.limits = self.robot, scene, self.limits
         other.checker = CollisionChecker(self.robot, scene)
+        other.margin_checker = CollisionChecker(self.robot, scene, margin=PARAMETERS["margin"][0])
         return other
 
     def recheck(self, msg, start=None, goal=None):

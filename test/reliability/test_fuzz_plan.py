@@ -105,9 +105,9 @@ def expected_codes(oracle: Oracle, start, goal, timeout: float) -> frozenset:
         qs.append(q)
     if codes:
         return frozenset(codes)
-    if not oracle.checker.is_state_valid(qs[0]):
+    if not oracle.margin_checker.is_state_valid(qs[0]):
         return frozenset({R.START_STATE_IN_COLLISION})
-    if not oracle.checker.is_state_valid(qs[1]):
+    if not oracle.margin_checker.is_state_valid(qs[1]):
         return frozenset({R.GOAL_IN_COLLISION})
     return frozenset({R.SUCCESS, R.TIMED_OUT, R.NO_PATH_FOR_MATRIX, R.PLANNING_FAILED})
 
