@@ -26,7 +26,7 @@ from typing import Callable, Iterable, Sequence
 
 import numpy as np
 
-from .errors import InvalidInputError, MatrixError, SearchExhaustedError
+from .errors import BudgetExceededError, InvalidInputError, MatrixError, SearchExhaustedError
 from .lattice import Lattice
 from .matrix import AdaptiveMatrix
 from .search import CONNECT, PlanResult, SearchOptions, plan
@@ -270,23 +270,35 @@ def _random_row(matrix: AdaptiveMatrix, moves, costs, weights, i: int, rng, quan
 
 def plan_with_fallback(learned: LearnedMatrix | AdaptiveMatrix, start, goal, is_state_valid: Callable,
                        is_motion_valid: Callable, options: SearchOptions = SearchOptions(),
-                       guide: Callable | None = None) -> PlanResult:
-    """Plan with the current matrix; if it exhausts the search, retry with the initial matrix.
+                       guide: Callable | None = None, adaptive_share: float = 0.5) -> PlanResult:
+    """Plan with the current matrix; if it fails, retry with the initial matrix.
 
     Learning must never make a solvable task unsolvable: long learned rows can skip over the only narrow
-    passage. The result's `matrix` field says which matrix solved the task ("adaptive" or "initial").
+    passage, or make a search that never runs dry but never gets there either. So the current matrix gets
+    `adaptive_share` of the budgets (timeout, max_expansions) when it differs from the initial one; if it
+    exhausts its search or its share, the initial matrix plans with what is left. The result's `matrix`
+    field says which matrix solved the task ("adaptive" or "initial").
     """
+    if not 0.0 < adaptive_share <= 1.0:
+        raise InvalidInputError(f"adaptive_share must be in (0, 1], got {adaptive_share!r}")
     if isinstance(learned, LearnedMatrix):
         current, initial = learned.matrix, learned.initial
     else:
         current, initial = learned, learned.initial()
-    started = time.perf_counter()
-    try:
+    if current == initial:
         return plan(current, start, goal, is_state_valid, is_motion_valid, options, guide)
-    except SearchExhaustedError as exhausted:
-        if current == initial:
-            raise
-        first = exhausted.stats
+    started = time.perf_counter()
+    share = options
+    if options.timeout is not None:
+        share = replace(share, timeout=options.timeout * adaptive_share)
+    if options.max_expansions is not None:
+        share = replace(share, max_expansions=max(1, int(options.max_expansions * adaptive_share)))
+    try:
+        return plan(current, start, goal, is_state_valid, is_motion_valid, share, guide)
+    except (SearchExhaustedError, BudgetExceededError) as failed:
+        if isinstance(failed, BudgetExceededError) and share is options:
+            raise  # the adaptive attempt had the whole budget: nothing is left for a retry
+        first = failed.stats
     if options.timeout is not None:
         options = replace(options, timeout=max(0.0, options.timeout - (time.perf_counter() - started)))
     if options.max_expansions is not None:

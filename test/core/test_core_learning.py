@@ -8,8 +8,9 @@ import math
 import numpy as np
 import pytest
 
-from aastar_ros.core import (CONNECT, AdaptiveMatrix, LearnedMatrix, LearningRule, MatrixError,
-                             PlanResult, SearchExhaustedError, contributions, plan, plan_with_fallback)
+from aastar_ros.core import (CONNECT, AdaptiveMatrix, BudgetExceededError, LearnedMatrix, LearningRule, MatrixError,
+                             PlanResult, SearchExhaustedError, SearchOptions, contributions, plan,
+                             plan_with_fallback)
 from aastar_ros.core.lattice import Lattice
 from core_support import GridWorld, check_path, positively_spans
 
@@ -282,3 +283,24 @@ def test_pruning_keeps_a_positive_span_with_per_entry_weights():
         except MatrixError as exc:
             failures.append((seed, new.history[0]["pruned"], str(exc)[:60]))
     assert not failures
+
+
+def test_fallback_after_the_adaptive_share_of_the_budget():
+    """Motions longer than 1 are refused, so a learned +x row 7 long is useless and the goal (3, 0) is out of
+    reach in an unbounded world: that search never runs dry. It gets half of a 20-expansion budget; the unit
+    matrix then plans with the rest."""
+    free = lambda q: True  # noqa: E731
+    short = lambda a, b: float(np.linalg.norm(np.asarray(b) - a)) <= 1.0 + 1e-9  # noqa: E731
+    weights = np.ones((4, 3))
+    weights[PX] = 7.0
+    learned = UNIT.with_weights(weights)
+    with pytest.raises(BudgetExceededError):
+        plan(learned, (0, 0), (3, 0), free, short, SearchOptions(max_expansions=10))
+    res = plan_with_fallback(learned, (0, 0), (3, 0), free, short, SearchOptions(max_expansions=20))
+    assert res.matrix == "initial" and res.extra["adaptive_attempt"]["expansions"] == 10
+    alone = plan(UNIT, (0, 0), (3, 0), free, short)
+    assert res.cost == alone.cost == 3.0
+    # With the whole budget for the learned matrix there is nothing left for a retry.
+    with pytest.raises(BudgetExceededError):
+        plan_with_fallback(learned, (0, 0), (3, 0), free, short, SearchOptions(max_expansions=20),
+                           adaptive_share=1.0)
