@@ -188,7 +188,9 @@ def test_the_guided_generator_covers_both_outcomes_and_every_guide():
     """The drawn problems include solvable and unsolvable ones and all four kinds of guide."""
     seen = []
 
-    @GUIDE_PROPERTY
+    # More examples than the property tests draw: the draws are not the same from run to run, and this
+    # test must not depend on which of them come up.
+    @settings(GUIDE_PROPERTY, max_examples=200)
     @given(guided_problems())
     def collect(p):
         matrix, world = build(p)

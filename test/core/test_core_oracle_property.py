@@ -149,7 +149,7 @@ def test_the_generator_covers_both_outcomes():
     """The drawn problems include solvable and unsolvable ones (the property is not vacuous)."""
     outcomes = []
 
-    @settings(derandomize=True, max_examples=40, deadline=None, database=None,
+    @settings(derandomize=True, max_examples=200, deadline=None, database=None,
               suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
     @given(problems())
     def collect(p):
