@@ -21,10 +21,10 @@ aastar_planner:
     guide_after: 200              # expansions before the guide is consulted
     learning:
       enabled: true
-      increment: 1.0
-      top_k: 1                    # 0 = every used row
+      increment: 2.0              # the rule the benchmark chose: +2 on every used row, weights capped at 10
+      top_k: 0                    # 0 = every used row
       min_share: 0.0
-      max_weight: 0.0             # 0 = no limit
+      max_weight: 10.0            # 0 = no limit
     velocity_scaling: 0.5
     acceleration_scaling: 0.5
     trajectory:

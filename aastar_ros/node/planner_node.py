@@ -70,10 +70,10 @@ PARAMETERS = {
                     "the bound of each answer is still proved with the admissible heuristic."),
     "guide_after": (200, "Expansions before the workspace guide is consulted (easy tasks never pay for it)."),
     "learning.enabled": (True, "Apply a learning step after plans requested with learn = true."),
-    "learning.increment": (1.0, "Added to each weight of a rewarded row per learning step."),
-    "learning.top_k": (1, "Rows rewarded per learning step (by contribution to the path); 0 = every used row."),
+    "learning.increment": (2.0, "Added to each weight of a rewarded row per learning step."),
+    "learning.top_k": (0, "Rows rewarded per learning step (by contribution to the path); 0 = every used row."),
     "learning.min_share": (0.0, "Smallest share of the path's steps a row needs to be rewarded (0..1)."),
-    "learning.max_weight": (0.0, "Upper limit of any weight; 0 = no limit."),
+    "learning.max_weight": (10.0, "Upper limit of any weight; 0 = no limit."),
     "velocity_scaling": (0.5, "Factor (0, 1] on the joint velocity limits used for timing."),
     "acceleration_scaling": (0.5, "Factor (0, 1] on the joint acceleration limits used for timing."),
     "trajectory.verify_step": (0.0125, "Largest joint step [rad, inf-norm] between states checked along the "

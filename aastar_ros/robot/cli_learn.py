@@ -67,7 +67,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     rule = parser.add_argument_group("learning rule (a resumed file keeps its own rule; options that differ "
                                      "from it are refused)")
     rule.add_argument("--rule", choices=sorted(DEFAULT_RULES), default=None,
-                      help="preset the options below start from (default: paper)")
+                      help="preset the options below start from (default: all_inc2_cap10, the rule chosen by "
+                           "the benchmark; 'paper' is the paper's +1 on the most used row)")
     for option, (name, kind, text) in RULE_OPTIONS.items():
         extra = {"choices": ("path_points", "expansions", "cost", "time")} if option == "keep-best-by" else {}
         metavar = None if extra else {int: "N", float: "X"}.get(kind)
@@ -82,7 +83,7 @@ def rule_from_args(args) -> tuple[LearningRule, dict]:
     """Return the rule of the preset and options, and the fields the user set explicitly."""
     from ..bench.learn import DEFAULT_RULES
 
-    base = DEFAULT_RULES[args.rule or "paper"]
+    base = DEFAULT_RULES[args.rule or "all_inc2_cap10"]
     explicit = {}
     for name in [n for n, _, _ in RULE_OPTIONS.values()] + ["proportional"]:
         value = getattr(args, f"rule_{name}")
@@ -102,17 +103,11 @@ def rule_from_args(args) -> tuple[LearningRule, dict]:
 
 def _failed(entry: dict) -> int:
     """Return the failed tasks of a history entry: unsolved, or solved only by the fallback matrix."""
+    if "failed" in entry:
+        return int(entry["failed"])
     cli = entry.get("run", {})
     unsolved = int(cli.get("unsolved", 0))
     return unsolved + sum(1 for m in entry.get("matrix_used", []) if m != "adaptive")
-
-
-def _best_key(learned: LearnedMatrix, step: int) -> tuple:
-    """Return the best-matrix key of the matrix planned at `step` (its history entry is step + 1)."""
-    if step >= len(learned.history):
-        return (math.inf, math.inf)
-    entry = learned.history[step]
-    return (_failed(entry), float(entry.get("score", math.inf)))
 
 
 def run(args: argparse.Namespace) -> int:
@@ -164,7 +159,6 @@ def _run(args) -> int:
     learned = _start_state(args, robot, rule, explicit, out)
     opts = planner_options(args)
     resumed = learned.step
-    best_key = _best_key(learned, learned.best_step)
 
     print(f"aastar learn: {robot.name}, {len(tasks)} tasks of {args.tasks} in {plain.scene_path}")
     print(f"matrix file {out}: " + (f"resuming at step {resumed} (best so far: step {learned.best_step})"
@@ -206,19 +200,12 @@ def _run(args) -> int:
                 status = 1
                 break
             fallbacks = sum(1 for r in results if r.matrix != "adaptive")
-            planned = learned.matrix
-            kept = (learned.best, learned.best_step, learned.best_score)
-            learned = learned.update(results)
+            learned = learned.update(results, failures=curve["tasks"] - curve["solved"])
             entry = {**learned.history[-1], "run": {
                 "tasks_file": str(args.tasks), "task_count": curve["tasks"],
                 "unsolved": curve["tasks"] - curve["solved"], "expansions_total": curve["expansions"],
                 "time_s": curve["time"], "reference_points": [int(r.reference_points) for r in results]}}
-            key = (_failed(entry), float(entry["score"]))
-            if key < best_key:
-                best_key, kept = key, (planned, step, key[1])
-            # Our choice of the best replaces the core's, which would also take a step that left tasks unsolved.
-            learned = replace(learned, history=learned.history[:-1] + (entry,),
-                              best=kept[0], best_step=kept[1], best_score=kept[2])
+            learned = replace(learned, history=learned.history[:-1] + (entry,))
             save_matrix(out, learned)
             tqdm.write(line((step, f"{curve['solved']}/{curve['tasks']}", fallbacks, curve["expansions"],
                              sum(r.path_points for r in results), sum(r.reference_points for r in results),
@@ -233,8 +220,8 @@ def _run(args) -> int:
     if not args.no_rollback and learned.best is not None:
         learned = learned.rollback()
         save_matrix(out, learned)
-        print(f"best matrix: step {learned.best_step} (failed tasks {best_key[0]}, "
-              f"{learned.rule.keep_best_by} {best_key[1]:g}); the file's current matrix is rolled back to it")
+        print(f"best matrix: step {learned.best_step} (failed tasks {learned.best_failed}, "
+              f"{learned.rule.keep_best_by} {learned.best_score:g}); the file's current matrix is rolled back to it")
     else:
         print(f"last matrix kept (step {learned.step}); best was step {learned.best_step}")
     print(f"wrote {out} (step {learned.step}) in {elapsed:.1f} s of learning")

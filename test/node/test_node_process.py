@@ -119,7 +119,7 @@ def test_mismatched_matrix_file_is_moved_aside(ros, tmp_path):
     try:
         child.plan_client()
     finally:
-        assert child.stop() == 0
+        assert child.stop() == 0, child.output()
     assert list(tmp_path.glob("m.json.corrupt-*"))
     assert "belongs to dimensions ['a', 'b', 'c']" in child.output()
 

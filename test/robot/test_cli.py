@@ -153,7 +153,7 @@ def test_learn_refuses_other_joints_and_other_rule(tmp_path, tiny_tasks, capsys)
     assert other.read_text() == before
     assert cli.main(["learn", "--tasks", str(tiny_tasks), "--steps", "1", "--out", str(out), "--top-k", "3",
                      "--no-progress"]) == 2
-    assert "top_k = 3 (file: 1)" in capsys.readouterr().err
+    assert "top_k = 3 (file: None)" in capsys.readouterr().err  # the default rule rewards every used row
 
 
 @pytest.mark.parametrize("command, units", [("plan", ("[rad]", "[s]", "[m]")), ("learn", ("[rad]", "[s]", "[m]"))])
