@@ -77,7 +77,7 @@ def load_state_ok(path):
 
 
 def test_atomic_write_survives_sigkill(tmp_path):
-    """Kill a child that keeps rewriting a big matrix file at random moments, 30 times.
+    """Kill a child that keeps rewriting a big matrix file, 30 times: at random moments, or aimed at a write.
 
     After every kill the file loads and holds one complete state (weights all n + 1, n history entries),
     Leftover temporary files show that some kills landed inside a write.
@@ -91,7 +91,14 @@ def test_atomic_write_survives_sigkill(tmp_path):
                                  stdout=subprocess.PIPE, env=env, cwd=str(REPO))
         try:
             assert child.stdout.readline().strip() == b"ready"
-            time.sleep(rnd.uniform(0.0, 0.3))
+            if trial % 2:
+                time.sleep(rnd.uniform(0.0, 0.3))
+            else:
+                # Aim at the write itself: kill the moment a temporary file exists (within 2 s).
+                deadline = time.monotonic() + 2.0
+                while time.monotonic() < deadline and not any(
+                        e.name != path.name for e in os.scandir(tmp_path)):
+                    pass
             child.send_signal(signal.SIGKILL)
         finally:
             child.kill()

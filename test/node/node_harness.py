@@ -36,6 +36,7 @@ class RosHarness:
         self.client_node = rclpy.create_node(f"test_client_{os.getpid()}", context=self.context)
         self.executor.add_node(self.client_node)
         self.nodes = []
+        self._kept = []
         self._thread = threading.Thread(target=self.executor.spin, daemon=True)
         self._thread.start()
 
@@ -60,6 +61,10 @@ class RosHarness:
         client = self.client_node.create_client(srv_type, name)
         assert client.wait_for_service(timeout_sec=timeout), f"service {name} did not appear"
         return client
+
+    def keep(self, entity) -> None:
+        """Hold a subscription (or client) until close(), instead of destroying it while the executor spins."""
+        self._kept.append(entity)
 
     @staticmethod
     def call(client, request, timeout: float = 30.0):

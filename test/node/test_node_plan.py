@@ -80,7 +80,9 @@ def test_plan_answered_and_trajectory_published(ros, planner):
         assert response.error_code == R.SUCCESS, response.message
         assert got.wait(5.0), "no trajectory on ~/trajectory"
     finally:
-        ros.client_node.destroy_subscription(sub)
+        # Left to the harness's shutdown: destroying a subscription while the executor spins it
+        # in other threads can wedge that executor (seen: every later call of the module timed out).
+        ros.keep(sub)
     msg = received[-1]
     traj = response.trajectory
     assert list(traj.joint_names) == list(JOINTS)

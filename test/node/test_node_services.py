@@ -116,7 +116,9 @@ def test_set_obstacles_changes_the_answer_and_markers_follow(ros, learner):
     try:
         assert got.wait(5.0), "no latched markers for a late subscriber"
     finally:
-        ros.client_node.destroy_subscription(sub)
+        # Left to the harness's shutdown: destroying a subscription while the executor spins it
+        # in other threads can wedge that executor (seen: every later call of the module timed out).
+        ros.keep(sub)
     markers = latched[-1].markers
     assert markers[0].action == Marker.DELETEALL
     by_name = {m.text: m for m in markers[1:]}
