@@ -138,7 +138,6 @@ class CollisionChecker:
         return CollisionChecker(self.robot, scene, margin=self.margin, resolution=self.resolution,
                                 self_margin=self.self_margin, max_displacement=self.max_displacement)
 
-    set_scene = with_scene
 
     # -- counters ---------------------------------------------------------------------------------------------------
 

@@ -115,16 +115,20 @@ class Scene:
         return {"obstacles": [o.to_dict(base) for o in self.obstacles]}
 
 
+def read_yaml(path: Path, error: type[Exception], what: str) -> Any:
+    """Return the YAML content of `path`; raise `error` naming the file when it is missing or not YAML."""
+    if not path.is_file():
+        raise error(f"{what} file not found: {path}")
+    try:
+        return yaml.safe_load(path.read_text())
+    except yaml.YAMLError as exc:
+        raise error(f"{path}: not valid YAML: {exc}") from exc
+
+
 def load_scene(path: str | os.PathLike) -> Scene:
     """Load a scene file; raise SceneError naming the file, the obstacle and the field on bad input."""
     path = Path(path)
-    if not path.is_file():
-        raise SceneError(f"scene file not found: {path}")
-    try:
-        data = yaml.safe_load(path.read_text())
-    except yaml.YAMLError as exc:
-        raise SceneError(f"{path}: not valid YAML: {exc}") from exc
-    return Scene.from_dict(data, base_dir=path.parent, source=path)
+    return Scene.from_dict(read_yaml(path, SceneError, "scene"), base_dir=path.parent, source=path)
 
 
 def _number(value: Any, label: str, positive: bool = False) -> float:

@@ -18,10 +18,9 @@ from pathlib import Path
 from typing import Any, Mapping
 
 import numpy as np
-import yaml
 
 from .errors import TaskError
-from .scene import Scene, load_scene
+from .scene import Scene, load_scene, read_yaml
 
 
 @dataclass(frozen=True)
@@ -76,12 +75,7 @@ def load_tasks(path: str | os.PathLike, robot=None, checker=None) -> TaskSet:
     in the task set's scene) start and goal must be valid states. Errors name the file, the task and the field.
     """
     path = Path(path)
-    if not path.is_file():
-        raise TaskError(f"task file not found: {path}")
-    try:
-        data = yaml.safe_load(path.read_text())
-    except yaml.YAMLError as exc:
-        raise TaskError(f"{path}: not valid YAML: {exc}") from exc
+    data = read_yaml(path, TaskError, "task")
     if not isinstance(data, Mapping):
         raise TaskError(f"{path}: the top level must be a mapping with 'scene' and 'tasks'")
     for key in ("scene", "tasks"):
