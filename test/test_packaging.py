@@ -294,12 +294,12 @@ def test_node_from_the_install_space_answers_a_plan_request(colcon_install, tmp_
     """Start aastar_planner where `ros2 run` finds it and plan through a real client over DDS."""
     import signal
     import threading
-    import time
 
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
 
     from aastar_interfaces.srv import PlanPath
+    from aastar_ros.node.client import connect
 
     domain_id = (int(os.environ.get("ROS_DOMAIN_ID", "10")) + 41) % 90 + 10
     env = install_env(colcon_install)
@@ -320,10 +320,7 @@ def test_node_from_the_install_space_answers_a_plan_request(colcon_install, tmp_
     spinner.start()
     try:
         client = client_node.create_client(PlanPath, "/aastar_planner/plan")
-        deadline = time.monotonic() + 60
-        while not client.wait_for_service(timeout_sec=0.2):
-            assert node_proc.poll() is None, (tmp_path / "node.log").read_text()
-            assert time.monotonic() < deadline, (tmp_path / "node.log").read_text()
+        connect(client, 60.0, lambda: None if node_proc.poll() is None else (tmp_path / "node.log").read_text())
         joints = [f"joint_{i}" for i in range(1, 7)]
         request = PlanPath.Request(learn=True, timeout=5.0)
         request.start.name = request.goal.name = joints

@@ -13,7 +13,6 @@ import signal
 import subprocess
 import sys
 import threading
-import time
 from pathlib import Path
 
 from .. import paths
@@ -97,17 +96,6 @@ def code_names() -> dict[int, str]:
             if n.isupper() and isinstance(getattr(PlanPath.Response, n), int)}
 
 
-def call(client, request, timeout: float):
-    """Call a service from a client whose node an executor spins in another thread; None on timeout."""
-    done = threading.Event()
-    future = client.call_async(request)
-    future.add_done_callback(lambda _: done.set())
-    if not done.wait(timeout):
-        client.remove_pending_request(future)
-        return None
-    return future.result()
-
-
 def run(args: argparse.Namespace) -> int:
     from .ros_env import local_ros_defaults
 
@@ -141,6 +129,7 @@ def run(args: argparse.Namespace) -> int:
 
     from aastar_interfaces.srv import PlanPath
 
+    from .client import call, connect
     from .conversions import joint_state
 
     names = code_names()
@@ -155,16 +144,12 @@ def run(args: argparse.Namespace) -> int:
     answered = sent = 0
     try:
         client = client_node.create_client(PlanPath, "/aastar_planner/plan")
-        deadline = time.monotonic() + 60.0
-        while not client.wait_for_service(timeout_sec=0.5):
-            if not node_proc.alive():
-                print(f"aastar demo: the node exited (code {node_proc.proc.returncode}):\n{node_proc.tail()}",
-                      file=sys.stderr)
-                return 1
-            if time.monotonic() > deadline:
-                print(f"aastar demo: the node's ~/plan service did not appear within 60 s:\n{node_proc.tail()}",
-                      file=sys.stderr)
-                return 1
+        try:   # a probe, not wait_for_service alone: see client.py
+            connect(client, 60.0, lambda: None if node_proc.alive() else f"the node exited (code "
+                                                                        f"{node_proc.proc.returncode})")
+        except (RuntimeError, TimeoutError) as exc:
+            print(f"aastar demo: {exc}:\n{node_proc.tail()}", file=sys.stderr)
+            return 1
         joints = [f"joint_{i}" for i in range(1, 7)]
         print(f"{'#':>3}  {'task':<18} {'result':<26} {'time [s]':>8} {'expansions':>10} {'#P_opt':>6} "
               f"{'step':>5} {'traj [s]':>8}")

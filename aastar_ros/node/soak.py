@@ -33,6 +33,7 @@ from pathlib import Path
 import numpy as np
 
 from .. import paths
+from .client import call, connect
 
 JOINTS = tuple(f"joint_{i}" for i in range(1, 7))
 DEFAULT_TASKS = "table.yaml"
@@ -154,31 +155,21 @@ class Clients:
     @staticmethod
     def call(client, request, deadline_s: float, abort: threading.Event | None = None):
         """Send `request`; return the response, or None when none came within `deadline_s` (or `abort` was set)."""
-        done = threading.Event()
-        future = client.call_async(request)
-        future.add_done_callback(lambda _: done.set())
-        end = time.monotonic() + deadline_s
-        while not done.wait(min(0.05, max(0.0, end - time.monotonic()))):
-            if time.monotonic() >= end or (abort is not None and abort.is_set()):
-                client.remove_pending_request(future)
-                return None
-        return future.result()
+        return call(client, request, deadline_s, abort)
 
     def connect(self, node: NodeChild | None, timeout_s: float = 60.0) -> float:
-        """Wait until every client got an answer to a harmless probe; return the seconds waited.
+        """Wait until every client got an answer to a harmless probe; return the seconds waited (client.connect)."""
+        def alive():
+            if node is None or node.alive():
+                return None
+            return f"the node exited with code {node.proc.returncode}:\n{node.output()[-3000:]}"
 
-        A probe, not wait_for_service alone: after a SIGKILL the dead server's endpoints linger in discovery, and a
-        request sent before the new server's reader matched is dropped.
-        """
         t0 = time.monotonic()
         for client in self.clients:
-            while True:
-                if node is not None and not node.alive():
-                    raise RuntimeError(f"the node exited with code {node.proc.returncode}:\n{node.output()[-3000:]}")
-                if time.monotonic() - t0 > timeout_s:
-                    raise RuntimeError(f"no answer from the node within {timeout_s:.0f} s")
-                if client.wait_for_service(timeout_sec=0.2) and self.call(client, probe_request(), 2.0) is not None:
-                    break
+            try:
+                connect(client, max(0.0, timeout_s - (time.monotonic() - t0)), alive)
+            except TimeoutError:
+                raise RuntimeError(f"no answer from the node within {timeout_s:.0f} s") from None
         return time.monotonic() - t0
 
     def servers(self, settle_s: float = 1.5) -> int:
@@ -212,12 +203,6 @@ def plan_request(start, goal, learn: bool, timeout_s: float, start_names=JOINTS,
 
     return PlanPath.Request(start=joint_state(start_names, start), goal=joint_state(goal_names, goal),
                             learn=bool(learn), timeout=float(timeout_s))
-
-
-def probe_request():
-    """A request answered at once without planning (a NaN start): it proves the connection, changes nothing."""
-    q = [math.nan] + [0.0] * (len(JOINTS) - 1)
-    return plan_request(q, q, False, 1.0)
 
 
 def code_names() -> dict[int, str]:

@@ -12,7 +12,6 @@ would prefer a step that left tasks unsolved, since its score sums only the solv
 from __future__ import annotations
 
 import argparse
-import math
 import sys
 import time
 from dataclasses import replace
@@ -21,7 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from ..core import AAStarError, LearnedMatrix, LearningRule, MatrixFileError, save_matrix
-from .cli_plan import (CommandError, UsageError, add_robot_arguments, check_numbers, format_table, load_matrix_arg,
+from .cli_plan import (CommandError, UsageError, add_robot_arguments, check_numbers, load_matrix_arg,
                        load_robot, make_checker, planner_options)
 from .errors import RobotError, SceneError, TaskError
 

@@ -3,7 +3,6 @@
 Unit rows (AdaptiveMatrix.unit, the paper's A_0 order): 0 = -x, 1 = +x, 2 = -y, 3 = +y.
 """
 
-import math
 
 import numpy as np
 import pytest

@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from aastar_ros.core import (AdaptiveMatrix, LearnedMatrix, LearningRule, MatrixFileError, PlanResult,
+from aastar_ros.core import (AdaptiveMatrix, LearnedMatrix, LearningRule, MatrixFileError,
                              load_matrix, plan, save_matrix)
 
 NAMES = ["shoulder", "elbow", "wrist"]

@@ -58,8 +58,16 @@ class RosHarness:
         self.nodes.remove(node)
 
     def client(self, srv_type, name: str, timeout: float = 10.0):
+        """Create a client and wait for its server; a PlanPath client waits until a probe is answered."""
+        from aastar_interfaces.srv import PlanPath
+
+        from aastar_ros.node.client import connect
+
         client = self.client_node.create_client(srv_type, name)
-        assert client.wait_for_service(timeout_sec=timeout), f"service {name} did not appear"
+        if srv_type is PlanPath:
+            connect(client, timeout)
+        else:
+            assert client.wait_for_service(timeout_sec=timeout), f"service {name} did not appear"
         return client
 
     def keep(self, entity) -> None:

@@ -6,7 +6,6 @@ and a clean exit on SIGINT.
 
 from __future__ import annotations
 
-import json
 import os
 import signal
 import subprocess
@@ -19,7 +18,8 @@ import pytest
 from aastar_interfaces.srv import PlanPath
 from aastar_ros import paths
 from aastar_ros.core import load_matrix
-from node_harness import plan_request, wait_for
+from aastar_ros.node.client import connect
+from node_harness import plan_request
 
 R = PlanPath.Response
 SCRIPT = Path(sys.executable).with_name("aastar_planner")
@@ -44,10 +44,11 @@ class Child:
 
     def plan_client(self):
         client = self.ros.client_node.create_client(PlanPath, f"{self.prefix}/aastar_planner/plan")
-        deadline = time.monotonic() + 30
-        while not client.wait_for_service(timeout_sec=0.2):
-            assert self.proc.poll() is None, f"node exited with {self.proc.returncode}:\n{self.output()}"
-            assert time.monotonic() < deadline, f"no plan service after 30 s:\n{self.output()}"
+        try:
+            connect(client, 30.0, lambda: None if self.proc.poll() is None else
+                    f"node exited with {self.proc.returncode}")
+        except (RuntimeError, TimeoutError) as exc:
+            pytest.fail(f"{exc}:\n{self.output()}")
         return client
 
     def output(self) -> str:
@@ -134,7 +135,11 @@ def test_two_nodes_sharing_a_file_lose_no_update(ros, tmp_path):
         c2 = second.plan_client()
         steps = []
         for client in (c1, c2, c1, c2):
-            response = ros.call(client, plan_request(learn=True))
+            try:
+                response = ros.call(client, plan_request(learn=True))
+            except AssertionError as exc:
+                raise AssertionError(f"{exc}\n--- node one:\n{first.output()}\n--- node two:\n{second.output()}") \
+                    from None
             assert response.error_code == R.SUCCESS, response.message
             steps.append(response.learning_step)
     finally:

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 import shutil
 import threading
 
@@ -20,7 +19,7 @@ from aastar_ros.core import load_matrix
 from aastar_ros.robot.checker import CollisionChecker
 from aastar_ros.robot.model import RobotModel
 from aastar_ros.robot.tasks import load_tasks
-from node_harness import EASY_GOAL, EASY_START, plan_request, wait_for
+from node_harness import EASY_GOAL, plan_request
 
 R = PlanPath.Response
 

@@ -1,0 +1,67 @@
+"""Calling the planner's ~/plan service from a program: connect with a probe, call with a deadline.
+
+``wait_for_service`` alone is not enough with Fast DDS: it is true once the server's request reader is
+matched, but the server's response writer may not yet have matched the client's response reader, and a
+response sent then is dropped, leaving the call waiting for ever. The same happens after a server restart,
+while the dead server's endpoints linger in discovery. ``connect`` therefore waits until a harmless probe
+(a request with a NaN start, answered at once without planning) comes back. Every helper here expects an
+executor spinning the client's node in another thread.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+from typing import Callable, Sequence
+
+JOINTS = tuple(f"joint_{i}" for i in range(1, 7))
+
+
+def call(client, request, timeout: float, abort: threading.Event | None = None):
+    """Send `request`; return the response, or None when none came within `timeout` [s] (or `abort` was set).
+
+    A request that timed out is removed from the client's pending list, so a late answer is discarded.
+    """
+    done = threading.Event()
+    future = client.call_async(request)
+    future.add_done_callback(lambda _: done.set())
+    end = time.monotonic() + timeout
+    while not done.wait(min(0.05, max(0.0, end - time.monotonic()))):
+        if time.monotonic() >= end or (abort is not None and abort.is_set()):
+            client.remove_pending_request(future)
+            return None
+    return future.result()
+
+
+def probe_request(names: Sequence[str] = JOINTS):
+    """A PlanPath request the node refuses at once (NaN start, INVALID_ROBOT_STATE): it changes nothing."""
+    from aastar_interfaces.srv import PlanPath
+
+    from .conversions import joint_state
+
+    q = [math.nan] + [0.0] * (len(names) - 1)
+    return PlanPath.Request(start=joint_state(names, q), goal=joint_state(names, q), learn=False, timeout=1.0)
+
+
+def connect(client, timeout: float = 60.0, alive: Callable[[], str | None] | None = None,
+            probe_timeout: float = 2.0) -> float:
+    """Wait until the ~/plan server answers a probe through `client`; return the seconds waited.
+
+    Args:
+        client: an rclpy PlanPath client.
+        timeout: give up after this many seconds [s] (raises TimeoutError).
+        alive: optional callable returning None while the server's process lives, or a description of why it
+            ended (raised as RuntimeError at once).
+        probe_timeout: how long one probe waits for its answer [s] before it is sent again.
+    """
+    t0 = time.monotonic()
+    while True:
+        if alive is not None:
+            why = alive()
+            if why is not None:
+                raise RuntimeError(why)
+        if time.monotonic() - t0 > timeout:
+            raise TimeoutError(f"no answer from {client.srv_name} within {timeout:.0f} s")
+        if client.wait_for_service(timeout_sec=0.2) and call(client, probe_request(), probe_timeout) is not None:
+            return time.monotonic() - t0
