@@ -19,6 +19,7 @@ aastar_planner:
     max_expansions: 0             # 0 = unlimited
     guide: true                   # workspace guide (tool-point route around obstacles) in passes with epsilon > 1
     guide_after: 200              # expansions before the guide is consulted
+    shortcut: true                # straighten the found path between its own points (checked) before timing it
     learning:
       enabled: true
       increment: 2.0              # the rule the benchmark chose: +2 on every used row, weights capped at 10

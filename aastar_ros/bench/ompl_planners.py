@@ -100,13 +100,6 @@ class OmplResult:
     status: str
 
 
-def path_length(path: np.ndarray | None) -> float:
-    """Return the joint-space length [rad] of a path: the sum of its segments' L2 norms."""
-    if path is None or len(path) < 2:
-        return 0.0
-    return float(np.linalg.norm(np.diff(np.asarray(path, dtype=float), axis=0), axis=1).sum())
-
-
 class OmplJointPlanner:
     """Plan with OMPL geometric planners in the joint box of `checker.robot`, validity from `checker`."""
 

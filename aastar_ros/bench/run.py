@@ -188,7 +188,7 @@ def _path_hash(path) -> str | None:
 
 
 def _length(path) -> float | None:
-    from .ompl_planners import path_length
+    from ..core import path_length
 
     return None if path is None else path_length(path)
 
@@ -238,7 +238,8 @@ class SceneBench:
                "time": None, "first_time": None, "expansions": None, "state_checks": None, "motion_checks": None,
                "collision_time": None, "path_length": None, "path_points": None, "epsilon": None, "cost": None,
                "simplified_length": None, "simplify_time": None, "path_valid": None, "simplified_valid": None,
-               "termination": None, "matrix_used": None, "error": None, "path_sha": None}
+               "termination": None, "matrix_used": None, "error": None, "path_sha": None,
+               "lattice_length": None, "shortcut_time": None}
         checker.reset_counters()
         t0 = time.perf_counter()
         path = simplified = None
@@ -264,20 +265,25 @@ class SceneBench:
             else:
                 result = self._search(key, task)
                 elapsed = time.perf_counter() - t0
-                path = result.path
-                first = result.solutions[0][0] if result.solutions else result.time
+                path = result.final_path
+                # Single pass: the answer (shortcut included) is the first solution. Anytime: the first search
+                # solution's time; its path is the final one.
+                first = result.solutions[0][0] if key == "aastar_trained_anytime" and result.solutions else result.time
                 rec.update(success=True, time=result.time if key != "aastar_trained_anytime" else elapsed,
                            first_time=first, expansions=result.expansions, state_checks=checker.state_checks,
                            motion_checks=checker.motion_checks, collision_time=checker.collision_time,
                            epsilon=None if math.isnan(result.epsilon) else result.epsilon, cost=result.cost,
-                           termination=result.termination, matrix_used=result.matrix)
+                           termination=result.termination, matrix_used=result.matrix,
+                           path_points=int(result.path_points), lattice_length=_length(result.path), shortcut_time=result.extra.get("shortcut_time"))
         except (BudgetExceededError, SearchExhaustedError) as exc:
             rec.update(time=time.perf_counter() - t0, expansions=int(exc.stats.get("expansions", 0)),
                        state_checks=checker.state_checks, motion_checks=checker.motion_checks,
                        collision_time=checker.collision_time, error=f"{type(exc).__name__}: {exc}",
                        termination=getattr(exc, "reason", "exhausted"))
         if path is not None:
-            rec.update(path_length=_length(path), path_points=int(len(path)), path_sha=_path_hash(path),
+            if rec["path_points"] is None:
+                rec["path_points"] = int(len(path))
+            rec.update(path_length=_length(path), path_sha=_path_hash(path),
                        path_valid=bool(self._verify(path)))
             if key not in ("rrtconnect", "ompl_optimal") and opts.simplify_time_s > 0:
                 simplified, spent = self.ompl.simplify(path, opts.simplify_time_s)
@@ -378,8 +384,12 @@ def targets(records: list[dict]) -> list[dict]:
     common = [k for k in aa_len if k in rrt_raw]
     if common:
         ratio = float(np.median([aa_len[k] / rrt_raw[k] for k in common]))
+        lattice = _per_task(records, "aastar_trained", "lattice_length")
+        both = [k for k in common if k in lattice]
+        note = (f" (lattice path before the shortcut: {np.median([lattice[k] / rrt_raw[k] for k in both]):.2f})"
+                if both else "")
         rows.append({"target": "first path length, AA* trained / RRTConnect raw (median over tasks)",
-                     "measured": f"{ratio:.2f}", "goal": "<= 0.70", "met": ratio <= 0.70})
+                     "measured": f"{ratio:.2f}{note}", "goal": "<= 0.70", "met": ratio <= 0.70})
     any_len = _per_task(records, "aastar_trained_anytime", "path_length")
     rrt_simp = _per_task(records, "rrtconnect", "simplified_length")
     common = [k for k in any_len if k in rrt_simp]
@@ -412,8 +422,10 @@ def targets(records: list[dict]) -> list[dict]:
     spent = sum(r["time"] for r in ok)
     if spent > 0:
         outside = 1.0 - sum(r["collision_time"] for r in ok) / spent
+        per_plan = _median([1.0 - r["collision_time"] / r["time"] for r in ok if r["time"]])
         rows.append({"target": "AA* trained: share of plan time outside Pinocchio/Coal collision calls",
-                     "measured": f"{outside * 100:.0f} %", "goal": "< 50 %", "met": outside < 0.5})
+                     "measured": f"{outside * 100:.0f} % of the summed time (median plan: {per_plan * 100:.0f} %)",
+                     "goal": "< 50 %", "met": outside < 0.5})
     shas = {}
     for r in records:
         if r["planner"].startswith("aastar") and r["planner"] != "aastar_trained_anytime" and r["success"]:

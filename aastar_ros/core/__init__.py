@@ -10,10 +10,11 @@ from .learning import LearnedMatrix, LearningRule, contributions, plan_with_fall
 from .matrix import AdaptiveMatrix
 from .persistence import load_matrix, save_matrix
 from .search import CONNECT, PlanResult, SearchOptions, breadth_first_search, plan
+from .shortcut import path_length, shortcut
 
 __all__ = [
     "AAStarError", "AdaptiveMatrix", "BudgetExceededError", "CONNECT", "InvalidGoalError",
     "InvalidInputError", "InvalidStartError", "LearnedMatrix", "LearningRule", "MatrixError",
     "MatrixFileError", "PlanResult", "SearchExhaustedError", "SearchOptions", "breadth_first_search",
-    "contributions", "load_matrix", "plan", "plan_with_fallback", "save_matrix",
+    "contributions", "load_matrix", "path_length", "plan", "plan_with_fallback", "save_matrix", "shortcut",
 ]

@@ -118,6 +118,8 @@ class PlanResult:
         termination: why the search stopped: "optimal", "final_epsilon", "single_pass", "timeout",
             "max_expansions".
         matrix: "adaptive" (the matrix given) or "initial" (the fallback of plan_with_fallback).
+        shortcut_path: the path after `core.shortcut` (straight checked segments between points of `path`), or
+            None when it was not shortcut; `path`, `rows`, `cost` and `path_points` stay the lattice path's.
     """
 
     path: np.ndarray
@@ -134,6 +136,12 @@ class PlanResult:
     termination: str = "single_pass"
     matrix: str = "adaptive"
     extra: dict = field(default_factory=dict, compare=False)
+    shortcut_path: np.ndarray | None = field(default=None, compare=False)
+
+    @property
+    def final_path(self) -> np.ndarray:
+        """Return the path to execute: the shortcut path when there is one, else the lattice path."""
+        return self.path if self.shortcut_path is None else self.shortcut_path
 
     def stats(self) -> dict:
         """Return the scalar statistics as a plain dict (for tables and JSON)."""

@@ -69,6 +69,8 @@ PARAMETERS = {
     "guide": (True, "Also order the search by the workspace guide (tool-point route around the obstacles); "
                     "the bound of each answer is still proved with the admissible heuristic."),
     "guide_after": (200, "Expansions before the workspace guide is consulted (easy tasks never pay for it)."),
+    "shortcut": (True, "Straighten the found path between its own points where the motion check allows, before "
+                       "timing it (deterministic; path_points and path_cost stay the search's)."),
     "learning.enabled": (True, "Apply a learning step after plans requested with learn = true."),
     "learning.increment": (2.0, "Added to each weight of a rewarded row per learning step."),
     "learning.top_k": (0, "Rows rewarded per learning step (by contribution to the path); 0 = every used row."),
@@ -170,7 +172,7 @@ class PlannerNode(Node):
             joint_step=p["resolution"], epsilon=p["epsilon"], final_epsilon=p["final_epsilon"],
             anytime=p["anytime"], timeout=p["timeout"],
             max_expansions=p["max_expansions"] if p["max_expansions"] > 0 else None,
-            guide=p["guide"], guide_after=max(0, p["guide_after"]))
+            guide=p["guide"], guide_after=max(0, p["guide_after"]), shortcut=p["shortcut"])
         self.planner_options.search_options()   # validates epsilon and friends now, naming the field
 
         scene_path = _resolve(p["scene_file"], paths.config_dir() / "scenes", "scene_file")
@@ -305,7 +307,7 @@ class PlannerNode(Node):
 
         searched = time.perf_counter()
         try:
-            traj = time_parameterize(result.path, self.limits, checker.is_state_valid, checker.explain,
+            traj = time_parameterize(result.final_path, self.limits, checker.is_state_valid, checker.explain,
                                      self.trajectory_options)
         except TrajectoryError as exc:
             response.planning_time = time.perf_counter() - started

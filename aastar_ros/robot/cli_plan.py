@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from ..core import (AAStarError, BudgetExceededError, InvalidGoalError, InvalidStartError, LearnedMatrix,
-                    MatrixFileError, SearchExhaustedError, load_matrix)
+                    MatrixFileError, SearchExhaustedError, load_matrix, path_length)
 from .errors import RobotError, SceneError, TaskError
 
 DEFAULTS_NOTE = "(default: %(default)s)"
@@ -68,6 +68,8 @@ def add_robot_arguments(parser: argparse.ArgumentParser) -> None:
     search.add_argument("--no-guide", action="store_true",
                         help="order the search by the joint-space heuristic alone, without the workspace guide "
                              "(the tool point's route around obstacles)")
+    search.add_argument("--no-shortcut", action="store_true",
+                        help="return the lattice path as found, without straightening it between its own points")
 
 
 def load_robot(args):
@@ -116,7 +118,7 @@ def planner_options(args, anytime: bool = False):
     return PlannerOptions(joint_step=args.resolution if args.resolution is not None else d.joint_step,
                           epsilon=args.epsilon, final_epsilon=args.final_epsilon, epsilon_step=args.epsilon_step,
                           anytime=anytime, timeout=args.timeout, max_expansions=args.max_expansions,
-                          guide=not args.no_guide)
+                          guide=not args.no_guide, shortcut=not args.no_shortcut)
 
 
 def matrix_step(learned: LearnedMatrix) -> float | None:
@@ -241,6 +243,10 @@ def _stats_rows(result, matrix_label, checker, elapsed) -> list:
         ("expansions", result.expansions),
         ("reference points #r_C", result.reference_points),
         ("path points #P_opt", result.path_points),
+        ("path length", f"{path_length(result.path):.3f} rad" + (
+            "" if result.shortcut_path is None else
+            f", shortcut {path_length(result.shortcut_path):.3f} rad ({len(result.shortcut_path)} points, "
+            f"{result.extra.get('shortcut_checks', 0)} checks, {1000 * result.extra.get('shortcut_time', 0):.1f} ms)")),
         ("cost", f"{result.cost:.4f}"),
         ("epsilon proved", _fmt_eps(result.epsilon)),
         ("matrix used", matrix_label),
@@ -318,10 +324,10 @@ def _run(args) -> int:
                  + (f" = best of step {learned.best_step}" if same else "")
                  + (", fell back to the initial matrix" if result.matrix != "adaptive" else ""))
     print(format_table(_stats_rows(result, label, checker, time.perf_counter() - t_total)))
-    report = verify_path(checker, result.path, args.verify_step)
+    report = verify_path(checker, result.final_path, args.verify_step)
     step = args.verify_step if args.verify_step is not None else checker.resolution / 4
     record.update(success=True, stats=result.stats(), solutions=[list(s) for s in result.solutions],
-                  path=result.path.tolist(), rows=list(result.rows),
+                  path=result.final_path.tolist(), lattice_path=result.path.tolist(), rows=list(result.rows),
                   verify={"ok": report.ok, "samples": report.samples, "step_rad": step, "reason": report.reason})
     _write_json(args.json, record)
     if not report.ok:

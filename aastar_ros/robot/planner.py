@@ -2,12 +2,13 @@
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass, replace
 
 import numpy as np
 
 from ..core import (AdaptiveMatrix, InvalidGoalError, InvalidStartError, LearnedMatrix, PlanResult, SearchOptions,
-                    plan_with_fallback)
+                    plan_with_fallback, shortcut)
 from .checker import CollisionChecker
 from .guide import GuideOptions, WorkspaceGrid
 from .model import RobotModel
@@ -26,6 +27,8 @@ class PlannerOptions:
         answer is still proved with the admissible heuristic.
     guide_after: expansions before the guide is built and consulted (easy tasks never pay for it).
     guide_options: voxel size [m], clearance [m] and lever [m/rad] of the guide.
+    shortcut: straighten the found path between its own points where the motion check allows
+        (result.shortcut_path, core/shortcut.py); the time it takes is part of result.time.
     """
 
     joint_step: float = 0.1
@@ -38,6 +41,7 @@ class PlannerOptions:
     guide: bool = True
     guide_after: int = 200
     guide_options: GuideOptions = GuideOptions()
+    shortcut: bool = True
 
     def search_options(self) -> SearchOptions:
         """Return the core search options."""
@@ -78,6 +82,7 @@ class JointSpacePlanner:
         Raises InvalidStartError / InvalidGoalError with the reason (joint limit or colliding bodies), and the core's
         SearchExhaustedError / BudgetExceededError.
         """
+        began = time.monotonic()
         opts = replace(self.options, **overrides) if overrides else self.options
         start = self.robot.as_vector(start, "start")
         goal = self.robot.as_vector(goal, "goal")
@@ -88,8 +93,18 @@ class JointSpacePlanner:
         if why:
             raise InvalidGoalError(f"goal is not a valid state: {why}")
         guide = _LazyGuide(self, goal, opts) if opts.guide and opts.epsilon > 1.0 else None
-        return plan_with_fallback(self.matrix, start, goal, self.checker.is_state_valid,
-                                  self.checker.is_motion_valid, opts.search_options(), guide)
+        result = plan_with_fallback(self.matrix, start, goal, self.checker.is_state_valid,
+                                    self.checker.is_motion_valid, opts.search_options(), guide)
+        if not opts.shortcut:
+            return result
+        t0 = time.perf_counter()
+        end = None if opts.timeout is None else began + opts.timeout
+        path, checks = shortcut(result.path, self.checker.is_motion_valid,
+                                None if end is None else (lambda: time.monotonic() > end))
+        spent = time.perf_counter() - t0
+        return replace(result, shortcut_path=path, time=result.time + spent,
+                       motion_checks=result.motion_checks + checks,
+                       extra={**result.extra, "shortcut_time": spent, "shortcut_checks": checks})
 
     def guide(self, goal, opts: PlannerOptions | None = None):
         """Return the workspace guide towards `goal` (the scene's voxel grid is built once and kept)."""

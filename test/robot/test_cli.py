@@ -48,7 +48,9 @@ def test_plan_table_task_prints_stats_and_rechecks(tmp_path, tasks_dir, table, c
     path = np.array(record["path"])
     assert record["success"] and record["verify"]["ok"]
     assert np.array_equal(path[0], task.start) and np.array_equal(path[-1], task.goal)
-    assert record["stats"]["path_points"] == len(path)
+    lattice = np.array(record["lattice_path"])
+    assert record["stats"]["path_points"] == len(lattice) >= len(path)
+    assert np.array_equal(lattice[0], path[0]) and np.array_equal(lattice[-1], path[-1])
     assert f"{record['stats']['expansions']}" in text
     # Independent of the command's own re-check: a fresh checker, twice as fine.
     fresh = CollisionChecker(r2, load_scene(taskset.scene_path))

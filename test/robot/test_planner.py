@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from aastar_ros.core import InvalidGoalError, InvalidStartError
+from aastar_ros.core import InvalidGoalError, InvalidStartError, path_length
 from aastar_ros.robot.checker import CollisionChecker
 from aastar_ros.robot.model import RobotModel
 from aastar_ros.robot.planner import JointSpacePlanner, PlannerOptions
@@ -24,6 +24,15 @@ def _plan_and_verify(robot, scene, start, goal, **options):
     report = verify_path(CollisionChecker(robot, scene), result.path)
     assert report.ok, report.reason
     assert 1.0 <= result.epsilon <= planner.options.epsilon
+    if planner.options.shortcut:
+        short = result.shortcut_path
+        assert short is not None and result.final_path is short
+        np.testing.assert_array_equal(short[[0, -1]], result.path[[0, -1]])
+        assert len(short) <= len(result.path) and path_length(short) <= path_length(result.path) + 1e-9
+        report = verify_path(CollisionChecker(robot, scene), short)
+        assert report.ok, f"shortcut path: {report.reason}"
+    else:
+        assert result.shortcut_path is None and result.final_path is result.path
     return result
 
 
@@ -65,3 +74,16 @@ def test_same_planner_on_an_example_robot(name):
     assert base is not None
     result = _plan_and_verify(robot, box, *base)
     assert result.path_points > 2
+
+
+def test_shortcut_is_optional_and_deterministic(r2, tasks_dir):
+    ts = load_tasks(tasks_dir / "table.yaml", r2)
+    task = next(t for t in ts if t.name == "around_box_high")
+    start, goal = np.array(task.start), np.array(task.goal)
+    plain = _plan_and_verify(r2, ts.scene(), start, goal, shortcut=False)
+    first = _plan_and_verify(r2, ts.scene(), start, goal)
+    again = _plan_and_verify(r2, ts.scene(), start, goal)
+    np.testing.assert_array_equal(first.path, plain.path)      # the search itself is untouched
+    np.testing.assert_array_equal(first.shortcut_path, again.shortcut_path)
+    assert path_length(first.final_path) < path_length(plain.final_path)
+    assert first.extra["shortcut_checks"] > 0 and first.time >= first.extra["shortcut_time"]
