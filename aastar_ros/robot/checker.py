@@ -76,7 +76,9 @@ class CollisionChecker:
             m = self.margin if obstacle_pair else self.self_margin
             self._gdata.collisionRequests[k].security_margin = m
             self._gdata.collisionRequests[k].distance_upper_bound = m + 1e-3
-        self._order_cache: dict[int, np.ndarray] = {}
+        self._order_cache: dict[int, np.ndarray] = {}   # n -> bisection order / n, shape (n - 1, 1)
+        self._lever_list = [float(v) for v in self.levers]
+        self._no_samples = np.empty((0, self.robot.dof))
         self.reset_counters()
 
     # -- construction -----------------------------------------------------------------------------------------------
@@ -178,16 +180,18 @@ class CollisionChecker:
         """
         res = self.resolution if resolution is None else resolution
         delta = np.asarray(q1, dtype=float) - np.asarray(q0, dtype=float)
-        steps = float(np.max(np.abs(delta))) / res
+        # Plain floats: for six joints this is several times faster than numpy reductions.
+        size = [abs(v) for v in delta.tolist()]
+        steps = max(size) / res
         if self.max_displacement is not None:
-            steps = max(steps, float(np.abs(delta) @ self.levers) / self.max_displacement)
+            steps = max(steps, sum(s * lever for s, lever in zip(size, self._lever_list)) / self.max_displacement)
         n = math.ceil(steps - 1e-9)
         if n < 2:
-            return np.empty((0, len(delta)))
-        order = self._order_cache.get(n)
-        if order is None:
-            order = self._order_cache[n] = _bisection_order(n)
-        return q0 + np.outer(order / n, delta)
+            return self._no_samples
+        fractions = self._order_cache.get(n)
+        if fractions is None:
+            fractions = self._order_cache[n] = (_bisection_order(n) / n)[:, None]
+        return q0 + fractions * delta
 
     def is_motion_valid(self, q0: np.ndarray, q1: np.ndarray) -> bool:
         """Return True if the straight joint-space segment q0 -> q1 is valid; the endpoints are assumed checked."""
