@@ -17,18 +17,39 @@ import numpy as np
 
 
 def shortcut(path: np.ndarray, is_motion_valid: Callable[[np.ndarray, np.ndarray], bool],
-             deadline: Callable[[], bool] | None = None) -> tuple[np.ndarray, int]:
+             deadline: Callable[[], bool] | None = None, rounds: int = 3) -> tuple[np.ndarray, int]:
     """Return (the shortcut path, the number of motion checks it made).
 
-    From each kept point the goal is tried first (one check often straightens a whole path in free space);
-    otherwise the segment is extended point by point while the motion check accepts it. Segments of the input
-    path itself are taken as valid (the search checked them). `deadline`, when given and true, stops the
-    shortcutting and keeps the rest of the path as it is.
+    First a greedy pass (`greedy_shortcut`); then up to `rounds` rounds of corner cutting (`cut_corners`),
+    each followed by another greedy pass, while they still shorten the path. `deadline`, when given and
+    true, stops the work and returns the path as far as it got (always valid).
 
     Args:
         path: (n, k) configurations, start first, goal last.
         is_motion_valid: (q0, q1) -> bool for the straight segment q0 -> q1 (endpoints already valid).
         deadline: optional callable, true once the time for shortcutting is up.
+        rounds: corner-cutting rounds at most (0 = the greedy pass only).
+    """
+    out, checks = greedy_shortcut(path, is_motion_valid, deadline)
+    for _ in range(rounds):
+        if deadline is not None and deadline():
+            break
+        cut, spent = cut_corners(out, is_motion_valid, deadline)
+        checks += spent
+        if len(cut) == len(out) and np.array_equal(cut, out):
+            break
+        out, spent = greedy_shortcut(cut, is_motion_valid, deadline)
+        checks += spent
+    return out, checks
+
+
+def greedy_shortcut(path: np.ndarray, is_motion_valid: Callable[[np.ndarray, np.ndarray], bool],
+                    deadline: Callable[[], bool] | None = None) -> tuple[np.ndarray, int]:
+    """Keep only the points a straight checked segment cannot skip; return (path, motion checks).
+
+    From each kept point the goal is tried first (one check often straightens a whole path in free space);
+    otherwise the segment is extended point by point while the motion check accepts it. Segments of the
+    input path itself are taken as valid. The result keeps start and goal and only points of the input.
     """
     path = np.asarray(path, dtype=float)
     n = len(path)
@@ -55,6 +76,49 @@ def shortcut(path: np.ndarray, is_motion_valid: Callable[[np.ndarray, np.ndarray
         keep.append(j)
         i = j
     return path[keep].copy(), checks
+
+
+#: Fractions of the two adjacent segments tried when a corner is cut, largest cut first.
+CUT_FRACTIONS = (0.5, 0.25, 0.125)
+
+
+def cut_corners(path: np.ndarray, is_motion_valid: Callable[[np.ndarray, np.ndarray], bool],
+                deadline: Callable[[], bool] | None = None) -> tuple[np.ndarray, int]:
+    """Replace each corner w by two points on its segments, joined straight; return (path, motion checks).
+
+    For the corner w between u (the last point of the new path, on the segment into w) and v (the next
+    input point), p = w + f (prev - w) and r = w + f (v - w) are tried for f in CUT_FRACTIONS. A cut is
+    kept when u -> p, p -> r and r -> v all pass the motion check, so every segment of the result has been
+    checked itself (or is a segment of the input). Each kept cut shortens the path (triangle inequality);
+    a corner no cut passes stays.
+    """
+    path = np.asarray(path, dtype=float)
+    n = len(path)
+    if n <= 2:
+        return path.copy(), 0
+    out = [path[0]]
+    checks = 0
+    for i in range(1, n - 1):
+        u, w, v = out[-1], path[i], path[i + 1]
+        cut = None
+        if deadline is None or not deadline():
+            for f in CUT_FRACTIONS:
+                p, r = w + f * (path[i - 1] - w), w + f * (v - w)
+                same = bool(np.array_equal(u, p))
+                ok = True
+                for a, b in ((p, r),) if same else ((p, r), (u, p)):
+                    checks += 1
+                    ok = is_motion_valid(a, b)
+                    if not ok:
+                        break
+                if ok:
+                    checks += 1
+                    if is_motion_valid(r, v):
+                        cut = [r] if same else [p, r]
+                        break
+        out += cut if cut is not None else [w]
+    out.append(path[-1])
+    return np.array(out), checks
 
 
 def path_length(path: np.ndarray) -> float:

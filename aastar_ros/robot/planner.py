@@ -7,8 +7,8 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from ..core import (AdaptiveMatrix, InvalidGoalError, InvalidStartError, LearnedMatrix, PlanResult, SearchOptions,
-                    plan_with_fallback, shortcut)
+from ..core import (AdaptiveMatrix, InvalidGoalError, InvalidInputError, InvalidStartError, LearnedMatrix,
+                    PlanResult, SearchOptions, plan_with_fallback, shortcut)
 from .checker import CollisionChecker
 from .guide import GuideOptions, WorkspaceGrid
 from .model import RobotModel
@@ -27,8 +27,10 @@ class PlannerOptions:
         answer is still proved with the admissible heuristic.
     guide_after: expansions before the guide is built and consulted (easy tasks never pay for it).
     guide_options: voxel size [m], clearance [m] and lever [m/rad] of the guide.
-    shortcut: straighten the found path between its own points where the motion check allows
-        (result.shortcut_path, core/shortcut.py); the time it takes is part of result.time.
+    shortcut: straighten the found path where the motion check allows (greedy shortcut and corner cutting,
+        result.shortcut_path, core/shortcut.py); the time it takes is part of result.time.
+    shortcut_reserve: share of the timeout an anytime search leaves for the shortcut of its last path (an
+        anytime search otherwise uses the whole budget).
     """
 
     joint_step: float = 0.1
@@ -42,9 +44,12 @@ class PlannerOptions:
     guide_after: int = 200
     guide_options: GuideOptions = GuideOptions()
     shortcut: bool = True
+    shortcut_reserve: float = 0.1
 
     def search_options(self) -> SearchOptions:
-        """Return the core search options."""
+        """Return the core search options (and check the planner's own fields)."""
+        if not 0.0 <= self.shortcut_reserve < 1.0:
+            raise InvalidInputError(f"shortcut_reserve must be in [0, 1), got {self.shortcut_reserve!r}")
         return SearchOptions(epsilon=self.epsilon, final_epsilon=min(self.final_epsilon, self.epsilon),
                              epsilon_step=self.epsilon_step, anytime=self.anytime,
                              max_expansions=self.max_expansions, timeout=self.timeout,
@@ -93,8 +98,11 @@ class JointSpacePlanner:
         if why:
             raise InvalidGoalError(f"goal is not a valid state: {why}")
         guide = _LazyGuide(self, goal, opts) if opts.guide and opts.epsilon > 1.0 else None
+        search = opts.search_options()
+        if opts.shortcut and opts.anytime and opts.timeout is not None:
+            search = replace(search, timeout=opts.timeout * (1.0 - opts.shortcut_reserve))
         result = plan_with_fallback(self.matrix, start, goal, self.checker.is_state_valid,
-                                    self.checker.is_motion_valid, opts.search_options(), guide)
+                                    self.checker.is_motion_valid, search, guide)
         if not opts.shortcut:
             return result
         t0 = time.perf_counter()

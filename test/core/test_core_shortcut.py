@@ -5,10 +5,15 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from aastar_ros.core import AdaptiveMatrix, SearchOptions, path_length, plan, shortcut
+from aastar_ros.core.shortcut import cut_corners, greedy_shortcut
 from core_support import GridWorld
 
 PROPERTY = settings(derandomize=True, max_examples=120, deadline=None, database=None,
                     suppress_health_check=[HealthCheck.too_slow])
+
+
+BLOCK = [(1, 1), (2, 1), (1, 2), (2, 2)]
+AROUND_BLOCK = np.array([[0, 0], [0, 1], [0, 2], [0, 3], [1, 3], [2, 3], [3, 3]], dtype=float)
 
 
 def test_staircase_in_free_space_becomes_one_segment():
@@ -22,12 +27,32 @@ def test_staircase_in_free_space_becomes_one_segment():
 
 def test_path_around_a_block_keeps_the_corner_it_needs():
     # Cells (1..2, 1..2) are blocked: from (0, 0) the goal (3, 3) is hidden, (0, 3) is not.
-    world = GridWorld((0, 0), (4, 4), blocked=[(1, 1), (2, 1), (1, 2), (2, 2)])
-    path = np.array([[0, 0], [0, 1], [0, 2], [0, 3], [1, 3], [2, 3], [3, 3]], dtype=float)
-    out, checks = shortcut(path, world.is_motion_valid)
+    world = GridWorld((0, 0), (4, 4), blocked=BLOCK)
+    out, checks = greedy_shortcut(AROUND_BLOCK, world.is_motion_valid)
     np.testing.assert_array_equal(out, [[0, 0], [0, 3], [3, 3]])
     # From (0, 0): the goal (fails), then (0, 2), (0, 3), (1, 3) (fails); from (0, 3): the goal.
     assert checks == 5 == world.motion_calls
+
+
+def test_corner_cutting_takes_the_largest_cut_that_passes():
+    world = GridWorld((0, 0), (4, 4), blocked=BLOCK)
+    corner = np.array([[0, 0], [0, 3], [3, 3]], dtype=float)
+    out, checks = cut_corners(corner, world.is_motion_valid)
+    # f = 0.5: (0, 1.5) -> (1.5, 3) crosses cell (1, 2); f = 0.25: (0, 2.25) -> (0.75, 3) passes, as do
+    # (0, 0) -> (0, 2.25) and (0.75, 3) -> (3, 3).
+    np.testing.assert_array_equal(out, [[0, 0], [0, 2.25], [0.75, 3], [3, 3]])
+    assert checks == 4 == world.motion_calls
+    assert path_length(out) < path_length(corner)
+
+
+def test_full_shortcut_around_a_block_is_shorter_than_the_greedy_pass():
+    world = GridWorld((0, 0), (4, 4), blocked=BLOCK)
+    greedy, _ = greedy_shortcut(AROUND_BLOCK, world.is_motion_valid)
+    out, checks = shortcut(AROUND_BLOCK, world.is_motion_valid)
+    np.testing.assert_array_equal(out[[0, -1]], AROUND_BLOCK[[0, -1]])
+    assert all(world.is_motion_valid(a, b) for a, b in zip(out[:-1], out[1:]))
+    assert path_length(out) < path_length(greedy) - 0.1
+    assert checks > 5
 
 
 def test_short_paths_and_an_expired_deadline_are_returned_unchanged():
@@ -76,20 +101,32 @@ def walks(draw):
 
 @PROPERTY
 @given(walks())
-def test_shortcut_is_a_valid_subsequence_never_longer_and_deterministic(case):
+def test_greedy_pass_keeps_a_valid_subsequence(case):
     world, path = case
-    out, checks = shortcut(path, world.is_motion_valid)
-    np.testing.assert_array_equal(out[0], path[0])
-    np.testing.assert_array_equal(out[-1], path[-1])
-    # Only points of the input, in their order.
+    out, checks = greedy_shortcut(path, world.is_motion_valid)
+    np.testing.assert_array_equal(out[[0, -1]], path[[0, -1]])
     index = 0
-    for q in out:
+    for q in out:   # only points of the input, in their order
         while not np.array_equal(path[index], q):
             index += 1
-            assert index < len(path), "the shortcut path has a point the input has not, or out of order"
+            assert index < len(path), "the greedy pass made a point the input has not, or out of order"
     for a, b in zip(out[:-1], out[1:]):
         assert world.is_motion_valid(a, b)
-    assert path_length(out) <= path_length(path) + 1e-9
     assert checks <= 2 * (len(path) - 1)
+
+
+@PROPERTY
+@given(walks())
+def test_shortcut_is_valid_never_longer_and_deterministic(case):
+    world, path = case
+    calls = world.motion_calls
+    out, checks = shortcut(path, world.is_motion_valid)
+    assert checks == world.motion_calls - calls
+    np.testing.assert_array_equal(out[0], path[0])
+    np.testing.assert_array_equal(out[-1], path[-1])
+    for a, b in zip(out[:-1], out[1:]):
+        assert world.cell_free(b) and world.is_motion_valid(a, b)
+    greedy, _ = greedy_shortcut(path, world.is_motion_valid)
+    assert path_length(out) <= path_length(greedy) + 1e-9 <= path_length(path) + 2e-9
     again, _ = shortcut(path, world.is_motion_valid)
     np.testing.assert_array_equal(again, out)

@@ -87,3 +87,15 @@ def test_shortcut_is_optional_and_deterministic(r2, tasks_dir):
     np.testing.assert_array_equal(first.shortcut_path, again.shortcut_path)
     assert path_length(first.final_path) < path_length(plain.final_path)
     assert first.extra["shortcut_checks"] > 0 and first.time >= first.extra["shortcut_time"]
+
+
+def test_anytime_search_leaves_time_for_the_shortcut(r2, tasks_dir):
+    ts = load_tasks(tasks_dir / "window.yaml", r2)
+    task = next(t for t in ts if t.name == "through_from_right")
+    checker = CollisionChecker(r2, ts.scene(), margin=PLAN_MARGIN)
+    opts = PlannerOptions(anytime=True, final_epsilon=1.0, timeout=0.5)
+    result = JointSpacePlanner(r2, checker, options=opts).plan(task.start, task.goal)
+    if result.termination == "timeout":   # the search used its share: 90 % of the budget
+        assert max(s[0] for s in result.solutions) <= 0.45 + 0.05
+    assert len(result.shortcut_path) < len(result.path)   # the shortcut ran on the last path
+    assert path_length(result.shortcut_path) < path_length(result.path)
