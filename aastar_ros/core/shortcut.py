@@ -17,18 +17,21 @@ import numpy as np
 
 
 def shortcut(path: np.ndarray, is_motion_valid: Callable[[np.ndarray, np.ndarray], bool],
-             deadline: Callable[[], bool] | None = None, rounds: int = 3) -> tuple[np.ndarray, int]:
+             deadline: Callable[[], bool] | None = None, rounds: int = 0) -> tuple[np.ndarray, int]:
     """Return (the shortcut path, the number of motion checks it made).
 
     First a greedy pass (`greedy_shortcut`); then up to `rounds` rounds of corner cutting (`cut_corners`),
-    each followed by another greedy pass, while they still shorten the path. `deadline`, when given and
+    each followed by another greedy pass, while they still shorten the path. Corner cutting is off by
+    default: on the bundled manutec r2 tasks it made paths about 10 % shorter but cost 4x the validity checks
+    of the whole plan, and its new points hug the obstacles (with margin 0, 3 of 48 paths then failed a
+    dense re-check between the motion samples). `deadline`, when given and
     true, stops the work and returns the path as far as it got (always valid).
 
     Args:
         path: (n, k) configurations, start first, goal last.
         is_motion_valid: (q0, q1) -> bool for the straight segment q0 -> q1 (endpoints already valid).
         deadline: optional callable, true once the time for shortcutting is up.
-        rounds: corner-cutting rounds at most (0 = the greedy pass only).
+        rounds: corner-cutting rounds at most (default 0: the greedy pass only).
     """
     out, checks = greedy_shortcut(path, is_motion_valid, deadline)
     for _ in range(rounds):

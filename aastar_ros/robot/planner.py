@@ -27,8 +27,9 @@ class PlannerOptions:
         answer is still proved with the admissible heuristic.
     guide_after: expansions before the guide is built and consulted (easy tasks never pay for it).
     guide_options: voxel size [m], clearance [m] and lever [m/rad] of the guide.
-    shortcut: straighten the found path where the motion check allows (greedy shortcut and corner cutting,
-        result.shortcut_path, core/shortcut.py); the time it takes is part of result.time.
+    shortcut: straighten the found path where the motion check allows (greedy shortcut between its own
+        points, result.shortcut_path, core/shortcut.py); the time it takes is part of result.time.
+    shortcut_rounds: corner-cutting rounds after the greedy pass (0 = none; see core.shortcut for why).
     shortcut_reserve: share of the timeout an anytime search leaves for the shortcut of its last path (an
         anytime search otherwise uses the whole budget).
     """
@@ -44,6 +45,7 @@ class PlannerOptions:
     guide_after: int = 200
     guide_options: GuideOptions = GuideOptions()
     shortcut: bool = True
+    shortcut_rounds: int = 0
     shortcut_reserve: float = 0.1
 
     def search_options(self) -> SearchOptions:
@@ -108,7 +110,7 @@ class JointSpacePlanner:
         t0 = time.perf_counter()
         end = None if opts.timeout is None else began + opts.timeout
         path, checks = shortcut(result.path, self.checker.is_motion_valid,
-                                None if end is None else (lambda: time.monotonic() > end))
+                                None if end is None else (lambda: time.monotonic() > end), opts.shortcut_rounds)
         spent = time.perf_counter() - t0
         return replace(result, shortcut_path=path, time=result.time + spent,
                        motion_checks=result.motion_checks + checks,

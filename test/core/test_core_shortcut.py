@@ -48,7 +48,8 @@ def test_corner_cutting_takes_the_largest_cut_that_passes():
 def test_full_shortcut_around_a_block_is_shorter_than_the_greedy_pass():
     world = GridWorld((0, 0), (4, 4), blocked=BLOCK)
     greedy, _ = greedy_shortcut(AROUND_BLOCK, world.is_motion_valid)
-    out, checks = shortcut(AROUND_BLOCK, world.is_motion_valid)
+    assert np.array_equal(shortcut(AROUND_BLOCK, world.is_motion_valid)[0], greedy)   # rounds=0: greedy only
+    out, checks = shortcut(AROUND_BLOCK, world.is_motion_valid, rounds=3)
     np.testing.assert_array_equal(out[[0, -1]], AROUND_BLOCK[[0, -1]])
     assert all(world.is_motion_valid(a, b) for a, b in zip(out[:-1], out[1:]))
     assert path_length(out) < path_length(greedy) - 0.1
@@ -120,7 +121,7 @@ def test_greedy_pass_keeps_a_valid_subsequence(case):
 def test_shortcut_is_valid_never_longer_and_deterministic(case):
     world, path = case
     calls = world.motion_calls
-    out, checks = shortcut(path, world.is_motion_valid)
+    out, checks = shortcut(path, world.is_motion_valid, rounds=3)
     assert checks == world.motion_calls - calls
     np.testing.assert_array_equal(out[0], path[0])
     np.testing.assert_array_equal(out[-1], path[-1])
@@ -128,5 +129,5 @@ def test_shortcut_is_valid_never_longer_and_deterministic(case):
         assert world.cell_free(b) and world.is_motion_valid(a, b)
     greedy, _ = greedy_shortcut(path, world.is_motion_valid)
     assert path_length(out) <= path_length(greedy) + 1e-9 <= path_length(path) + 2e-9
-    again, _ = shortcut(path, world.is_motion_valid)
+    again, _ = shortcut(path, world.is_motion_valid, rounds=3)
     np.testing.assert_array_equal(again, out)
