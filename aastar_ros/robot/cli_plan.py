@@ -243,10 +243,11 @@ def _stats_rows(result, matrix_label, checker, elapsed) -> list:
         ("expansions", result.expansions),
         ("reference points #r_C", result.reference_points),
         ("path points #P_opt", result.path_points),
-        ("path length", f"{path_length(result.path):.3f} rad" + (
-            "" if result.shortcut_path is None else
-            f", shortcut {path_length(result.shortcut_path):.3f} rad ({len(result.shortcut_path)} points, "
-            f"{result.extra.get('shortcut_checks', 0)} checks, {1000 * result.extra.get('shortcut_time', 0):.1f} ms)")),
+        ("path length", f"{path_length(result.path):.3f} rad"),
+        ("shortcut path", "off" if result.shortcut_path is None else
+         f"{path_length(result.shortcut_path):.3f} rad, {len(result.shortcut_path)} points"),
+        ("shortcut", "-" if result.shortcut_path is None else
+         f"{result.extra.get('shortcut_checks', 0)} checks, {1000 * result.extra.get('shortcut_time', 0):.1f} ms"),
         ("cost", f"{result.cost:.4f}"),
         ("epsilon proved", _fmt_eps(result.epsilon)),
         ("matrix used", matrix_label),
