@@ -17,14 +17,16 @@ import numpy as np
 
 
 def shortcut(path: np.ndarray, is_motion_valid: Callable[[np.ndarray, np.ndarray], bool],
-             deadline: Callable[[], bool] | None = None, rounds: int = 0) -> tuple[np.ndarray, int]:
+             deadline: Callable[[], bool] | None = None, rounds: int = 0,
+             cut_motion_valid: Callable[[np.ndarray, np.ndarray], bool] | None = None) -> tuple[np.ndarray, int]:
     """Return (the shortcut path, the number of motion checks it made).
 
     First a greedy pass (`greedy_shortcut`); then up to `rounds` rounds of corner cutting (`cut_corners`),
     each followed by another greedy pass, while they still shorten the path. Corner cutting is off by
     default: on the bundled manutec r2 tasks it made paths about 10 % shorter but cost 4x the validity checks
-    of the whole plan, and its new points hug the obstacles (with margin 0, 3 of 48 paths then failed a
-    dense re-check between the motion samples). `deadline`, when given and
+    of a single-pass plan, and its new points hug the obstacles (with margin 0 and the planner's own motion
+    check, 3 of 48 paths then failed a dense re-check between the motion samples; hence `cut_motion_valid`).
+    `deadline`, when given and
     true, stops the work and returns the path as far as it got (always valid).
 
     Args:
@@ -32,12 +34,14 @@ def shortcut(path: np.ndarray, is_motion_valid: Callable[[np.ndarray, np.ndarray
         is_motion_valid: (q0, q1) -> bool for the straight segment q0 -> q1 (endpoints already valid).
         deadline: optional callable, true once the time for shortcutting is up.
         rounds: corner-cutting rounds at most (default 0: the greedy pass only).
+        cut_motion_valid: the motion check of the segments corner cutting makes (default is_motion_valid); a
+            stricter one (finer samples) keeps its points, which hug the obstacles, clear of them.
     """
     out, checks = greedy_shortcut(path, is_motion_valid, deadline)
     for _ in range(rounds):
         if deadline is not None and deadline():
             break
-        cut, spent = cut_corners(out, is_motion_valid, deadline)
+        cut, spent = cut_corners(out, cut_motion_valid or is_motion_valid, deadline)
         checks += spent
         if len(cut) == len(out) and np.array_equal(cut, out):
             break
@@ -71,7 +75,7 @@ def greedy_shortcut(path: np.ndarray, is_motion_valid: Callable[[np.ndarray, np.
             if is_motion_valid(path[i], path[n - 1]):
                 j = n - 1
             else:
-                while j + 1 < n - 1:
+                while j + 1 < n - 1 and (deadline is None or not deadline()):
                     checks += 1
                     if not is_motion_valid(path[i], path[j + 1]):
                         break

@@ -201,6 +201,19 @@ class CollisionChecker:
                 return False
         return True
 
+    def is_segment_valid(self, q0: np.ndarray, q1: np.ndarray, step: float) -> bool:
+        """Return True if every state q0 + (q1 - q0) * j / n, j = 1..n, is valid, n = ceil(max|q1 - q0| / step).
+
+        The sampling of verify_path (uniform in the inf-norm, q1 included), for segments that must pass it.
+        """
+        self.motion_checks += 1
+        delta = np.asarray(q1, dtype=float) - np.asarray(q0, dtype=float)
+        n = max(1, math.ceil(max(abs(v) for v in delta.tolist()) / step))
+        for j in range(1, n + 1):
+            if not self.is_state_valid(q0 + delta * (j / n)):
+                return False
+        return True
+
     # -- explanations -----------------------------------------------------------------------------------------------
 
     def explain(self, q: Sequence[float]) -> str | None:

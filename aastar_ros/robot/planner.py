@@ -29,7 +29,11 @@ class PlannerOptions:
     guide_options: voxel size [m], clearance [m] and lever [m/rad] of the guide.
     shortcut: straighten the found path where the motion check allows (greedy shortcut between its own
         points, result.shortcut_path, core/shortcut.py); the time it takes is part of result.time.
-    shortcut_rounds: corner-cutting rounds after the greedy pass (0 = none; see core.shortcut for why).
+    shortcut_rounds: corner-cutting rounds after the greedy pass of a single-pass plan (0 = none: they cost
+        more checks than the search itself on easy tasks; see core.shortcut).
+    anytime_shortcut_rounds: the same for an anytime plan, which has its reserve for them. Corner-cutting
+        segments are checked at a quarter of the motion-check resolution (CollisionChecker.is_segment_valid,
+        the dense re-check's sampling), since its points hug the obstacles.
     shortcut_reserve: share of the timeout an anytime search leaves for the shortcut of its last path (an
         anytime search otherwise uses the whole budget).
     """
@@ -46,10 +50,15 @@ class PlannerOptions:
     guide_options: GuideOptions = GuideOptions()
     shortcut: bool = True
     shortcut_rounds: int = 0
+    anytime_shortcut_rounds: int = 2
     shortcut_reserve: float = 0.1
 
     def search_options(self) -> SearchOptions:
         """Return the core search options (and check the planner's own fields)."""
+        for name in ("shortcut_rounds", "anytime_shortcut_rounds"):
+            value = getattr(self, name)
+            if not isinstance(value, int) or value < 0:
+                raise InvalidInputError(f"{name} must be an integer >= 0, got {value!r}")
         if not 0.0 <= self.shortcut_reserve < 1.0:
             raise InvalidInputError(f"shortcut_reserve must be in [0, 1), got {self.shortcut_reserve!r}")
         return SearchOptions(epsilon=self.epsilon, final_epsilon=min(self.final_epsilon, self.epsilon),
@@ -109,8 +118,11 @@ class JointSpacePlanner:
             return result
         t0 = time.perf_counter()
         end = None if opts.timeout is None else began + opts.timeout
+        rounds = opts.anytime_shortcut_rounds if opts.anytime else opts.shortcut_rounds
+        fine = self.checker.resolution / 4
         path, checks = shortcut(result.path, self.checker.is_motion_valid,
-                                None if end is None else (lambda: time.monotonic() > end), opts.shortcut_rounds)
+                                None if end is None else (lambda: time.monotonic() > end), rounds,
+                                lambda a, b: self.checker.is_segment_valid(a, b, fine))
         spent = time.perf_counter() - t0
         return replace(result, shortcut_path=path, time=result.time + spent,
                        motion_checks=result.motion_checks + checks,

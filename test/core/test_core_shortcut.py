@@ -131,3 +131,26 @@ def test_shortcut_is_valid_never_longer_and_deterministic(case):
     assert path_length(out) <= path_length(greedy) + 1e-9 <= path_length(path) + 2e-9
     again, _ = shortcut(path, world.is_motion_valid, rounds=3)
     np.testing.assert_array_equal(again, out)
+
+
+def test_corner_cutting_uses_its_own_motion_check():
+    world = GridWorld((0, 0), (4, 4), blocked=BLOCK)
+    calls = []
+
+    def strict(a, b):
+        calls.append((tuple(a), tuple(b)))
+        return False   # refuses every cut: only the greedy pass's result is left
+
+    greedy, _ = greedy_shortcut(AROUND_BLOCK, world.is_motion_valid)
+    out, _ = shortcut(AROUND_BLOCK, world.is_motion_valid, rounds=2, cut_motion_valid=strict)
+    np.testing.assert_array_equal(out, greedy)
+    assert calls, "the corner cuts must go through cut_motion_valid"
+
+
+def test_deadline_stops_the_forward_extension_too():
+    world = GridWorld((0, 0), (4, 4), blocked=BLOCK)
+    ticks = iter([False, False, True])
+    out, checks = greedy_shortcut(AROUND_BLOCK, world.is_motion_valid, deadline=lambda: next(ticks, True))
+    # First call: go on; goal check fails; one extension (0, 0) -> (0, 2); then the deadline: the rest is kept.
+    np.testing.assert_array_equal(out, AROUND_BLOCK[[0, 2, 3, 4, 5, 6]])
+    assert checks == 2

@@ -1,5 +1,7 @@
 """6D planning with Adaptive AA* on the manutec r2 and on example-robot-data robots, densely re-checked."""
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -97,5 +99,10 @@ def test_anytime_search_leaves_time_for_the_shortcut(r2, tasks_dir):
     result = JointSpacePlanner(r2, checker, options=opts).plan(task.start, task.goal)
     if result.termination == "timeout":   # the search used its share: 90 % of the budget
         assert max(s[0] for s in result.solutions) <= 0.45 + 0.05
-    assert len(result.shortcut_path) < len(result.path)   # the shortcut ran on the last path
-    assert path_length(result.shortcut_path) < path_length(result.path)
+    assert path_length(result.shortcut_path) < path_length(result.path)   # the shortcut ran on the last path
+    report = verify_path(CollisionChecker(r2, ts.scene()), result.shortcut_path)
+    assert report.ok, report.reason
+    greedy_only = JointSpacePlanner(r2, checker, options=replace(opts, anytime_shortcut_rounds=0)).plan(
+        task.start, task.goal)
+    if np.array_equal(greedy_only.path, result.path):   # the same last lattice path: corner cutting shortens it
+        assert path_length(result.shortcut_path) < path_length(greedy_only.shortcut_path)
