@@ -44,16 +44,25 @@ def probe_request(names: Sequence[str] = JOINTS):
     return PlanPath.Request(start=joint_state(names, q), goal=joint_state(names, q), learn=False, timeout=1.0)
 
 
+def obstacles_probe_request():
+    """A SetObstacles request the node refuses at once (a name without a shape): the scene stays as it is."""
+    from aastar_interfaces.srv import SetObstacles
+
+    return SetObstacles.Request(names=["probe"], primitives=[], poses=[])
+
+
 def connect(client, timeout: float = 60.0, alive: Callable[[], str | None] | None = None,
-            probe_timeout: float = 2.0) -> float:
-    """Wait until the ~/plan server answers a probe through `client`; return the seconds waited.
+            probe_timeout: float = 2.0, probe=None) -> float:
+    """Wait until the server answers a probe through `client`; return the seconds waited.
 
     Args:
-        client: an rclpy PlanPath client.
+        client: an rclpy client of ~/plan (or of another service, with `probe`).
         timeout: give up after this many seconds [s] (raises TimeoutError).
         alive: optional callable returning None while the server's process lives, or a description of why it
             ended (raised as RuntimeError at once).
         probe_timeout: how long one probe waits for its answer [s] before it is sent again.
+        probe: the request to send (default: probe_request(), for ~/plan; obstacles_probe_request() for
+            ~/set_obstacles). It must change nothing on the server.
     """
     t0 = time.monotonic()
     while True:
@@ -63,5 +72,6 @@ def connect(client, timeout: float = 60.0, alive: Callable[[], str | None] | Non
                 raise RuntimeError(why)
         if time.monotonic() - t0 > timeout:
             raise TimeoutError(f"no answer from {client.srv_name} within {timeout:.0f} s")
-        if client.wait_for_service(timeout_sec=0.2) and call(client, probe_request(), probe_timeout) is not None:
+        request = probe_request() if probe is None else probe
+        if client.wait_for_service(timeout_sec=0.2) and call(client, request, probe_timeout) is not None:
             return time.monotonic() - t0

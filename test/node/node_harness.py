@@ -58,14 +58,16 @@ class RosHarness:
         self.nodes.remove(node)
 
     def client(self, srv_type, name: str, timeout: float = 10.0):
-        """Create a client and wait for its server; a PlanPath client waits until a probe is answered."""
-        from aastar_interfaces.srv import PlanPath
+        """Create a client and wait for its server; PlanPath and SetObstacles clients wait for an answered probe."""
+        from aastar_interfaces.srv import PlanPath, SetObstacles
 
-        from aastar_ros.node.client import connect
+        from aastar_ros.node.client import connect, obstacles_probe_request
 
         client = self.client_node.create_client(srv_type, name)
         if srv_type is PlanPath:
             connect(client, timeout)
+        elif srv_type is SetObstacles:
+            connect(client, timeout, probe=obstacles_probe_request())
         else:
             assert client.wait_for_service(timeout_sec=timeout), f"service {name} did not appear"
         return client

@@ -10,6 +10,7 @@ from geometry_msgs.msg import Pose
 from shape_msgs.msg import SolidPrimitive
 
 from aastar_interfaces.srv import PlanPath, SetObstacles
+from aastar_ros.node.client import connect, obstacles_probe_request
 from aastar_ros.node.soak import Clients, NodeChild, plan_request
 from aastar_ros.robot.planner import JointSpacePlanner
 from aastar_ros.robot.scene import Obstacle, Scene
@@ -54,7 +55,7 @@ def test_plan_keeps_its_scene_while_obstacles_are_replaced(domain_id, work):
     try:
         pool.connect(node)
         setter = pool.nodes[0].create_client(SetObstacles, "/aastar_planner/set_obstacles")
-        assert setter.wait_for_service(timeout_sec=10)
+        connect(setter, 10.0, probe=obstacles_probe_request())
         first, times = {}, {}
 
         def long_plan():
