@@ -293,13 +293,9 @@ def test_colcon_install_space_provides_services_and_data(colcon_install, tmp_pat
 def test_node_from_the_install_space_answers_a_plan_request(colcon_install, tmp_path):
     """Start aastar_planner where `ros2 run` finds it and plan through a real client over DDS."""
     import signal
-    import threading
-
-    import rclpy
-    from rclpy.executors import SingleThreadedExecutor
 
     from aastar_interfaces.srv import PlanPath
-    from aastar_ros.node.client import connect
+    from aastar_ros.node.client import call, connect, spinning_node
 
     domain_id = (int(os.environ.get("ROS_DOMAIN_ID", "10")) + 41) % 90 + 10
     env = install_env(colcon_install)
@@ -311,30 +307,18 @@ def test_node_from_the_install_space_answers_a_plan_request(colcon_install, tmp_
     node_proc = subprocess.Popen([str(script), "--ros-args", "--params-file", str(params),
                                   "-p", "scene_file:=free.yaml"],
                                  cwd=tmp_path, env=env, stdout=log, stderr=subprocess.STDOUT)
-    context = rclpy.Context()
-    rclpy.init(context=context, domain_id=domain_id)
-    client_node = rclpy.create_node("packaging_client", context=context)
-    executor = SingleThreadedExecutor(context=context)
-    executor.add_node(client_node)
-    spinner = threading.Thread(target=executor.spin, daemon=True)
-    spinner.start()
     try:
-        client = client_node.create_client(PlanPath, "/aastar_planner/plan")
-        connect(client, 60.0, lambda: None if node_proc.poll() is None else (tmp_path / "node.log").read_text())
-        joints = [f"joint_{i}" for i in range(1, 7)]
-        request = PlanPath.Request(learn=True, timeout=5.0)
-        request.start.name = request.goal.name = joints
-        request.start.position = [0.0, 0.3, 1.2, 0.0, 0.5, 0.0]
-        request.goal.position = [0.6, 0.5, 1.0, 0.0, 0.8, 0.0]
-        done = threading.Event()
-        future = client.call_async(request)
-        future.add_done_callback(lambda _: done.set())
-        assert done.wait(60), "no answer from the installed node"
-        response = future.result()
+        with spinning_node("packaging_client", domain_id) as client_node:
+            client = client_node.create_client(PlanPath, "/aastar_planner/plan")
+            connect(client, 60.0, lambda: None if node_proc.poll() is None else (tmp_path / "node.log").read_text())
+            joints = [f"joint_{i}" for i in range(1, 7)]
+            request = PlanPath.Request(learn=True, timeout=5.0)
+            request.start.name = request.goal.name = joints
+            request.start.position = [0.0, 0.3, 1.2, 0.0, 0.5, 0.0]
+            request.goal.position = [0.6, 0.5, 1.0, 0.0, 0.8, 0.0]
+            response = call(client, request, 60.0)
+            assert response is not None, "no answer from the installed node"
     finally:
-        executor.shutdown()
-        client_node.destroy_node()
-        rclpy.try_shutdown(context=context)
         if node_proc.poll() is None:
             node_proc.send_signal(signal.SIGINT)
             try:

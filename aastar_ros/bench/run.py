@@ -274,7 +274,8 @@ class SceneBench:
                            motion_checks=checker.motion_checks, collision_time=checker.collision_time,
                            epsilon=None if math.isnan(result.epsilon) else result.epsilon, cost=result.cost,
                            termination=result.termination, matrix_used=result.matrix,
-                           path_points=int(result.path_points), lattice_length=_length(result.path), shortcut_time=result.extra.get("shortcut_time"))
+                           path_points=int(result.path_points), lattice_length=_length(result.path),
+                           shortcut_time=result.extra.get("shortcut_time"))
         except (BudgetExceededError, SearchExhaustedError) as exc:
             rec.update(time=time.perf_counter() - t0, expansions=int(exc.stats.get("expansions", 0)),
                        state_checks=checker.state_checks, motion_checks=checker.motion_checks,

@@ -246,8 +246,8 @@ class _Search:
         """Expand until the goal's cost is <= the smallest key; return a budget reason if one ran out.
 
         `lists` is [anchor] or [anchor, guided]: heaps of the same entries keyed by g + eps * h and by
-        g + eps * max(h, guide); the guided heap is added once `guide_after` expansions are made. With a guide the pass pops from the two in turn (shared multi-heuristic
-        A*, Aine et al. 2014): a point expanded from either is closed for both, so a misleading guide
+        g + eps * max(h, guide); the guided heap is added once `guide_after` expansions are made. With a
+        guide the pass pops from the two in turn (shared multi-heuristic A*, Aine et al. 2014): a point expanded from either is closed for both, so a misleading guide
         costs at most every other expansion while a good one leads straight to the goal.
         """
         lat = self.lattice

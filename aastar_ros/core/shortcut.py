@@ -26,8 +26,7 @@ def shortcut(path: np.ndarray, is_motion_valid: Callable[[np.ndarray, np.ndarray
     default: on the bundled manutec r2 tasks it made paths about 10 % shorter but cost 4x the validity checks
     of a single-pass plan, and its new points hug the obstacles (with margin 0 and the planner's own motion
     check, 3 of 48 paths then failed a dense re-check between the motion samples; hence `cut_motion_valid`).
-    `deadline`, when given and
-    true, stops the work and returns the path as far as it got (always valid).
+    `deadline`, when given and true, stops the work and returns the path as far as it got (always valid).
 
     Args:
         path: (n, k) configurations, start first, goal last.
@@ -112,17 +111,16 @@ def cut_corners(path: np.ndarray, is_motion_valid: Callable[[np.ndarray, np.ndar
             for f in CUT_FRACTIONS:
                 p, r = w + f * (path[i - 1] - w), w + f * (v - w)
                 same = bool(np.array_equal(u, p))
+                segments = [(p, r), (r, v)] if same else [(p, r), (u, p), (r, v)]
                 ok = True
-                for a, b in ((p, r),) if same else ((p, r), (u, p)):
+                for a, b in segments:   # the cut segment first: it is the one most likely to collide
                     checks += 1
-                    ok = is_motion_valid(a, b)
-                    if not ok:
+                    if not is_motion_valid(a, b):
+                        ok = False
                         break
                 if ok:
-                    checks += 1
-                    if is_motion_valid(r, v):
-                        cut = [r] if same else [p, r]
-                        break
+                    cut = [r] if same else [p, r]
+                    break
         out += cut if cut is not None else [w]
     out.append(path[-1])
     return np.array(out), checks

@@ -1,4 +1,4 @@
-"""Calling the planner's ~/plan service from a program: connect with a probe, call with a deadline.
+"""Calling the planner's services from a program: a spun client node, connect with a probe, call with a deadline.
 
 ``wait_for_service`` alone is not enough with Fast DDS: it is true once the server's request reader is
 matched, but the server's response writer may not yet have matched the client's response reader, and a
@@ -13,9 +13,30 @@ from __future__ import annotations
 import math
 import threading
 import time
+from contextlib import contextmanager
 from typing import Callable, Sequence
 
 JOINTS = tuple(f"joint_{i}" for i in range(1, 7))
+
+
+@contextmanager
+def spinning_node(name: str, domain_id: int):
+    """Yield an rclpy node in its own context on `domain_id`, spun by an executor thread; shut all down after."""
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=domain_id)
+    node = rclpy.create_node(name, context=context)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    threading.Thread(target=executor.spin, daemon=True).start()
+    try:
+        yield node
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+        rclpy.try_shutdown(context=context)
 
 
 def call(client, request, timeout: float, abort: threading.Event | None = None):
@@ -64,6 +85,7 @@ def connect(client, timeout: float = 60.0, alive: Callable[[], str | None] | Non
         probe: the request to send (default: probe_request(), for ~/plan; obstacles_probe_request() for
             ~/set_obstacles). It must change nothing on the server.
     """
+    request = probe_request() if probe is None else probe
     t0 = time.monotonic()
     while True:
         if alive is not None:
@@ -72,6 +94,5 @@ def connect(client, timeout: float = 60.0, alive: Callable[[], str | None] | Non
                 raise RuntimeError(why)
         if time.monotonic() - t0 > timeout:
             raise TimeoutError(f"no answer from {client.srv_name} within {timeout:.0f} s")
-        request = probe_request() if probe is None else probe
         if client.wait_for_service(timeout_sec=0.2) and call(client, request, probe_timeout) is not None:
             return time.monotonic() - t0

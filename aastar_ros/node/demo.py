@@ -12,7 +12,6 @@ import shutil
 import signal
 import subprocess
 import sys
-import threading
 from pathlib import Path
 
 from .. import paths
@@ -124,56 +123,46 @@ def run(args: argparse.Namespace) -> int:
     print(f"aastar demo: node on ROS_DOMAIN_ID {domain_id} (discovery {os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE']}), "
           f"scene {tasks.scene_path.name}, tasks {task_path.name} x {args.rounds}, matrix {matrix_file}")
 
-    import rclpy
-    from rclpy.executors import SingleThreadedExecutor
-
     from aastar_interfaces.srv import PlanPath
 
-    from .client import call, connect
+    from .client import call, connect, spinning_node
     from .conversions import joint_state
 
     names = code_names()
     node_proc = NodeProcess(ros_args, domain_id, log_path)
-    context = rclpy.Context()
-    rclpy.init(context=context, domain_id=domain_id)
-    client_node = rclpy.create_node("aastar_demo_client", context=context)
-    executor = SingleThreadedExecutor(context=context)
-    executor.add_node(client_node)
-    spinner = threading.Thread(target=executor.spin, daemon=True)
-    spinner.start()
     answered = sent = 0
     try:
-        client = client_node.create_client(PlanPath, "/aastar_planner/plan")
-        try:   # a probe, not wait_for_service alone: see client.py
-            connect(client, 60.0, lambda: None if node_proc.alive() else f"the node exited (code "
-                                                                        f"{node_proc.proc.returncode})")
-        except (RuntimeError, TimeoutError) as exc:
-            print(f"aastar demo: {exc}:\n{node_proc.tail()}", file=sys.stderr)
-            return 1
-        joints = [f"joint_{i}" for i in range(1, 7)]
-        print(f"{'#':>3}  {'task':<18} {'result':<26} {'time [s]':>8} {'expansions':>10} {'#P_opt':>6} "
-              f"{'step':>5} {'traj [s]':>8}")
-        for rnd in range(args.rounds):
-            for task in tasks:
-                request = PlanPath.Request(start=joint_state(joints, task.start), goal=joint_state(joints, task.goal),
-                                           learn=not args.no_learn, timeout=float(args.timeout))
-                sent += 1
-                response = call(client, request, args.timeout + 30.0)
-                if response is None:
-                    print(f"{sent:>3}  {task.name:<18} no answer within {args.timeout + 30.0:.0f} s")
-                    continue
-                answered += 1
-                points = response.trajectory.points
-                duration = (points[-1].time_from_start.sec + points[-1].time_from_start.nanosec * 1e-9) if points else 0
-                print(f"{sent:>3}  {task.name:<18} {names.get(response.error_code, response.error_code):<26} "
-                      f"{response.planning_time:8.3f} {response.expansions:10d} {response.path_points:6d} "
-                      f"{response.learning_step:5d} {duration:8.2f}", flush=True)
-                if response.error_code != PlanPath.Response.SUCCESS:
-                    print(f"     {response.message}")
+        with spinning_node("aastar_demo_client", domain_id) as client_node:
+            client = client_node.create_client(PlanPath, "/aastar_planner/plan")
+            try:   # a probe, not wait_for_service alone: see client.py
+                connect(client, 60.0, lambda: None if node_proc.alive() else f"the node exited (code "
+                                                                            f"{node_proc.proc.returncode})")
+            except (RuntimeError, TimeoutError) as exc:
+                print(f"aastar demo: {exc}:\n{node_proc.tail()}", file=sys.stderr)
+                return 1
+            joints = [f"joint_{i}" for i in range(1, 7)]
+            print(f"{'#':>3}  {'task':<18} {'result':<26} {'time [s]':>8} {'expansions':>10} {'#P_opt':>6} "
+                  f"{'step':>5} {'traj [s]':>8}")
+            for rnd in range(args.rounds):
+                for task in tasks:
+                    request = PlanPath.Request(start=joint_state(joints, task.start),
+                                               goal=joint_state(joints, task.goal),
+                                               learn=not args.no_learn, timeout=float(args.timeout))
+                    sent += 1
+                    response = call(client, request, args.timeout + 30.0)
+                    if response is None:
+                        print(f"{sent:>3}  {task.name:<18} no answer within {args.timeout + 30.0:.0f} s")
+                        continue
+                    answered += 1
+                    points = response.trajectory.points
+                    last = points[-1].time_from_start if points else None
+                    duration = last.sec + last.nanosec * 1e-9 if last is not None else 0.0
+                    print(f"{sent:>3}  {task.name:<18} {names.get(response.error_code, response.error_code):<26} "
+                          f"{response.planning_time:8.3f} {response.expansions:10d} {response.path_points:6d} "
+                          f"{response.learning_step:5d} {duration:8.2f}", flush=True)
+                    if response.error_code != PlanPath.Response.SUCCESS:
+                        print(f"     {response.message}")
     finally:
-        executor.shutdown()
-        client_node.destroy_node()
-        rclpy.try_shutdown(context=context)
         code = node_proc.stop()
     print(f"aastar demo: {answered}/{sent} requests answered; node exited with code {code}; "
           f"learned matrix file: {matrix_file}")

@@ -33,9 +33,8 @@ from pathlib import Path
 import numpy as np
 
 from .. import paths
-from .client import call, connect
+from .client import JOINTS, call, connect
 
-JOINTS = tuple(f"joint_{i}" for i in range(1, 7))
 DEFAULT_TASKS = "table.yaml"
 
 
@@ -151,11 +150,6 @@ class Clients:
             self.executor.add_node(node)
         self._thread = threading.Thread(target=self.executor.spin, daemon=True)
         self._thread.start()
-
-    @staticmethod
-    def call(client, request, deadline_s: float, abort: threading.Event | None = None):
-        """Send `request`; return the response, or None when none came within `deadline_s` (or `abort` was set)."""
-        return call(client, request, deadline_s, abort)
 
     def connect(self, node: NodeChild | None, timeout_s: float = 60.0) -> float:
         """Wait until every client got an answer to a harmless probe; return the seconds waited (client.connect)."""
@@ -472,7 +466,7 @@ def run_load(work: Path, domain_id: int, mix: RequestMix, scene: Path, requests:
                 report.sent += 1
             case = mix.case(random.Random(f"{seed}/{index}"))
             t = time.monotonic()
-            response = Clients.call(client, case.request, case.deadline_s)
+            response = call(client, case.request, case.deadline_s)
             latency = time.monotonic() - t
             with lock:
                 report.kinds[case.kind] += 1
@@ -575,7 +569,7 @@ def run_kills(work: Path, domain_id: int, mix: RequestMix, scene: Path, kills: i
                     start, goal = tasks[(trial + k) % len(tasks)]
                     k += 1
                     sent_learn += 1
-                    response = Clients.call(client, plan_request(start, goal, True, mix.timeout_s),
+                    response = call(client, plan_request(start, goal, True, mix.timeout_s),
                                             mix.timeout_s + mix.margin_s, abort=stop)
                     if response is None:
                         return

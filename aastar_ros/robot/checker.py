@@ -13,6 +13,7 @@ import pinocchio as pin
 from .errors import SceneError
 from .model import RobotModel
 from .scene import Scene
+from .verify import dense_samples
 
 #: Penetration [m] of a scene obstacle into a robot link fixed to the base that is still accepted (touching floors).
 FIXED_CONTACT_TOLERANCE = 1e-4
@@ -202,17 +203,12 @@ class CollisionChecker:
         return True
 
     def is_segment_valid(self, q0: np.ndarray, q1: np.ndarray, step: float) -> bool:
-        """Return True if every state q0 + (q1 - q0) * j / n, j = 1..n, is valid, n = ceil(max|q1 - q0| / step).
+        """Return True if the segment q0 -> q1 is valid at every state verify_path samples on it.
 
-        The sampling of verify_path (uniform in the inf-norm, q1 included), for segments that must pass it.
+        For segments that must pass the dense re-check: `step` [rad, inf-norm], q1 included (dense_samples).
         """
         self.motion_checks += 1
-        delta = np.asarray(q1, dtype=float) - np.asarray(q0, dtype=float)
-        n = max(1, math.ceil(max(abs(v) for v in delta.tolist()) / step))
-        for j in range(1, n + 1):
-            if not self.is_state_valid(q0 + delta * (j / n)):
-                return False
-        return True
+        return all(self.is_state_valid(q) for _, q in dense_samples(q0, q1, step))
 
     # -- explanations -----------------------------------------------------------------------------------------------
 

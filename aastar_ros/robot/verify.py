@@ -22,6 +22,19 @@ class PathReport:
         return self.ok
 
 
+def dense_samples(q0, q1, step: float):
+    """Yield (t, q) for q = q0 + (q1 - q0) * t, t = j / n, j = 1..n, n = ceil(max|q1 - q0| / step): q1 included.
+
+    The sampling of the dense re-check; CollisionChecker.is_segment_valid uses it too, so that a segment it
+    accepts passes verify_path.
+    """
+    q0 = np.asarray(q0, dtype=float)
+    delta = np.asarray(q1, dtype=float) - q0
+    n = max(1, math.ceil(float(np.max(np.abs(delta))) / step))
+    for j in range(1, n + 1):
+        yield j / n, q0 + delta * (j / n)
+
+
 def verify_path(checker, path, step: float | None = None) -> PathReport:
     """Re-check every waypoint and every segment of `path` (n, dof) at `step` [rad, inf-norm].
 
@@ -40,13 +53,10 @@ def verify_path(checker, path, step: float | None = None) -> PathReport:
     if why:
         return PathReport(False, count, 0, tuple(path[0]), f"waypoint 0: {why}")
     for i in range(len(path) - 1):
-        q0, q1 = path[i], path[i + 1]
-        n = max(1, math.ceil(float(np.max(np.abs(q1 - q0))) / step))
-        for j in range(1, n + 1):
-            q = q0 + (q1 - q0) * (j / n)
+        for t, q in dense_samples(path[i], path[i + 1], step):
             count += 1
             why = checker.explain(q)
             if why:
-                where = f"waypoint {i + 1}" if j == n else f"segment {i} at t = {j / n:.3f}"
+                where = f"waypoint {i + 1}" if t == 1.0 else f"segment {i} at t = {t:.3f}"
                 return PathReport(False, count, i, tuple(q), f"{where}: {why}")
     return PathReport(True, count)

@@ -9,6 +9,7 @@ import time
 
 from aastar_interfaces.srv import PlanPath
 from aastar_ros.core import load_matrix
+from aastar_ros.node.client import call
 from aastar_ros.node.soak import Clients, NodeChild, format_kills, load_mix, matrix_problems, plan_request, run_kills
 
 R = PlanPath.Response
@@ -38,7 +39,7 @@ def _learn_loop(client, mix, acks, stop, count=None):
     while not stop.is_set() and (count is None or k < count):
         start, goal = tasks[k % len(tasks)]
         k += 1
-        response = Clients.call(client, plan_request(start, goal, True, mix.timeout_s), mix.timeout_s + 20.0,
+        response = call(client, plan_request(start, goal, True, mix.timeout_s), mix.timeout_s + 20.0,
                                 abort=stop if count is None else None)
         if response is None:
             return

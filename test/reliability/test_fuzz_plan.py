@@ -17,6 +17,7 @@ from hypothesis import strategies as st
 
 from aastar_interfaces.srv import PlanPath
 from aastar_ros import paths
+from aastar_ros.node.client import call
 from aastar_ros.node.soak import Clients, NodeChild, code_names, colliding_configuration, plan_request
 from aastar_ros.robot.tasks import load_tasks
 from rel_helpers import JOINTS, Oracle
@@ -155,7 +156,7 @@ def test_hostile_requests_all_get_a_defined_code_in_time(node):
         budget = DEFAULT_TIMEOUT_S if timeout == 0 else timeout
         deadline = (min(budget, 30.0) if math.isfinite(budget) and budget > 0 else 0.0) + MARGIN_S
         sent = time.monotonic()
-        response = Clients.call(client, request, deadline)
+        response = call(client, request, deadline)
         tried[0] += 1
         assert response is not None, (f"no answer within {deadline:.1f} s to start={start} goal={goal} "
                                       f"timeout={timeout}; node alive: {child.alive()}")
@@ -186,7 +187,7 @@ def test_hostile_requests_all_get_a_defined_code_in_time(node):
     # After the storm: the node is alive and a valid request still succeeds.
     assert child.alive()
     task = tasks.tasks[0]
-    response = Clients.call(client, plan_request(task.start, task.goal, True, 10.0), 10.0 + MARGIN_S)
+    response = call(client, plan_request(task.start, task.goal, True, 10.0), 10.0 + MARGIN_S)
     assert response is not None and response.error_code == R.SUCCESS, response and response.message
     assert oracle.recheck(response.trajectory, task.start, task.goal) is None
     assert "Traceback" not in child.output(), child.output()[-3000:]

@@ -10,7 +10,7 @@ from geometry_msgs.msg import Pose
 from shape_msgs.msg import SolidPrimitive
 
 from aastar_interfaces.srv import PlanPath, SetObstacles
-from aastar_ros.node.client import connect, obstacles_probe_request
+from aastar_ros.node.client import call, connect, obstacles_probe_request
 from aastar_ros.node.soak import Clients, NodeChild, plan_request
 from aastar_ros.robot.planner import JointSpacePlanner
 from aastar_ros.robot.scene import Obstacle, Scene
@@ -60,14 +60,14 @@ def test_plan_keeps_its_scene_while_obstacles_are_replaced(domain_id, work):
 
         def long_plan():
             times["sent"] = time.monotonic()
-            first["r"] = Clients.call(pool.clients[0], plan_request(START, GOAL, False, 60.0), 90.0)
+            first["r"] = call(pool.clients[0], plan_request(START, GOAL, False, 60.0), 90.0)
             times["answered"] = time.monotonic()
 
         th = threading.Thread(target=long_plan)
         th.start()
         time.sleep(0.5)
         primitive, pose = _box(FLOOR)
-        swap = Clients.call(setter, SetObstacles.Request(names=["floor"], primitives=[primitive], poses=[pose]), 30.0)
+        swap = call(setter, SetObstacles.Request(names=["floor"], primitives=[primitive], poses=[pose]), 30.0)
         times["swapped"] = time.monotonic()
         th.join(120)
         assert swap is not None and swap.success, swap and swap.message
@@ -77,7 +77,7 @@ def test_plan_keeps_its_scene_while_obstacles_are_replaced(domain_id, work):
             f"the plan ({p1.planning_time:.2f} s) ended before the swap: the test did not overlap them")
         assert blocked.recheck(p1.trajectory, START, GOAL) is None, "the plan must keep the scene it started in"
 
-        p2 = Clients.call(pool.clients[0], plan_request(START, GOAL, False, 60.0), 90.0)
+        p2 = call(pool.clients[0], plan_request(START, GOAL, False, 60.0), 90.0)
         assert p2 is not None and p2.error_code == R.SUCCESS, p2 and p2.message
         assert free.recheck(p2.trajectory, START, GOAL) is None
         assert blocked.recheck(p2.trajectory) is not None, "the next plan must use the new scene (no blocker)"
