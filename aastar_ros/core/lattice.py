@@ -57,7 +57,8 @@ class Lattice:
         self.costs = np.asarray(costs, dtype=float).copy()
         self.m, self.k = self.steps.shape
         self.step_tuples = [tuple(row) for row in self.steps.tolist()]
-        # Goal region: an offset the matrix can cover within one step in every dimension.
+        # Goal region of one step: an offset the matrix can cover within one step in every dimension (the search
+        # scales it by SearchOptions.connect_steps).
         # (with a tolerance of 1e-6 quanta, the same as for a goal that lies on the lattice)
         self.reach_lo = np.minimum(0, self.steps.min(axis=0)) - 1e-6
         self.reach_hi = np.maximum(0, self.steps.max(axis=0)) + 1e-6
@@ -131,10 +132,6 @@ class Lattice:
         """Return the lower bound from each successor key + step_i of `key` (one per row) to the goal."""
         h = ((self.duals_q @ (goal_key - key))[:, None] - self.dual_steps).max(axis=0)
         return np.maximum(h, 0.0)
-
-    def in_goal_region(self, offset_q: np.ndarray) -> bool:
-        """Return whether an offset (in quanta) to the goal is within one step in every dimension."""
-        return bool(((offset_q >= self.reach_lo) & (offset_q <= self.reach_hi)).all())
 
     def connect_cost(self, offset: np.ndarray) -> float:
         """Return the cost of the straight connection over an offset (dimension units): LP(offset)."""

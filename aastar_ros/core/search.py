@@ -12,10 +12,12 @@ and the matrix, exactly as eager A* does, while never checking the many successo
 
 Goal. Reference points are ``start + sum of rows``; the goal lies on that lattice only by chance once
 weights change step lengths. A point reaches the goal by a final CONNECT step when its offset to the goal
-lies within one step of the matrix in every dimension (between the most negative and most positive row
-component, 0 included). The segment is checked with ``is_motion_valid``, and it costs the cheapest fractional
-combination of rows covering it (the LP bound of `lattice.py`), so the heuristic stays consistent and paths
-stay optimal in the graph of rows plus connect steps. A row that lands exactly on the goal reaches it too.
+lies within ``connect_steps`` steps of the matrix in every dimension (between connect_steps times the most
+negative and the most positive row component, 0 included; by default one step). The segment is checked with
+``is_motion_valid``, and it costs the cheapest fractional combination of rows covering it (the LP bound of
+`lattice.py`), which is exactly the heuristic of the point it leaves: the heuristic stays consistent for any
+``connect_steps``, and paths stay optimal in the graph of rows plus connect steps. A row that lands exactly on
+the goal reaches it too.
 
 Anytime mode follows ARA* (Likhachev, Gordon, Thrun 2003): the first pass runs with f = g + epsilon * h;
 each later pass lowers epsilon by ``epsilon_step`` and reuses every cost found, re-opening only points whose
@@ -63,6 +65,8 @@ class SearchOptions:
         quantum: lattice quantum in dimension units; rows are rounded to multiples of it.
         guide_after: expansions made before a guide given to `plan` is consulted (easy tasks are solved
             before it would pay for itself).
+        connect_steps: size of the goal region, in steps of the matrix per dimension: points within it try the
+            goal by a straight, checked CONNECT step (> 0; 1 = one step; math.inf = every point tries it).
     """
 
     epsilon: float = 1.0
@@ -73,6 +77,7 @@ class SearchOptions:
     timeout: float | None = None
     quantum: float = 1e-6
     guide_after: int = 0
+    connect_steps: float = 1.0
 
     def __post_init__(self):
         def bad(name, why):
@@ -92,6 +97,8 @@ class SearchOptions:
         if self.max_expansions is not None and (not isinstance(self.max_expansions, int)
                                                 or self.max_expansions < 1):
             bad("max_expansions", "must be a positive integer or None")
+        if not isinstance(self.connect_steps, (int, float)) or not self.connect_steps > 0:
+            bad("connect_steps", "must be > 0 (math.inf: every point tries the goal)")
         if not isinstance(self.guide_after, int) or self.guide_after < 0:
             bad("guide_after", "must be an integer >= 0")
         if self.timeout is not None and (not isinstance(self.timeout, (int, float))
@@ -189,6 +196,12 @@ class _Search:
         goal_key = np.rint(self.goal_off)
         self.goal_lattice_key = (tuple(int(v) for v in goal_key)
                                  if np.all(np.abs(goal_key - self.goal_off) < 1e-6) else None)
+        steps = float(options.connect_steps)
+        if math.isinf(steps):
+            self.connect_lo = np.full(len(start), -math.inf)
+            self.connect_hi = np.full(len(start), math.inf)
+        else:
+            self.connect_lo, self.connect_hi = self.lattice.reach_lo * steps, self.lattice.reach_hi * steps
         self.count = _Counters()
         self.deadline = None if options.timeout is None else started + options.timeout
         self.g: dict = {}          # verified cost of each point
@@ -196,6 +209,7 @@ class _Search:
         self.state_cache: dict = {}
         self.edge_cache: dict = {}
         self.seen: set = set()
+        self.guide_values: dict = {}   # point -> guide value (a guide is a pure function of the point)
         self.tie = 0
 
     # -- geometry -----------------------------------------------------------------------------------
@@ -232,6 +246,11 @@ class _Search:
             self.edge_cache[edge] = ok
         return ok
 
+    def near_goal(self, base: np.ndarray) -> bool:
+        """Return whether the point with lattice key `base` lies in the goal region (it tries a CONNECT step)."""
+        offset = self.goal_off - base
+        return bool(((offset >= self.connect_lo) & (offset <= self.connect_hi)).all())
+
     # -- budget -------------------------------------------------------------------------------------
     def budget_hit(self) -> str | None:
         opts = self.options
@@ -263,21 +282,25 @@ class _Search:
         guided = lists[1] if len(lists) > 1 else None
         guide = self.guide if guided is not None else None
         start, quantum = self.start, self.options.quantum
+        guide_values = self.guide_values
         wants_guide = self.guide is not None and eps > 1.0 and guided is None
         turn = 0
+        tie = self.tie
         while anchor:
             goal_g = g.get(_GOAL, inf)
             if anchor[0][0] >= goal_g or (guided and guided[0][0] >= goal_g):
-                return None
-            reason = self.budget_hit()
-            if reason:
-                return reason
+                break
             turn ^= 1
             source = guided if (turn and guided) else anchor
             entry = heappop(source)
             g_new, key, from_key, row = entry[3], entry[6], entry[7], entry[8]
             if g_new >= g.get(key, inf) or key in closed:
-                continue
+                continue  # stale: a copy in the other list, or a cost already beaten
+            reason = self.budget_hit()
+            if reason:
+                heappush(source, entry)  # not evaluated: it stays open for the bound and later passes
+                self.tie = tie
+                return reason
             if from_key is not None and not self.edge_valid(from_key, row, key):
                 continue
             g[key] = g_new
@@ -296,9 +319,18 @@ class _Search:
             g_list = (g_new + costs).tolist()
             h = lat.successor_heuristic(goal_off, base)
             h_list = h.tolist()
-            hp_list = (h_list if guide is None else
-                       np.maximum(h, guide(start + succ * quantum)).tolist())
-            for i, skey in enumerate(map(tuple, succ.tolist())):
+            skeys = list(map(tuple, succ.tolist()))
+            if guide is None:
+                hp_list = h_list
+            else:
+                # Guide values are kept per point: each one is reached from up to m neighbours.
+                values = [guide_values.get(skey) for skey in skeys]
+                missing = [i for i, v in enumerate(values) if v is None]
+                if missing:
+                    for i, v in zip(missing, guide(start + succ[missing] * quantum).tolist()):
+                        values[i] = guide_values[skeys[i]] = v
+                hp_list = [hi if hi > v else v for hi, v in zip(h_list, values)]
+            for i, skey in enumerate(skeys):
                 if skey == goal_lattice_key:
                     skey = _GOAL
                 gi, hi = g_list[i], h_list[i]
@@ -309,22 +341,23 @@ class _Search:
                 if skey not in seen:
                     seen.add(skey)
                     count.generated += 1
-                self.tie += 1
-                item = (gi + eps * hi, -gi, self.tie, gi, hi, hp_list[i], skey, key, i)
+                tie += 1
+                item = (gi + eps * hi, -gi, tie, gi, hi, hp_list[i], skey, key, i)
                 if skey in closed:
                     incons.append(item)
                     continue
                 heappush(anchor, item)
                 if guided is not None:
                     heappush(guided, (gi + eps * hp_list[i],) + item[1:])
-            if lat.in_goal_region(goal_off - base):
+            if self.near_goal(base):
                 gi = g_new + lat.connect_cost(self.goal - self.config(key))
                 if gi < goal_g:
-                    self.tie += 1
-                    item = (gi, -gi, self.tie, gi, 0.0, 0.0, _GOAL, key, CONNECT)
+                    tie += 1
+                    item = (gi, -gi, tie, gi, 0.0, 0.0, _GOAL, key, CONNECT)
                     heappush(anchor, item)
                     if guided is not None:
                         heappush(guided, item)
+        self.tie = tie
         return None
 
     def frontier_bound(self, entries) -> float:
@@ -335,9 +368,11 @@ class _Search:
     def add_guided(self, lists: list, incons: list, eps: float) -> None:
         """Give every entry its guided key and add the guided heap to `lists` (in place)."""
         entries = lists[0] + incons
-        keys = [e[6] for e in entries if e[6] is not _GOAL]
-        values = iter(self.guide(np.array([self.config(k) for k in keys])).tolist() if keys else [])
-        rekeyed = [e if e[6] is _GOAL else e[:5] + (max(e[4], next(values)),) + e[6:] for e in entries]
+        cache = self.guide_values
+        keys = list(dict.fromkeys(e[6] for e in entries if e[6] is not _GOAL and e[6] not in cache))
+        if keys:
+            cache.update(zip(keys, self.guide(np.array([self.config(k) for k in keys])).tolist()))
+        rekeyed = [e if e[6] is _GOAL else e[:5] + (max(e[4], cache[e[6]]),) + e[6:] for e in entries]
         anchor = rekeyed[:len(lists[0])]
         incons[:] = rekeyed[len(lists[0]):]
         heapq.heapify(anchor)
@@ -478,14 +513,16 @@ def plan(matrix: AdaptiveMatrix, start, goal, is_state_valid: StateCheck, is_mot
 
 def breadth_first_search(matrix: AdaptiveMatrix, start, goal, is_state_valid: StateCheck,
                          is_motion_valid: MotionCheck, max_expansions: int | None = None,
-                         timeout: float | None = None, quantum: float = 1e-6) -> PlanResult:
+                         timeout: float | None = None, quantum: float = 1e-6,
+                         connect_steps: float = 1.0) -> PlanResult:
     """Plan with plain breadth-first search over the same rows and goal rule (fewest steps, not cost).
 
     Successors are checked when generated, as a textbook BFS does. The epsilon of the result is NaN: BFS
     proves no cost bound.
     """
     started = time.perf_counter()
-    options = SearchOptions(max_expansions=max_expansions, timeout=timeout, quantum=quantum)
+    options = SearchOptions(max_expansions=max_expansions, timeout=timeout, quantum=quantum,
+                            connect_steps=connect_steps)
     start = _vector(start, matrix.k, "start")
     goal = _vector(goal, matrix.k, "goal")
     search = _Search(matrix, start, goal, is_state_valid, is_motion_valid, options, started)
@@ -504,7 +541,7 @@ def breadth_first_search(matrix: AdaptiveMatrix, start, goal, is_state_valid: St
         key = queue.popleft()
         count.expansions += 1
         base = np.array(key, dtype=np.int64)
-        if lat.in_goal_region(search.goal_off - base) and search.edge_valid(key, CONNECT, _GOAL):
+        if search.near_goal(base) and search.edge_valid(key, CONNECT, _GOAL):
             search.parent[_GOAL] = (key, CONNECT)
             break
         for i, skey in enumerate(map(tuple, (base + lat.steps).tolist())):

@@ -15,6 +15,10 @@ from .model import RobotModel
 from .scene import Scene
 from .verify import dense_samples
 
+#: Obstacle margin [m] above half the default max_displacement (0.02 m): with it, a motion whose samples are all
+#: valid is contact-free throughout (no robot point gets closer than 1 mm between two samples). The node's default.
+SAFE_MARGIN = 0.011
+
 #: Penetration [m] of a scene obstacle into a robot link fixed to the base that is still accepted (touching floors).
 FIXED_CONTACT_TOLERANCE = 1e-4
 
@@ -197,10 +201,21 @@ class CollisionChecker:
     def is_motion_valid(self, q0: np.ndarray, q1: np.ndarray) -> bool:
         """Return True if the straight joint-space segment q0 -> q1 is valid; the endpoints are assumed checked."""
         self.motion_checks += 1
+        # The joint limits are a box: a segment between two states within them stays within them, so the
+        # samples only need the collision check (inlined: the search makes tens of thousands of these calls).
+        model, data, geom, gdata = self._model, self._data, self._geom, self._gdata
+        clock, collide = time.perf_counter, pin.computeCollisions
+        checked, spent, hit = 0, 0.0, False
         for q in self.interior_samples(q0, q1):
-            if not self.is_state_valid(q):
-                return False
-        return True
+            checked += 1
+            t0 = clock()
+            hit = collide(model, data, geom, gdata, q, True)
+            spent += clock() - t0
+            if hit:
+                break
+        self.state_checks += checked
+        self.collision_time += spent
+        return not hit
 
     def is_segment_valid(self, q0: np.ndarray, q1: np.ndarray, step: float) -> bool:
         """Return True if the segment q0 -> q1 is valid at every state verify_path samples on it.

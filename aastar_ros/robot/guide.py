@@ -13,6 +13,7 @@ epsilon > 1 and proves each answer's bound with its own admissible heuristic.
 
 from __future__ import annotations
 
+import math
 import threading
 from collections import OrderedDict
 from dataclasses import dataclass
@@ -103,7 +104,7 @@ class WorkspaceGrid:
         return grid
 
     def index(self, points: np.ndarray) -> np.ndarray:
-        idx = np.rint((points - self.origin) / self.options.voxel).astype(int)
+        idx = np.floor((points - self.origin) / self.options.voxel + 0.5).astype(int)   # nearest voxel centre
         return np.clip(idx, 0, self.shape - 1)
 
     def guide(self, goal, cost_per_radian: float) -> "WorkspaceGuide":
@@ -168,5 +169,19 @@ class WorkspaceGuide:
 
     def __call__(self, configs: np.ndarray) -> np.ndarray:
         """Return the guide value [cost units] of each configuration (rows of `configs`)."""
-        idx = self.grid.index(self.tool_points(configs))
-        return self.scale * self.distance[idx[:, 0], idx[:, 1], idx[:, 2]]
+        # Row by row with plain floats: the search asks for a few configurations at a time, where numpy's
+        # per-call cost (rounding, clipping, fancy indexing) is several times that of the kinematics.
+        model, data, fid = self.model, self.data, self.frame_id
+        ox, oy, oz = self.grid.origin.tolist()
+        nx, ny, nz = (int(v) - 1 for v in self.grid.shape)
+        voxel = self.grid.options.voxel
+        item, scale = self.distance.item, self.scale
+        out = []
+        for q in configs:
+            pin.forwardKinematics(model, data, q)
+            x, y, z = pin.updateFramePlacement(model, data, fid).translation.tolist()
+            i = min(max(int(math.floor((x - ox) / voxel + 0.5)), 0), nx)
+            j = min(max(int(math.floor((y - oy) / voxel + 0.5)), 0), ny)
+            k = min(max(int(math.floor((z - oz) / voxel + 0.5)), 0), nz)
+            out.append(scale * item(i, j, k))
+        return np.array(out)

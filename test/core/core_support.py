@@ -85,14 +85,16 @@ class Graph:
     """The search graph of one problem, built independently of the search code.
 
     Nodes are integer keys (start + key * quantum); row i adds lattice.steps[i]; a node whose key is the
-    goal's lattice key is the goal; a node inside the goal region has a connect edge to the goal costing
-    lattice.connect_cost. Lattice supplies only the rounding, the goal region and the connect cost.
+    goal's lattice key is the goal; a node inside the goal region (connect_steps steps of the matrix per
+    dimension) has a connect edge to the goal costing lattice.connect_cost. Lattice supplies only the rounding,
+    the one-step goal region and the connect cost.
     """
 
     GOAL = "goal"
 
-    def __init__(self, matrix, start, goal, state_ok, motion_ok, quantum=1e-6):
+    def __init__(self, matrix, start, goal, state_ok, motion_ok, quantum=1e-6, connect_steps=1.0):
         self.lat = Lattice(matrix.moves, matrix.costs, quantum)
+        self.region = goal_region(self.lat, connect_steps)
         self.q = quantum
         self.start = np.asarray(start, dtype=float)
         self.goal = np.asarray(goal, dtype=float)
@@ -126,8 +128,8 @@ class Graph:
             if self.valid(succ) and self.motion_ok(a, self.config(succ)):
                 yield succ, i, float(self.lat.costs[i])
         offset_q = self.goal_off - base
-        if (np.all(offset_q >= self.lat.reach_lo - 1e-9) and np.all(offset_q <= self.lat.reach_hi + 1e-9)
-                and self.motion_ok(a, self.goal)):
+        lo, hi = self.region
+        if np.all(offset_q >= lo - 1e-9) and np.all(offset_q <= hi + 1e-9) and self.motion_ok(a, self.goal):
             yield self.GOAL, CONNECT, self.lat.connect_cost(self.goal - a)
 
     def dijkstra(self):
@@ -168,9 +170,17 @@ class Graph:
         return None
 
 
-def check_path(result, matrix, start, goal, state_ok, motion_ok, quantum=1e-6, lat=None):
+def goal_region(lat, connect_steps=1.0):
+    """Return (lo, hi) offsets [quanta] from which a point may connect to the goal: connect_steps steps per dimension."""
+    if math.isinf(connect_steps):
+        return np.full(lat.k, -math.inf), np.full(lat.k, math.inf)
+    return lat.reach_lo * connect_steps, lat.reach_hi * connect_steps
+
+
+def check_path(result, matrix, start, goal, state_ok, motion_ok, quantum=1e-6, lat=None, connect_steps=1.0):
     """Assert the result's path is valid step by step and its cost is the sum of its step costs."""
     lat = lat or Lattice(matrix.moves, matrix.costs, quantum)
+    lo, hi = goal_region(lat, connect_steps)
     path = np.asarray(result.path)
     assert path.shape == (len(result.rows) + 1, matrix.k)
     assert result.path_points == len(path)
@@ -184,7 +194,7 @@ def check_path(result, matrix, start, goal, state_ok, motion_ok, quantum=1e-6, l
         if row == CONNECT:
             assert i == len(result.rows) - 1, "only the last step may be the connect step"
             offset_q = (b - a) / quantum
-            assert np.all(offset_q >= lat.reach_lo - 1e-6) and np.all(offset_q <= lat.reach_hi + 1e-6)
+            assert np.all(offset_q >= lo - 1e-6) and np.all(offset_q <= hi + 1e-6)
             total += lat.connect_cost(b - a)
         else:
             assert 0 <= row < matrix.m

@@ -254,6 +254,18 @@ def test_guide_after_zero_guides_from_the_first_expansion():
     assert set(guide.points[0:4]) == {(-1.0, 0.0), (1.0, 0.0), (0.0, -1.0), (0.0, 1.0)}
 
 
+def test_the_guide_is_asked_once_per_point():
+    """A guide is a function of the point: each point's value is computed once, however many neighbours reach it."""
+    world = GridWorld((-10, -10), (10, 10))
+    guide = CountingGuide(2, repelling((6, 3), 5.0))
+    res = plan(UNIT, (0, 0), (6, 3), world.is_state_valid, world.is_motion_valid,
+               SearchOptions(epsilon=2.0, guide_after=0), guide=guide)
+    assert res.expansions >= 5
+    assert len(guide.points) == len(set(guide.points))
+    # Every successor of every expanded point was asked for once: more points than calls.
+    assert len(guide.points) > guide.calls
+
+
 def test_the_epsilon_one_search_never_calls_the_guide():
     world = GridWorld((-10, -10), (10, 10))
     guide = CountingGuide(2, repelling((6, 3), 5.0))

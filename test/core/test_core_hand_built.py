@@ -226,3 +226,38 @@ def test_unique_optimum_found_under_inflation_too(epsilon):
                   world.is_motion_valid, SearchOptions(epsilon=epsilon))
     assert result.cost == 6.0
     assert 1.0 <= result.epsilon <= epsilon
+
+
+def test_every_point_tries_the_goal_with_an_unbounded_goal_region():
+    """connect_steps = inf: the start connects straight to a goal 6 steps away; one expansion, the LP cost (L1)."""
+    world = GridWorld((0, 0), (6, 3))
+    matrix = AdaptiveMatrix.unit([1.0, 1.0])
+    result = plan(matrix, (0, 0), (6, 3), world.is_state_valid, world.is_motion_valid,
+                  SearchOptions(connect_steps=math.inf))
+    assert result.path.tolist() == [[0, 0], [6, 3]]
+    assert result.rows == (CONNECT,)
+    assert result.cost == 9.0 and result.epsilon == 1.0 and result.expansions == 1
+    one_step = plan(matrix, (0, 0), (6, 3), world.is_state_valid, world.is_motion_valid)
+    assert one_step.cost == 9.0 and one_step.path_points == 10
+
+
+def test_a_goal_region_of_two_steps_connects_from_two_steps_away():
+    """The wall blocks every straight line from the start; the first point past it within two steps connects.
+
+        y=2   . . . . .
+        y=1   . # . . .
+        y=0   S # . . G
+              0 1 2 3 4   x
+
+    Exact A* (eps 1): every monotone route costs 8 (2 up, 4 right, 2 down); with a two-step region the
+    path ends with a connect step of at most 2 per dimension, and its cost is still the optimum 8.
+    """
+    world = GridWorld((0, 0), (4, 2), blocked=[(1, 0), (1, 1)])
+    matrix = AdaptiveMatrix.unit([1.0, 1.0])
+    result = plan(matrix, (0, 0), (4, 0), world.is_state_valid, world.is_motion_valid,
+                  SearchOptions(connect_steps=2.0))
+    check_path(result, matrix, (0, 0), (4, 0), world.cell_free, world.is_motion_valid, connect_steps=2.0)
+    assert result.cost == 8.0 and result.epsilon == 1.0
+    assert result.rows[-1] == CONNECT
+    assert np.all(np.abs(result.path[-1] - result.path[-2]) <= 2.0)
+    assert result.path_points < 9   # fewer points than the 9 of the one-step lattice path

@@ -49,8 +49,9 @@ def problems(draw):
     jitter = [draw(st.floats(-0.45, 0.45)) if off_lattice else 0.0 for _ in range(k)]
     blocked = set(blocked) - {start, goal_cell}
     goal = tuple(g + j for g, j in zip(goal_cell, jitter))
+    connect = draw(st.sampled_from([1.0, 1.0, 2.0, math.inf]))   # goal region, in steps per dimension
     return dict(k=k, quantum=quantum, moves=moves, costs=costs, weights=weights, size=size,
-                blocked=blocked, start=tuple(float(v) for v in start), goal=goal)
+                blocked=blocked, start=tuple(float(v) for v in start), goal=goal, connect=connect)
 
 
 def build(p):
@@ -78,32 +79,33 @@ def check_against_oracle(p):
     matrix, world = build(p)
     q = p["quantum"]
     start, goal = p["start"], p["goal"]
-    graph = Graph(matrix, start, goal, world.cell_free, world.is_motion_valid, q)
+    region = p.get("connect", 1.0)
+    graph = Graph(matrix, start, goal, world.cell_free, world.is_motion_valid, q, region)
     best = graph.dijkstra()
     args = (matrix, start, goal, world.is_state_valid, world.is_motion_valid)
 
     if math.isinf(best):
         with pytest.raises(SearchExhaustedError):
-            plan(*args, SearchOptions(quantum=q))
+            plan(*args, SearchOptions(quantum=q, connect_steps=region))
         with pytest.raises(SearchExhaustedError):
-            plan(*args, SearchOptions(quantum=q, epsilon=3.0, anytime=True))
+            plan(*args, SearchOptions(quantum=q, connect_steps=region, epsilon=3.0, anytime=True))
         with pytest.raises(SearchExhaustedError):
-            breadth_first_search(*args, quantum=q)
+            breadth_first_search(*args, quantum=q, connect_steps=region)
         return "no path"
 
-    exact = plan(*args, SearchOptions(quantum=q))
+    exact = plan(*args, SearchOptions(quantum=q, connect_steps=region))
     assert math.isclose(exact.cost, best, rel_tol=1e-9, abs_tol=1e-9), (exact.cost, best)
     assert exact.epsilon == 1.0
-    check_path(exact, matrix, start, goal, world.cell_free, world.is_motion_valid, q, graph.lat)
+    check_path(exact, matrix, start, goal, world.cell_free, world.is_motion_valid, q, graph.lat, region)
 
     for eps in (1.5, 4.0):
-        single = plan(*args, SearchOptions(quantum=q, epsilon=eps))
-        check_path(single, matrix, start, goal, world.cell_free, world.is_motion_valid, q, graph.lat)
+        single = plan(*args, SearchOptions(quantum=q, connect_steps=region, epsilon=eps))
+        check_path(single, matrix, start, goal, world.cell_free, world.is_motion_valid, q, graph.lat, region)
         assert 1.0 <= single.epsilon <= eps
         assert single.cost <= single.epsilon * best * (1 + 1e-9) + 1e-9
 
-        anytime = plan(*args, SearchOptions(quantum=q, epsilon=eps, anytime=True, epsilon_step=0.5))
-        check_path(anytime, matrix, start, goal, world.cell_free, world.is_motion_valid, q, graph.lat)
+        anytime = plan(*args, SearchOptions(quantum=q, connect_steps=region, epsilon=eps, anytime=True, epsilon_step=0.5))
+        check_path(anytime, matrix, start, goal, world.cell_free, world.is_motion_valid, q, graph.lat, region)
         assert math.isclose(anytime.epsilon, 1.0, abs_tol=1e-9)  # exactly 1: see the regression test
         assert anytime.termination in ("optimal", "final_epsilon")
         assert math.isclose(anytime.cost, best, rel_tol=1e-9, abs_tol=1e-9)
@@ -112,8 +114,8 @@ def check_against_oracle(p):
         for _t, c, e in anytime.solutions:
             assert 1.0 <= e <= eps and c <= e * best * (1 + 1e-9) + 1e-9
 
-    bfs = breadth_first_search(*args, quantum=q)
-    check_path(bfs, matrix, start, goal, world.cell_free, world.is_motion_valid, q, graph.lat)
+    bfs = breadth_first_search(*args, quantum=q, connect_steps=region)
+    check_path(bfs, matrix, start, goal, world.cell_free, world.is_motion_valid, q, graph.lat, region)
     assert len(bfs.rows) == graph.fewest_steps()
     return "path"
 

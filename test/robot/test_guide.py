@@ -114,6 +114,19 @@ def test_guide_is_zero_at_the_goal_and_follows_the_route_length_in_free_space(r2
     np.testing.assert_allclose(doubled(configs), 2.0 * guide(configs))
 
 
+def test_guide_values_are_the_route_lengths_of_the_tool_points_voxels(r2, scenes_dir):
+    """The guide looks up the voxel of each tool point (WorkspaceGrid.index) and scales its route length."""
+    scene = load_scene(scenes_dir / "shelf.yaml")
+    grid = WorkspaceGrid(r2, scene)
+    guide = grid.guide(np.array([0.41, 0.28, 0.97, -0.58, 1.07, -0.53]), 0.7)
+    configs = np.random.default_rng(5).uniform(r2.lower, r2.upper, size=(200, r2.dof))
+    idx = grid.index(guide.tool_points(configs))
+    expected = guide.scale * guide.distance[idx[:, 0], idx[:, 1], idx[:, 2]]
+    np.testing.assert_array_equal(guide(configs), expected)
+    assert len(set(expected.tolist())) > 10   # not a constant: the sample spans many route lengths
+    np.testing.assert_array_equal(guide(configs[:1]), expected[:1])
+
+
 # Found by sampling the window scene (seeded) and checked below: valid configurations whose tool points lie
 # behind the wall's solid part (below-right of the window), in front of it opposite, and behind the wall
 # near the first one.
