@@ -21,6 +21,7 @@ import numpy as np
 
 from ..core import (AAStarError, AdaptiveMatrix, BudgetExceededError, SearchExhaustedError, SearchOptions,
                     breadth_first_search, plan)
+from ..robot.checker import SAFE_MARGIN
 from .learn import BENCH_RULES, DEFAULT_RULES, LearningRun, learn, rule_label
 
 #: Planner keys in table order, with their labels.
@@ -56,6 +57,9 @@ class BenchOptions:
     ompl_optimal: OMPL optimising planner (ompl_planners.PLANNERS key).
     simplify_time_s: budget of OMPL's path simplifier (also applied to AA* paths for a like-for-like column).
     joint_step_rad, epsilon: AA* unit-matrix step and starting epsilon (defaults of the robot planner).
+    margin_m: obstacle margin of the one checker every planner uses (default: the node's, checker.SAFE_MARGIN, under
+        which a motion whose samples are valid is contact-free). The dense re-check of every path looks for contact
+        (margin 0) at a quarter of the resolution.
     save_paths: keep every raw and simplified path [rad] in the JSON records ("path", "simplified").
     """
 
@@ -75,6 +79,7 @@ class BenchOptions:
     simplify_time_s: float = 0.5
     joint_step_rad: float | None = None
     epsilon: float | None = None
+    margin_m: float = SAFE_MARGIN
     save_paths: bool = False
 
 
@@ -206,7 +211,8 @@ class SceneBench:
         self.options = options
         self.robot = robot
         plain = load_tasks(self.file, robot)
-        self.checker = CollisionChecker(robot, plain.scene())
+        self.checker = CollisionChecker(robot, plain.scene(), margin=options.margin_m)
+        self.contact = CollisionChecker(robot, plain.scene())    # margin 0: the dense re-check looks for contact
         self.taskset = load_tasks(self.file, robot, self.checker)
         self.tasks = list(self.taskset.tasks)
         self.scene = self.taskset.scene_path.stem
@@ -298,7 +304,7 @@ class SceneBench:
     def _verify(self, path):
         from ..robot.verify import verify_path
 
-        return verify_path(self.checker, path)
+        return verify_path(self.contact, path, step=self.checker.resolution / 4)
 
     def _search(self, key: str, task):
         opts, checker = self.options, self.checker
@@ -573,7 +579,8 @@ def run_bench(task_files, options: BenchOptions, out_dir: Path, command: str, pl
         "versions": {**versions(), "ompl_wheel": ompl_version()},
         "options": {**asdict(options), "rules": list(options.rules)},
         "planner_options": asdict(scenes[0].planner_options) if scenes else {},
-        "checker": {"resolution_rad": scenes[0].checker.resolution, "margin_m": scenes[0].checker.margin}
+        "checker": {"resolution_rad": scenes[0].checker.resolution, "margin_m": scenes[0].checker.margin,
+                    "recheck_margin_m": scenes[0].contact.margin}
         if scenes else {},
         "seeds": {"ompl": options.seed, "training_tasks": options.seed},
         "task_sets": {sb.name: {"file": str(sb.file), "scene": sb.scene, "tasks": [t.name for t in sb.tasks]}
@@ -633,6 +640,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--bfs-expansions", type=int, help=f"BFS expansion budget (default {d.bfs_max_expansions})")
     parser.add_argument("--astar-expansions", type=int,
                         help=f"exact A* expansion budget (default {d.astar_max_expansions})")
+    parser.add_argument("--epsilon", type=float,
+                        help="starting epsilon of every AA* planner (default: the robot planner's, PlannerOptions)")
+    parser.add_argument("--joint-step", type=float,
+                        help="unit-matrix step [rad] of every AA* planner (default: the robot planner's)")
+    parser.add_argument("--margin", type=float,
+                        help=f"obstacle margin of the checker [m] (default {d.margin_m}, the node's)")
     parser.add_argument("--rules", help=f"comma-separated learning rules to compare (known: {', '.join(DEFAULT_RULES)})")
     parser.add_argument("--ompl-optimal", help=f"optimising OMPL planner (default {d.ompl_optimal})")
     parser.add_argument("--planners", help=f"comma-separated subset of: {', '.join(PLANNERS)}")
@@ -647,7 +660,9 @@ def options_from_args(args) -> BenchOptions:
                  "anytime_budget_s": args.anytime_budget, "learning_steps": args.learning_steps,
                  "ompl_optimal": args.ompl_optimal, "learn_budget_s": args.learn_budget,
                  "bfs_max_expansions": args.bfs_expansions, "astar_max_expansions": args.astar_expansions, "save_paths": True if args.save_paths else None,
-                 "train_augment": args.train_augment, "simplify_time_s": args.simplify_time}
+                 "train_augment": args.train_augment, "simplify_time_s": args.simplify_time,
+                 "epsilon": args.epsilon, "joint_step_rad": args.joint_step,
+                 "margin_m": args.margin}
     if args.rules:
         names = tuple(n.strip() for n in args.rules.split(",") if n.strip())
         unknown = [n for n in names if n not in DEFAULT_RULES]

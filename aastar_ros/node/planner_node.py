@@ -31,7 +31,7 @@ from aastar_interfaces.srv import PlanPath, SetObstacles
 from .. import paths
 from ..core import (AAStarError, BudgetExceededError, InvalidGoalError, InvalidInputError, InvalidStartError,
                     LearningRule, SearchExhaustedError)
-from ..robot.checker import CollisionChecker
+from ..robot.checker import SAFE_MARGIN, CollisionChecker
 from ..robot.errors import RobotError, SceneError
 from ..robot.model import RobotModel
 from ..robot.guide import WorkspaceGrid
@@ -57,9 +57,9 @@ PARAMETERS = {
     "frame_id": ("base_link", "Frame of the trajectory header and of the scene markers."),
     "resolution": (0.1, "Step of the initial unit matrix rows [rad]."),
     "motion_check_step": (0.05, "Largest joint step [rad, inf-norm] between collision checks along a motion."),
-    "margin": (0.011, "Safety distance [m] kept between the robot and obstacles; above half the checker's 2 cm "
+    "margin": (SAFE_MARGIN, "Safety distance [m] kept between the robot and obstacles; above half the checker's 2 cm "
                        "displacement bound per motion sample, every checked motion is collision-free in between."),
-    "epsilon": (3.0, "Starting heuristic inflation f = g + epsilon * h (>= 1)."),
+    "epsilon": (5.0, "Starting heuristic inflation f = g + epsilon * h (>= 1)."),
     "final_epsilon": (1.0, "Anytime target inflation (>= 1, <= epsilon)."),
     "anytime": (False, "Keep improving after the first solution until final_epsilon or the timeout."),
     "timeout": (10.0, "Default planning budget [s] when a request gives timeout 0."),
@@ -69,6 +69,8 @@ PARAMETERS = {
     "guide": (True, "Also order the search by the workspace guide (tool-point route around the obstacles); "
                     "the bound of each answer is still proved with the admissible heuristic."),
     "guide_after": (200, "Expansions before the workspace guide is consulted (easy tasks never pay for it)."),
+    "goal_connect_steps": (0.0, "Goal region in steps of the matrix per joint: points within it try a straight "
+                                "checked motion to the goal; 0 = every expanded point tries it."),
     "shortcut": (True, "Straighten the found path between its own points where the motion check allows, before "
                        "timing it (deterministic; path_points and path_cost stay the search's)."),
     "learning.enabled": (True, "Apply a learning step after plans requested with learn = true."),
@@ -166,13 +168,16 @@ class PlannerNode(Node):
                                                     headroom=p["trajectory.headroom"],
                                                     rate_retries=p["trajectory.rate_retries"],
                                                     stop_at_corners=p["trajectory.stop_at_corners"])
+        if not p["goal_connect_steps"] >= 0:
+            raise ConfigError(f"goal_connect_steps must be >= 0 (0 = every point), got {p['goal_connect_steps']}")
         if not (p["timeout"] > 0 and math.isfinite(p["timeout"])):
             raise ConfigError(f"timeout must be > 0 s, got {p['timeout']}")
         self.planner_options = PlannerOptions(
             joint_step=p["resolution"], epsilon=p["epsilon"], final_epsilon=p["final_epsilon"],
             anytime=p["anytime"], timeout=p["timeout"],
             max_expansions=p["max_expansions"] if p["max_expansions"] > 0 else None,
-            guide=p["guide"], guide_after=max(0, p["guide_after"]), shortcut=p["shortcut"])
+            guide=p["guide"], guide_after=max(0, p["guide_after"]), shortcut=p["shortcut"],
+            connect_steps=p["goal_connect_steps"] if p["goal_connect_steps"] > 0 else math.inf)
         self.planner_options.search_options()   # validates epsilon and friends now, naming the field
 
         scene_path = _resolve(p["scene_file"], paths.config_dir() / "scenes", "scene_file")

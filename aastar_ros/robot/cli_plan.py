@@ -34,6 +34,7 @@ class CommandError(Exception):
 
 def add_robot_arguments(parser: argparse.ArgumentParser) -> None:
     """Add the robot, checker and planner options shared by ``aastar plan`` and ``aastar learn``."""
+    from .checker import SAFE_MARGIN
     from .planner import PlannerOptions
 
     d = PlannerOptions()
@@ -46,8 +47,10 @@ def add_robot_arguments(parser: argparse.ArgumentParser) -> None:
                             "(default: the bundled one with the bundled URDF, none with --urdf)")
     robot.add_argument("--package-dir", type=Path, action="append", default=[], metavar="DIR",
                        help="folder that package:// URLs of the URDF resolve against (repeatable)")
-    robot.add_argument("--margin", type=float, default=0.0, metavar="M",
-                       help="safety distance [m] kept between the robot and obstacles " + DEFAULTS_NOTE)
+    robot.add_argument("--margin", type=float, default=SAFE_MARGIN, metavar="M",
+                       help="safety distance [m] kept between the robot and obstacles; the default, the node's, is "
+                            "above half the 2 cm displacement bound per motion sample, so checked motions are "
+                            "contact-free in between " + DEFAULTS_NOTE)
     robot.add_argument("--check-step", type=float, default=0.05, metavar="RAD",
                        help="largest joint step [rad, inf-norm] between collision checks along a motion "
                             + DEFAULTS_NOTE)

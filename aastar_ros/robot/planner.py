@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, replace
 
@@ -27,6 +28,10 @@ class PlannerOptions:
         answer is still proved with the admissible heuristic.
     guide_after: expansions before the guide is built and consulted (easy tasks never pay for it).
     guide_options: voxel size [m], clearance [m] and lever [m/rad] of the guide.
+    connect_steps: goal region of the search in steps of the matrix per dimension (SearchOptions.connect_steps):
+        points within it try the goal by a straight checked motion. Default math.inf, every expanded point tries
+        it (chosen on the training task sets, scripts/planner_sweep.py: the summed planning time fell from 4.2 s at
+        one step to 2.2 s, the free-space tasks are solved by the start's own connection).
     shortcut: straighten the found path where the motion check allows (greedy shortcut between its own
         points, result.shortcut_path, core/shortcut.py); the time it takes is part of result.time.
     shortcut_rounds: corner-cutting rounds after the greedy pass of a single-pass plan (0 = none: they cost
@@ -39,7 +44,7 @@ class PlannerOptions:
     """
 
     joint_step: float = 0.1
-    epsilon: float = 3.0
+    epsilon: float = 5.0
     final_epsilon: float = 1.0
     epsilon_step: float = 0.5
     anytime: bool = False
@@ -48,6 +53,7 @@ class PlannerOptions:
     guide: bool = True
     guide_after: int = 200
     guide_options: GuideOptions = GuideOptions()
+    connect_steps: float = math.inf
     shortcut: bool = True
     shortcut_rounds: int = 0
     anytime_shortcut_rounds: int = 2
@@ -64,7 +70,7 @@ class PlannerOptions:
         return SearchOptions(epsilon=self.epsilon, final_epsilon=min(self.final_epsilon, self.epsilon),
                              epsilon_step=self.epsilon_step, anytime=self.anytime,
                              max_expansions=self.max_expansions, timeout=self.timeout,
-                             guide_after=self.guide_after)
+                             guide_after=self.guide_after, connect_steps=self.connect_steps)
 
 
 class JointSpacePlanner:

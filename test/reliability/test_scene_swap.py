@@ -39,12 +39,13 @@ def _scene_yaml(scene: Scene) -> str:
 def test_plan_keeps_its_scene_while_obstacles_are_replaced(domain_id, work):
     free = Oracle(Scene((FLOOR,)))
     # A blocker where the free-space path's load point passes halfway: the path of one scene is invalid in the other.
-    path = JointSpacePlanner(free.robot, free.checker).plan(START, GOAL).path
-    centre = free.robot.frame_position(path[len(path) // 2], "load_point")
+    path = JointSpacePlanner(free.robot, free.checker).plan(START, GOAL).final_path
+    dense = np.concatenate([np.linspace(a, b, 16, endpoint=False) for a, b in zip(path[:-1], path[1:])] + [path[-1:]])
+    centre = free.robot.frame_position(dense[len(dense) // 2], "load_point")
     blocked = free.with_scene(Scene((FLOOR, Obstacle(name="blocker", shape="box", params=(0.3, 0.3, 0.3),
                                                      xyz=tuple(float(v) for v in centre), rpy=(0.0, 0.0, 0.0)))))
     assert blocked.checker.is_state_valid(np.array(START)) and blocked.checker.is_state_valid(np.array(GOAL))
-    assert not all(blocked.checker.is_state_valid(q) for q in path)
+    assert not all(blocked.checker.is_state_valid(q) for q in dense)
     scene_file = work / "blocked.yaml"
     scene_file.write_text(_scene_yaml(blocked.scene))
 

@@ -5,7 +5,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from aastar_ros.core import InvalidGoalError, InvalidStartError, path_length
+from aastar_ros.core import CONNECT, InvalidGoalError, InvalidStartError, path_length
 from aastar_ros.robot.checker import CollisionChecker
 from aastar_ros.robot.model import RobotModel
 from aastar_ros.robot.planner import JointSpacePlanner, PlannerOptions
@@ -46,7 +46,22 @@ def test_manutec_plans_bundled_tasks_collision_free(r2, tasks_dir, task_file, na
     for t in ts:
         if t.name in names:
             result = _plan_and_verify(r2, scene, np.array(t.start), np.array(t.goal))
-            assert result.path_points >= 3
+            if task_file == "free.yaml":
+                # Every expanded point tries the goal (connect_steps = inf): in free space the start's own
+                # straight connection is the answer, found by the first expansion.
+                assert result.rows == (CONNECT,) and result.expansions == 1
+            else:
+                assert result.path_points >= 3
+
+
+def test_a_one_step_goal_region_plans_free_space_on_the_lattice(r2, tasks_dir):
+    task = load_tasks(tasks_dir / "free.yaml", r2).tasks[0]
+    scene = load_tasks(tasks_dir / "free.yaml", r2).scene()
+    planner = JointSpacePlanner(r2, CollisionChecker(r2, scene), options=PlannerOptions(connect_steps=1.0))
+    result = planner.plan(task.start, task.goal)
+    assert result.path_points >= 3 and result.expansions > 1
+    # The last step starts within one step of the goal in every joint.
+    assert np.all(np.abs(result.path[-1] - result.path[-2]) <= 0.1 + 1e-9)
 
 
 def test_invalid_start_or_goal_is_explained(r2, scenes_dir):
