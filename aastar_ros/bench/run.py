@@ -245,7 +245,7 @@ class SceneBench:
                "collision_time": None, "path_length": None, "path_points": None, "epsilon": None, "cost": None,
                "simplified_length": None, "simplify_time": None, "path_valid": None, "simplified_valid": None,
                "termination": None, "matrix_used": None, "error": None, "path_sha": None,
-               "lattice_length": None, "shortcut_time": None}
+               "lattice_length": None, "shortcut_time": None, "shortcut_cut": None}
         checker.reset_counters()
         t0 = time.perf_counter()
         path = simplified = None
@@ -281,7 +281,8 @@ class SceneBench:
                            epsilon=None if math.isnan(result.epsilon) else result.epsilon, cost=result.cost,
                            termination=result.termination, matrix_used=result.matrix,
                            path_points=int(result.path_points), lattice_length=_length(result.path),
-                           shortcut_time=result.extra.get("shortcut_time"))
+                           shortcut_time=result.extra.get("shortcut_time"),
+                           shortcut_cut=result.extra.get("shortcut_cut"))
         except (BudgetExceededError, SearchExhaustedError) as exc:
             rec.update(time=time.perf_counter() - t0, expansions=int(exc.stats.get("expansions", 0)),
                        state_checks=checker.state_checks, motion_checks=checker.motion_checks,
@@ -433,14 +434,23 @@ def targets(records: list[dict]) -> list[dict]:
         rows.append({"target": "AA* trained: share of plan time outside Pinocchio/Coal collision calls",
                      "measured": f"{outside * 100:.0f} % of the summed time (median plan: {per_plan * 100:.0f} %)",
                      "goal": "< 50 %", "met": outside < 0.5})
-    shas = {}
+    # A run that met its time budget (a timeout, or a shortcut the deadline stopped) depends on the machine's
+    # speed, not on the request: its (planner, task) pair is left out and counted.
+    shas, timed = {}, set()
     for r in records:
-        if r["planner"].startswith("aastar") and r["planner"] != "aastar_trained_anytime" and r["success"]:
-            shas.setdefault((r["planner"], r["task_set"], r["task"]), set()).add(r["path_sha"])
+        if r["planner"].startswith("aastar") and r["planner"] != "aastar_trained_anytime":
+            pair = (r["planner"], r["task_set"], r["task"])
+            if not r["success"] or r.get("shortcut_cut"):
+                timed.add(pair)
+            else:
+                shas.setdefault(pair, set()).add(r["path_sha"])
+    for pair in timed:
+        shas.pop(pair, None)
     if shas:
         varying = sum(len(v) > 1 for v in shas.values())
+        left = f"; {len(timed)} left out: a run ended at its time budget" if timed else ""
         rows.append({"target": "AA* paths identical across repetitions (single-pass rows)",
-                     "measured": f"{len(shas) - varying}/{len(shas)} (planner, task) pairs",
+                     "measured": f"{len(shas) - varying}/{len(shas)} (planner, task) pairs{left}",
                      "goal": "all", "met": varying == 0})
     return rows
 

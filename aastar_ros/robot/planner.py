@@ -130,9 +130,12 @@ class JointSpacePlanner:
                                 None if end is None else (lambda: time.monotonic() > end), rounds,
                                 lambda a, b: self.checker.is_segment_valid(a, b, fine))
         spent = time.perf_counter() - t0
+        # A shortcut the deadline stopped depends on the machine's speed: such an answer is not reproducible.
+        cut = end is not None and time.monotonic() > end
         return replace(result, shortcut_path=path, time=result.time + spent,
                        motion_checks=result.motion_checks + checks,
-                       extra={**result.extra, "shortcut_time": spent, "shortcut_checks": checks})
+                       extra={**result.extra, "shortcut_time": spent, "shortcut_checks": checks,
+                              "shortcut_cut": cut})
 
     def guide(self, goal, opts: PlannerOptions | None = None):
         """Return the workspace guide towards `goal` (the scene's voxel grid is built once and kept)."""

@@ -178,3 +178,21 @@ def test_issue3_targets_per_scene():
     assert rows["AA* trained: bundled tasks solved within the 30 s budget (all runs)"]["met"] is False
     assert rows["table: median time to first solution, AA* trained"]["met"] is False  # 0.6 s >= 0.5 s
     assert rows["table: median eps at the end of the anytime budget"]["measured"] == "1.50"
+
+
+def test_determinism_row_leaves_out_runs_that_met_their_time_budget():
+    from aastar_ros.bench.run import targets
+
+    base = {"task_set": "shelf", "scene": "shelf", "first_time": 0.1, "time": 0.1, "path_length": 1.0,
+            "lattice_length": 1.0, "collision_time": 0.05, "rep": 0, "success": True, "shortcut_cut": False}
+    recs = [dict(base, planner="aastar_unit", task="a", path_sha="x"), dict(base, planner="aastar_unit", task="a",
+                                                                           path_sha="x", rep=1),
+            # b: one run's shortcut was stopped by the deadline, another timed out: not a determinism failure
+            dict(base, planner="aastar_unit", task="b", path_sha="y"),
+            dict(base, planner="aastar_unit", task="b", path_sha="z", rep=1, shortcut_cut=True),
+            dict(base, planner="aastar_unit", task="b", path_sha=None, rep=2, success=False)]
+    row = next(r for r in targets(recs) if r["target"].startswith("AA* paths identical"))
+    assert row["met"] is True and row["measured"] == "1/1 (planner, task) pairs; 1 left out: a run ended at its time budget"
+    recs.append(dict(base, planner="aastar_unit", task="a", path_sha="w", rep=2))
+    row = next(r for r in targets(recs) if r["target"].startswith("AA* paths identical"))
+    assert row["met"] is False and row["measured"].startswith("0/1")

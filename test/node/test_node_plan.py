@@ -180,3 +180,20 @@ def test_node_still_plans_after_the_errors(planner):
     from node_harness import RosHarness
 
     assert RosHarness.call(client, plan_request()).error_code == R.SUCCESS
+
+
+def test_goal_region_parameter_reaches_the_planner_and_is_validated(ros, planner, tmp_path):
+    from aastar_ros.node.planner_node import ConfigError
+
+    default, _client = planner
+    assert math.isinf(default.planner_options.connect_steps)       # 0.0 = every expanded point tries the goal
+    node = ros.start_planner(namespace="region", scene_file="free.yaml", goal_connect_steps=2.0,
+                             matrix_file=str(tmp_path / "region.json"))
+    try:
+        assert node.planner_options.connect_steps == 2.0
+        assert node.planner_options.search_options().connect_steps == 2.0
+    finally:
+        ros.stop_planner(node)
+    with pytest.raises(ConfigError, match="goal_connect_steps must be >= 0"):
+        ros.start_planner(namespace="bad_region", scene_file="free.yaml", goal_connect_steps=-1.0,
+                          matrix_file=str(tmp_path / "bad.json"))

@@ -121,3 +121,12 @@ def test_anytime_search_leaves_time_for_the_shortcut(r2, tasks_dir):
         task.start, task.goal)
     if np.array_equal(greedy_only.path, result.path):   # the same last lattice path: corner cutting shortens it
         assert path_length(result.shortcut_path) < path_length(greedy_only.shortcut_path)
+
+
+def test_a_shortcut_within_the_budget_is_marked_complete(r2, tasks_dir):
+    tasks = load_tasks(tasks_dir / "table.yaml", r2)
+    task = next(t for t in tasks if t.name == "around_box_high")
+    planner = JointSpacePlanner(r2, CollisionChecker(r2, tasks.scene()))
+    result = planner.plan(task.start, task.goal)
+    assert len(result.path) > 2   # there was something to shortcut
+    assert result.extra["shortcut_cut"] is False and result.extra["shortcut_checks"] >= 1
