@@ -17,10 +17,12 @@ from .model import RobotModel
 
 @dataclass(frozen=True)
 class PlannerOptions:
-    """Options of JointSpacePlanner (defaults chosen by measurement on the bundled manutec r2 tasks).
+    """Options of JointSpacePlanner (defaults chosen by measurement on the bundled manutec r2 training tasks).
 
     joint_step: step [rad] of the unit matrix rows (+- one step per joint).
-    epsilon: starting heuristic inflation (f = g + epsilon * h).
+    epsilon: starting heuristic inflation (f = g + epsilon * h). Default 5, chosen with connect_steps on the
+        training task sets at the node's margin (scripts/planner_sweep.py, README "Default resolution, ε, goal
+        region and the guide"): summed planning time 1.8 s, against 2.2 s at ε 4 and 4.2 s at ε 3.
     final_epsilon, epsilon_step, anytime: ARA*-style improvement after the first solution.
     timeout: wall-clock budget [s] per plan call (None = unlimited).
     max_expansions: expansion budget per plan call (None = unlimited).
@@ -30,8 +32,8 @@ class PlannerOptions:
     guide_options: voxel size [m], clearance [m] and lever [m/rad] of the guide.
     connect_steps: goal region of the search in steps of the matrix per dimension (SearchOptions.connect_steps):
         points within it try the goal by a straight checked motion. Default math.inf, every expanded point tries
-        it (chosen on the training task sets, scripts/planner_sweep.py: the summed planning time fell from 4.2 s at
-        one step to 2.2 s, the free-space tasks are solved by the start's own connection).
+        it (chosen on the training task sets, scripts/planner_sweep.py: at ε 5 the summed planning time fell from
+        4.4 s at one step to 1.8 s, and the free-space tasks are solved by the start's own connection).
     shortcut: straighten the found path where the motion check allows (greedy shortcut between its own
         points, result.shortcut_path, core/shortcut.py); the time it takes is part of result.time.
     shortcut_rounds: corner-cutting rounds after the greedy pass of a single-pass plan (0 = none: they cost
