@@ -197,11 +197,8 @@ class _Search:
         self.goal_lattice_key = (tuple(int(v) for v in goal_key)
                                  if np.all(np.abs(goal_key - self.goal_off) < 1e-6) else None)
         steps = float(options.connect_steps)
-        if math.isinf(steps):
-            self.connect_lo = np.full(len(start), -math.inf)
-            self.connect_hi = np.full(len(start), math.inf)
-        else:
-            self.connect_lo, self.connect_hi = self.lattice.reach_lo * steps, self.lattice.reach_hi * steps
+        self.connect_everywhere = math.isinf(steps)
+        self.connect_lo, self.connect_hi = self.lattice.reach_lo * steps, self.lattice.reach_hi * steps
         self.count = _Counters()
         self.deadline = None if options.timeout is None else started + options.timeout
         self.g: dict = {}          # verified cost of each point
@@ -210,13 +207,19 @@ class _Search:
         self.edge_cache: dict = {}
         self.seen: set = set()
         self.guide_values: dict = {}   # point -> guide value (a guide is a pure function of the point)
+        self.configs: dict = {}        # point -> its configuration (read-only), computed once
         self.tie = 0
 
     # -- geometry -----------------------------------------------------------------------------------
     def config(self, key) -> np.ndarray:
         if key is _GOAL:
             return self.goal
-        return self.start + np.array(key, dtype=float) * self.options.quantum
+        q = self.configs.get(key)
+        if q is None:
+            q = self.start + np.array(key, dtype=float) * self.options.quantum
+            q.flags.writeable = False   # shared with the checks and the path: nobody may change it
+            self.configs[key] = q
+        return q
 
     def check_ends(self) -> None:
         """Check the start and the goal states; raise InvalidStartError / InvalidGoalError."""
@@ -248,6 +251,8 @@ class _Search:
 
     def near_goal(self, base: np.ndarray) -> bool:
         """Return whether the point with lattice key `base` lies in the goal region (it tries a CONNECT step)."""
+        if self.connect_everywhere:
+            return True
         offset = self.goal_off - base
         return bool(((offset >= self.connect_lo) & (offset <= self.connect_hi)).all())
 
