@@ -67,6 +67,8 @@ class SearchOptions:
             before it would pay for itself).
         connect_steps: size of the goal region, in steps of the matrix per dimension: points within it try the
             goal by a straight, checked CONNECT step (> 0; 1 = one step; math.inf = every point tries it).
+        guide_turns: pops from the guided list for each pop from the anchor list once a guide is consulted
+            (integer >= 1; 1 = strict alternation). The bound is proved from the anchor list either way.
     """
 
     epsilon: float = 1.0
@@ -78,6 +80,7 @@ class SearchOptions:
     quantum: float = 1e-6
     guide_after: int = 0
     connect_steps: float = 1.0
+    guide_turns: int = 1
 
     def __post_init__(self):
         def bad(name, why):
@@ -99,6 +102,8 @@ class SearchOptions:
             bad("max_expansions", "must be a positive integer or None")
         if not isinstance(self.connect_steps, (int, float)) or not self.connect_steps > 0:
             bad("connect_steps", "must be > 0 (math.inf: every point tries the goal)")
+        if not isinstance(self.guide_turns, int) or isinstance(self.guide_turns, bool) or self.guide_turns < 1:
+            bad("guide_turns", "must be an integer >= 1")
         if not isinstance(self.guide_after, int) or self.guide_after < 0:
             bad("guide_after", "must be an integer >= 0")
         if self.timeout is not None and (not isinstance(self.timeout, (int, float))
@@ -271,8 +276,10 @@ class _Search:
 
         `lists` is [anchor] or [anchor, guided]: heaps of the same entries keyed by g + eps * h and by
         g + eps * max(h, guide); the guided heap is added once `guide_after` expansions are made. With a
-        guide the pass pops from the two in turn (shared multi-heuristic A*, Aine et al. 2014): a point expanded from either is closed for both, so a misleading guide
-        costs at most every other expansion while a good one leads straight to the goal.
+        guide the pass pops from the two in turn, `guide_turns` times from the guided heap for each pop from the
+        anchor (shared multi-heuristic A*, Aine et al. 2014): a point expanded from either is closed for both, so
+        a misleading guide costs at most guide_turns of every guide_turns + 1 pops, while a good one leads
+        straight to the goal.
         """
         lat = self.lattice
         g, parent, count = self.g, self.parent, self.count
@@ -289,13 +296,13 @@ class _Search:
         start, quantum = self.start, self.options.quantum
         guide_values = self.guide_values
         wants_guide = self.guide is not None and eps > 1.0 and guided is None
-        turn = 0
+        turn, cycle = 0, self.options.guide_turns + 1
         tie = self.tie
         while anchor:
             goal_g = g.get(_GOAL, inf)
             if anchor[0][0] >= goal_g or (guided and guided[0][0] >= goal_g):
                 break
-            turn ^= 1
+            turn = (turn + 1) % cycle
             source = guided if (turn and guided) else anchor
             entry = heappop(source)
             g_new, key, from_key, row = entry[3], entry[6], entry[7], entry[8]

@@ -69,6 +69,8 @@ PARAMETERS = {
     "guide": (True, "Also order the search by the workspace guide (tool-point route around the obstacles); "
                     "the bound of each answer is still proved with the admissible heuristic."),
     "guide_after": (200, "Expansions before the workspace guide is consulted (easy tasks never pay for it)."),
+    "guide_turns": (4, "Pops from the guided list per pop from the admissible anchor list (>= 1; 1 = strict "
+                       "alternation)."),
     "goal_connect_steps": (0.0, "Goal region in steps of the matrix per joint: points within it try a straight "
                                 "checked motion to the goal; 0 = every expanded point tries it."),
     "shortcut": (True, "Straighten the found path between its own points where the motion check allows, before "
@@ -176,7 +178,8 @@ class PlannerNode(Node):
             joint_step=p["resolution"], epsilon=p["epsilon"], final_epsilon=p["final_epsilon"],
             anytime=p["anytime"], timeout=p["timeout"],
             max_expansions=p["max_expansions"] if p["max_expansions"] > 0 else None,
-            guide=p["guide"], guide_after=max(0, p["guide_after"]), shortcut=p["shortcut"],
+            guide=p["guide"], guide_after=max(0, p["guide_after"]), guide_turns=p["guide_turns"],
+            shortcut=p["shortcut"],
             connect_steps=p["goal_connect_steps"] if p["goal_connect_steps"] > 0 else math.inf)
         self.planner_options.search_options()   # validates epsilon and friends now, naming the field
 

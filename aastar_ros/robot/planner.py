@@ -29,6 +29,9 @@ class PlannerOptions:
     guide: order passes with epsilon > 1 by the workspace guide too (robot/guide.py); the bound of each
         answer is still proved with the admissible heuristic.
     guide_after: expansions before the guide is built and consulted (easy tasks never pay for it).
+    guide_turns: pops from the guided list per pop from the admissible anchor list (SearchOptions.guide_turns).
+        Default 4, chosen on the training task sets: shelf train_c 7,277 -> 5,202 expansions against strict
+        alternation (1), the other training tasks unchanged; 9 and 29 gave the same.
     guide_options: voxel size [m], clearance [m] and lever [m/rad] of the guide.
     connect_steps: goal region of the search in steps of the matrix per dimension (SearchOptions.connect_steps):
         points within it try the goal by a straight checked motion. Default math.inf, every expanded point tries
@@ -54,6 +57,7 @@ class PlannerOptions:
     max_expansions: int | None = None
     guide: bool = True
     guide_after: int = 200
+    guide_turns: int = 4
     guide_options: GuideOptions = GuideOptions()
     connect_steps: float = math.inf
     shortcut: bool = True
@@ -72,7 +76,8 @@ class PlannerOptions:
         return SearchOptions(epsilon=self.epsilon, final_epsilon=min(self.final_epsilon, self.epsilon),
                              epsilon_step=self.epsilon_step, anytime=self.anytime,
                              max_expansions=self.max_expansions, timeout=self.timeout,
-                             guide_after=self.guide_after, connect_steps=self.connect_steps)
+                             guide_after=self.guide_after, connect_steps=self.connect_steps,
+                             guide_turns=self.guide_turns)
 
 
 class JointSpacePlanner:

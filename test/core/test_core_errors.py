@@ -95,6 +95,8 @@ def test_invalid_input_types():
     (dict(final_epsilon=0.9), "final_epsilon"),
     (dict(epsilon_step=0.0), "epsilon_step"),
     (dict(connect_steps=0.0), "connect_steps"),
+    (dict(guide_turns=0), "guide_turns"),
+    (dict(guide_turns=1.5), "guide_turns"),
     (dict(connect_steps=-1.0), "connect_steps"),
     (dict(connect_steps=math.nan), "connect_steps"),
     (dict(epsilon_step=-1.0), "epsilon_step"),

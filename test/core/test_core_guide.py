@@ -77,6 +77,7 @@ def guided_problems(draw):
     p = draw(problems())
     p["eps"] = draw(st.sampled_from([2.0, 2.5, 3.0]))
     p["guide_after"] = draw(st.sampled_from([0, 0, 2, 10**6]))
+    p["turns"] = draw(st.sampled_from([1, 1, 4]))
     kind = draw(st.sampled_from(["hash", "repel", "decoy", "zero"]))
     scale = draw(st.sampled_from([0.5, 3.0, 30.0, 1e6]))
     if kind == "hash":
@@ -101,11 +102,13 @@ def test_a_guide_keeps_the_proved_bounds_of_the_oracle(p):
     matrix, world = build(p)
     q, eps, k = p["quantum"], p["eps"], p["k"]
     start, goal = p["start"], p["goal"]
-    best = Graph(matrix, start, goal, world.cell_free, world.is_motion_valid, q).dijkstra()
+    region = p["connect"]
+    best = Graph(matrix, start, goal, world.cell_free, world.is_motion_valid, q, region).dijkstra()
     args = (matrix, start, goal, world.is_state_valid, world.is_motion_valid)
-    single_opts = SearchOptions(quantum=q, epsilon=eps, guide_after=p["guide_after"])
-    anytime_opts = SearchOptions(quantum=q, epsilon=eps, anytime=True, final_epsilon=1.0,
-                                 epsilon_step=0.5, guide_after=p["guide_after"])
+    single_opts = SearchOptions(quantum=q, epsilon=eps, guide_after=p["guide_after"], guide_turns=p["turns"],
+                                connect_steps=region)
+    anytime_opts = SearchOptions(quantum=q, epsilon=eps, anytime=True, final_epsilon=1.0, epsilon_step=0.5,
+                                 guide_after=p["guide_after"], guide_turns=p["turns"], connect_steps=region)
     values = p["guide"][2]
 
     if math.isinf(best):
@@ -116,7 +119,7 @@ def test_a_guide_keeps_the_proved_bounds_of_the_oracle(p):
         return
 
     single = plan(*args, single_opts, guide=CountingGuide(k, values))
-    check_path(single, matrix, start, goal, world.cell_free, world.is_motion_valid, q)
+    check_path(single, matrix, start, goal, world.cell_free, world.is_motion_valid, q, connect_steps=region)
     assert single.epsilon >= 1.0
     assert single.cost <= single.epsilon * best * (1 + TOL) + TOL, (single.cost, single.epsilon, best)
     assert single.cost >= best * (1 - TOL) - TOL
@@ -124,7 +127,7 @@ def test_a_guide_keeps_the_proved_bounds_of_the_oracle(p):
         assert c <= e * best * (1 + TOL) + TOL
 
     anytime = plan(*args, anytime_opts, guide=CountingGuide(k, values))
-    check_path(anytime, matrix, start, goal, world.cell_free, world.is_motion_valid, q)
+    check_path(anytime, matrix, start, goal, world.cell_free, world.is_motion_valid, q, connect_steps=region)
     assert anytime.epsilon == 1.0
     assert anytime.termination in ("optimal", "final_epsilon")
     assert math.isclose(anytime.cost, best, rel_tol=TOL, abs_tol=TOL), (anytime.cost, best)
@@ -264,6 +267,24 @@ def test_the_guide_is_asked_once_per_point():
     assert len(guide.points) == len(set(guide.points))
     # Every successor of every expanded point was asked for once: more points than calls.
     assert len(guide.points) > guide.calls
+
+
+@pytest.mark.parametrize("eps", [2.0, 5.0])
+def test_more_guide_turns_follow_a_perfect_guide_closer_and_keep_the_bound(eps):
+    """guide_turns = 4: four guided pops per anchor pop. The U-shaped trap with the exact wavefront guide."""
+    world, start, goal = parse(TRAP)
+    best = _optimum(world, start, goal)
+    results = {}
+    for turns in (1, 4):
+        results[turns] = plan(UNIT, start, goal, world.is_state_valid, world.is_motion_valid,
+                              SearchOptions(epsilon=eps, guide_after=0, guide_turns=turns),
+                              guide=CountingGuide(2, wavefront(world, goal)))
+        check_path(results[turns], UNIT, start, goal, world.cell_free, world.is_motion_valid)
+        assert results[turns].cost <= results[turns].epsilon * best + TOL
+    assert results[4].expansions <= results[1].expansions
+    # One anchor pop in five: little more than the path itself is expanded.
+    assert results[4].expansions <= 1.25 * results[4].path_points + 2, (results[4].expansions,
+                                                                        results[4].path_points)
 
 
 def test_the_epsilon_one_search_never_calls_the_guide():
