@@ -19,7 +19,7 @@ aastar_planner:
     max_expansions: 0             # 0 = unlimited
     guide: true                   # workspace guide (tool-point route around obstacles) in passes with epsilon > 1
     guide_after: 200              # expansions before the guide is consulted
-    guide_turns: 4                # guided-list pops per pop from the admissible anchor list
+    guide_turns: 2                # guided-list pops per pop from the admissible anchor list
     goal_connect_steps: 0.0       # goal region in steps per joint; 0 = every expanded point tries the goal
     shortcut: true                # straighten the found path between its own points (checked) before timing it
     learning:

@@ -1,11 +1,16 @@
-"""Planning time of the robot planner's unit matrix per starting epsilon and goal region, on the training sets.
+"""Planning time of the robot planner's unit matrix per epsilon, goal region and guide turns, on the training sets.
 
-The defaults of JointSpacePlanner (epsilon, connect_steps) are chosen with this sweep on
+The defaults of JointSpacePlanner (epsilon, connect_steps, guide_turns) are chosen with this sweep on
 config/tasks/*_train.yaml, never on the evaluation sets the benchmark measures, with the benchmark's checker
 (obstacle margin SAFE_MARGIN):
 
     .venv/bin/python scripts/planner_sweep.py --epsilons 3,4,5 --connect-steps inf
     .venv/bin/python scripts/planner_sweep.py --epsilons 4 --connect-steps 1,3,8,inf
+    .venv/bin/python scripts/planner_sweep.py --epsilons 5 --guide-turns 1,2,4,9
+    .venv/bin/python scripts/planner_sweep.py --augmented --epsilons 5 --guide-turns 1,2,4
+
+--augmented plans the benchmark's training sets instead of the files alone: each file's tasks plus 3 jittered
+copies of each (aastar bench's defaults, seed 1), the sets the benchmark learns on.
 
 Prints, per task set and setting, the summed planning time and each task's expansions and time; then the totals.
 """
@@ -24,24 +29,46 @@ from aastar_ros.robot.planner import JointSpacePlanner, PlannerOptions
 from aastar_ros.robot.tasks import load_tasks
 
 
+def task_sets(robot, args):
+    """Yield (scene, file, checker, tasks) per scene: the training files, or the benchmark's training sets."""
+    scenes = args.scenes.split(",")
+    if args.augmented:
+        import numpy as np
+
+        from aastar_ros.bench.run import BenchOptions, SceneBench, bundled_task_files
+
+        rng = np.random.default_rng(BenchOptions().seed)   # consumed in the benchmark's order of the files
+        for measured in bundled_task_files():
+            bench = SceneBench(measured, robot, BenchOptions(), rng)
+            if bench.scene in scenes:
+                yield bench.scene, measured.with_name(measured.stem + "_train.yaml"), bench.checker, bench.train
+        return
+    for scene in scenes:
+        path = config_dir() / "tasks" / f"{scene}{args.suffix}.yaml"
+        checker = CollisionChecker(robot, load_tasks(path, robot).scene(), margin=SAFE_MARGIN)
+        yield scene, path, checker, load_tasks(path, robot, checker).tasks
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--epsilons", default="4", help="comma-separated starting epsilons (default 4)")
     parser.add_argument("--connect-steps", default="inf", help="comma-separated goal regions in steps, inf = all")
+    parser.add_argument("--guide-turns", default="1", help="comma-separated guided pops per anchor pop (default 1)")
     parser.add_argument("--suffix", default="_train", help="task-set file suffix (default _train)")
     parser.add_argument("--scenes", default="free,table,window,shelf")
     parser.add_argument("--max-expansions", type=int, default=40000)
+    parser.add_argument("--augmented", action="store_true",
+                        help="the benchmark's training sets: the files plus their jittered copies (seed 1)")
     args = parser.parse_args()
     settings = list(itertools.product([float(e) for e in args.epsilons.split(",")],
-                                      [float(c) for c in args.connect_steps.split(",")]))
+                                      [float(c) for c in args.connect_steps.split(",")],
+                                      [int(t) for t in args.guide_turns.split(",")]))
     robot = RobotModel.manutec_r2()
     total = dict.fromkeys(settings, 0.0)
-    for scene in args.scenes.split(","):
-        path = config_dir() / "tasks" / f"{scene}{args.suffix}.yaml"
-        checker = CollisionChecker(robot, load_tasks(path, robot).scene(), margin=SAFE_MARGIN)
-        tasks = load_tasks(path, robot, checker).tasks
-        for eps, steps in settings:
-            options = PlannerOptions(epsilon=eps, connect_steps=steps, max_expansions=args.max_expansions)
+    for scene, path, checker, tasks in task_sets(robot, args):
+        for eps, steps, turns in settings:
+            options = PlannerOptions(epsilon=eps, connect_steps=steps, guide_turns=turns,
+                                     max_expansions=args.max_expansions)
             planner = JointSpacePlanner(robot, checker, options=options)
             cells, summed = [], 0.0
             for task in tasks:
@@ -53,10 +80,11 @@ def main() -> None:
                     cell = f"failed ({type(exc).__name__})"
                 summed += time.perf_counter() - t0
                 cells.append(f"{task.name}: {cell}")
-            total[(eps, steps)] += summed
-            print(f"{path.name:18s} eps {eps:g} connect {steps:g}: {1e3 * summed:7.0f} ms | " + " | ".join(cells),
-                  flush=True)
-    print("total [ms]: " + ", ".join(f"eps {e:g} connect {c:g}: {1e3 * t:.0f}" for (e, c), t in total.items()))
+            total[(eps, steps, turns)] += summed
+            print(f"{path.name:18s} eps {eps:g} connect {steps:g} turns {turns}: {1e3 * summed:7.0f} ms | "
+                  + " | ".join(cells), flush=True)
+    print("total [ms]: " + ", ".join(f"eps {e:g} connect {c:g} turns {t}: {1e3 * v:.0f}"
+                                     for (e, c, t), v in total.items()))
 
 
 if __name__ == "__main__":

@@ -69,7 +69,7 @@ PARAMETERS = {
     "guide": (True, "Also order the search by the workspace guide (tool-point route around the obstacles); "
                     "the bound of each answer is still proved with the admissible heuristic."),
     "guide_after": (200, "Expansions before the workspace guide is consulted (easy tasks never pay for it)."),
-    "guide_turns": (4, "Pops from the guided list per pop from the admissible anchor list (>= 1; 1 = strict "
+    "guide_turns": (2, "Pops from the guided list per pop from the admissible anchor list (>= 1; 1 = strict "
                        "alternation)."),
     "goal_connect_steps": (0.0, "Goal region in steps of the matrix per joint: points within it try a straight "
                                 "checked motion to the goal; 0 = every expanded point tries it."),

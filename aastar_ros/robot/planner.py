@@ -30,8 +30,9 @@ class PlannerOptions:
         answer is still proved with the admissible heuristic.
     guide_after: expansions before the guide is built and consulted (easy tasks never pay for it).
     guide_turns: pops from the guided list per pop from the admissible anchor list (SearchOptions.guide_turns).
-        Default 4, chosen on the training task sets: shelf train_c 7,277 -> 5,202 expansions against strict
-        alternation (1), the other training tasks unchanged; 9 and 29 gave the same.
+        Default 2, chosen on the benchmark's training sets (scripts/planner_sweep.py --augmented): summed time
+        7.96 s against 8.81 s with strict alternation (1), 9.30 s with 3 and 10.59 s with 4 (the shelf gains
+        with every turn, but a misleading guide on a table task costs more and more).
     guide_options: voxel size [m], clearance [m] and lever [m/rad] of the guide.
     connect_steps: goal region of the search in steps of the matrix per dimension (SearchOptions.connect_steps):
         points within it try the goal by a straight checked motion. Default math.inf, every expanded point tries
@@ -57,7 +58,7 @@ class PlannerOptions:
     max_expansions: int | None = None
     guide: bool = True
     guide_after: int = 200
-    guide_turns: int = 4
+    guide_turns: int = 2
     guide_options: GuideOptions = GuideOptions()
     connect_steps: float = math.inf
     shortcut: bool = True

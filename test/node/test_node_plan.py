@@ -187,7 +187,7 @@ def test_goal_region_parameter_reaches_the_planner_and_is_validated(ros, planner
 
     default, _client = planner
     assert math.isinf(default.planner_options.connect_steps)       # 0.0 = every expanded point tries the goal
-    assert default.planner_options.search_options().guide_turns == 4
+    assert default.planner_options.search_options().guide_turns == 2
     node = ros.start_planner(namespace="region", scene_file="free.yaml", goal_connect_steps=2.0,
                              matrix_file=str(tmp_path / "region.json"))
     try:
