@@ -71,6 +71,11 @@ def add_robot_arguments(parser: argparse.ArgumentParser) -> None:
     search.add_argument("--no-guide", action="store_true",
                         help="order the search by the joint-space heuristic alone, without the workspace guide "
                              "(the tool point's route around obstacles)")
+    search.add_argument("--guide-turns", type=int, default=d.guide_turns, metavar="N",
+                        help="pops from the guided list per pop from the admissible anchor list " + DEFAULTS_NOTE)
+    search.add_argument("--goal-connect-steps", type=float, default=d.connect_steps, metavar="STEPS",
+                        help="goal region in steps of the matrix per joint: points within it try a straight motion "
+                             "to the goal; inf = every expanded point " + DEFAULTS_NOTE)
     search.add_argument("--no-shortcut", action="store_true",
                         help="return the lattice path as found, without straightening it between its own points")
 
@@ -97,6 +102,8 @@ def check_numbers(args) -> None:
     if args.resolution is not None:
         need(math.isfinite(args.resolution) and args.resolution > 0, "--resolution", args.resolution, "> 0 rad")
     need(math.isfinite(args.epsilon) and args.epsilon >= 1, "--epsilon", args.epsilon, ">= 1")
+    need(args.guide_turns >= 1, "--guide-turns", args.guide_turns, "an integer >= 1")
+    need(args.goal_connect_steps > 0, "--goal-connect-steps", args.goal_connect_steps, "> 0 steps (inf = every point)")
     need(math.isfinite(args.final_epsilon) and args.final_epsilon >= 1, "--final-epsilon", args.final_epsilon,
          ">= 1")
     need(math.isfinite(args.epsilon_step) and args.epsilon_step > 0, "--epsilon-step", args.epsilon_step, "> 0")
@@ -121,7 +128,8 @@ def planner_options(args, anytime: bool = False):
     return PlannerOptions(joint_step=args.resolution if args.resolution is not None else d.joint_step,
                           epsilon=args.epsilon, final_epsilon=args.final_epsilon, epsilon_step=args.epsilon_step,
                           anytime=anytime, timeout=args.timeout, max_expansions=args.max_expansions,
-                          guide=not args.no_guide, shortcut=not args.no_shortcut)
+                          guide=not args.no_guide, shortcut=not args.no_shortcut,
+                          guide_turns=args.guide_turns, connect_steps=args.goal_connect_steps)
 
 
 def matrix_step(learned: LearnedMatrix) -> float | None:

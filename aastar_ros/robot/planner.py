@@ -21,8 +21,9 @@ class PlannerOptions:
 
     joint_step: step [rad] of the unit matrix rows (+- one step per joint).
     epsilon: starting heuristic inflation (f = g + epsilon * h). Default 5, chosen with connect_steps on the
-        training task sets at the node's margin (scripts/planner_sweep.py, README "Default resolution, ε, goal
-        region and the guide"): summed planning time 1.8 s, against 2.2 s at ε 4 and 4.2 s at ε 3.
+        training task sets at the node's margin (scripts/planner_sweep.py --augmented, README "Default
+        resolution, ε, goal region and the guide"): summed planning time 8.2 s on the benchmark's training sets,
+        against 9.7 s at ε 4 and 12.2 s at ε 3.
     final_epsilon, epsilon_step, anytime: ARA*-style improvement after the first solution.
     timeout: wall-clock budget [s] per plan call (None = unlimited).
     max_expansions: expansion budget per plan call (None = unlimited).
