@@ -83,6 +83,8 @@ class WorkspaceGrid:
         for obstacle in scene.obstacles:
             occupied |= _inside(obstacle, self.centres, options.clearance)
         self.free = ~occupied.reshape(tuple(self.shape))
+        self._origin = tuple(self.origin.tolist())
+        self._last = n - 1
 
     _cache: "OrderedDict[tuple, WorkspaceGrid]" = OrderedDict()
     _cache_lock = threading.Lock()
@@ -103,9 +105,17 @@ class WorkspaceGrid:
                 cls._cache.popitem(last=False)
         return grid
 
+    def voxel_of(self, x: float, y: float, z: float) -> tuple[int, int, int]:
+        """Return the index of the voxel whose centre is nearest to the point (x, y, z) [m], clipped to the grid."""
+        # Plain floats: the search asks for a few points at a time, where numpy's per-call cost is several
+        # times that of this arithmetic.
+        voxel, last = self.options.voxel, self._last
+        return tuple(min(max(int(math.floor((c - o) / voxel + 0.5)), 0), last) for c, o in zip((x, y, z), self._origin))
+
     def index(self, points: np.ndarray) -> np.ndarray:
-        idx = np.floor((points - self.origin) / self.options.voxel + 0.5).astype(int)   # nearest voxel centre
-        return np.clip(idx, 0, self.shape - 1)
+        """Return the voxel index (n, 3) of each point (rows of `points`, m)."""
+        return np.array([self.voxel_of(*p) for p in np.asarray(points, dtype=float).reshape(-1, 3).tolist()],
+                        dtype=int).reshape(-1, 3)
 
     def guide(self, goal, cost_per_radian: float) -> "WorkspaceGuide":
         """Return the guide towards the goal configuration `goal` [rad]."""
@@ -130,14 +140,14 @@ class WorkspaceGuide:
         goal_point = self.tool_points(np.asarray(goal, dtype=float)[None, :])[0]
         self.distance = self._wavefront(goal_point)
 
+    def tool_point(self, q: np.ndarray) -> np.ndarray:
+        """Return the tool point [m] of the configuration `q`."""
+        pin.forwardKinematics(self.model, self.data, q)
+        return pin.updateFramePlacement(self.model, self.data, self.frame_id).translation
+
     def tool_points(self, configs: np.ndarray) -> np.ndarray:
         """Return the tool point [m] of each configuration (rows of `configs`)."""
-        model, data, fid = self.model, self.data, self.frame_id
-        out = np.empty((len(configs), 3))
-        for i, q in enumerate(configs):
-            pin.forwardKinematics(model, data, q)
-            out[i] = pin.updateFramePlacement(model, data, fid).translation
-        return out
+        return np.array([self.tool_point(q) for q in configs]).reshape(-1, 3)
 
     def _wavefront(self, goal_point: np.ndarray) -> np.ndarray:
         grid = self.grid
@@ -169,19 +179,6 @@ class WorkspaceGuide:
 
     def __call__(self, configs: np.ndarray) -> np.ndarray:
         """Return the guide value [cost units] of each configuration (rows of `configs`)."""
-        # Row by row with plain floats: the search asks for a few configurations at a time, where numpy's
-        # per-call cost (rounding, clipping, fancy indexing) is several times that of the kinematics.
-        model, data, fid = self.model, self.data, self.frame_id
-        ox, oy, oz = self.grid.origin.tolist()
-        nx, ny, nz = (int(v) - 1 for v in self.grid.shape)
-        voxel = self.grid.options.voxel
-        item, scale = self.distance.item, self.scale
-        out = []
-        for q in configs:
-            pin.forwardKinematics(model, data, q)
-            x, y, z = pin.updateFramePlacement(model, data, fid).translation.tolist()
-            i = min(max(int(math.floor((x - ox) / voxel + 0.5)), 0), nx)
-            j = min(max(int(math.floor((y - oy) / voxel + 0.5)), 0), ny)
-            k = min(max(int(math.floor((z - oz) / voxel + 0.5)), 0), nz)
-            out.append(scale * item(i, j, k))
-        return np.array(out)
+        # Row by row (a few configurations per call from the search): see WorkspaceGrid.voxel_of.
+        voxel_of, item, point = self.grid.voxel_of, self.distance.item, self.tool_point
+        return self.scale * np.array([item(voxel_of(*point(q).tolist())) for q in configs])
