@@ -103,3 +103,24 @@ def test_example_robot_checkers_are_consistent(name):
     valid = c.states_valid(qs)
     assert 0 < valid.sum() < 100
     assert all((c.explain(q) is None) == v for q, v in zip(qs, valid))
+
+
+def test_broad_phase_answers_like_every_pair_at_the_margins(r2, scenes_dir):
+    # States just outside contact, where only the margins decide: the broad phase (is_state_valid) must give
+    # the answer of the narrow phase on every pair (explain), for obstacle and self-collision margins alike.
+    scene = load_scene(scenes_dir / "shelf.yaml")
+    touching = CollisionChecker(r2, scene)
+    c = CollisionChecker(r2, scene, margin=0.011, self_margin=0.006)
+    rng = np.random.default_rng(3)
+    near = []
+    while len(near) < 150:
+        a, b = rng.uniform(r2.lower, r2.upper, (2, 6))
+        if not touching.is_state_valid(a) or touching.is_state_valid(b):
+            continue
+        ts = np.linspace(0.0, 1.0, 400)
+        first_bad = next(t for t in ts if not touching.is_state_valid(a + t * (b - a)))
+        near.append(a + (first_bad - ts[1]) * (b - a))   # the last contact-free state before contact
+    valid = c.states_valid(np.array(near))
+    assert all((c.explain(q) is None) == v for q, v in zip(near, valid))
+    margin_only = [why for q, why in zip(near, map(c.explain, near)) if why and "safety margin" in why]
+    assert len(margin_only) > 20 and any("obstacle" not in why for why in margin_only)
