@@ -44,18 +44,23 @@ def run(scene_path, samples: int, seed: int, threads: int) -> list[tuple[str, fl
         return [not pin.computeCollisions(model, data, geom, gdata, q, True) for q in qs]
 
     us, out = _time(computecollisions, qs)
-    rows.append(("(a) pin.computeCollisions, stop at first", us, np.mean(out == ref)))
+    rows.append(("(a) pin.computeCollisions on every pair, stop at first", us, np.mean(out == ref)))
 
-    gdata_b = pin.GeometryData(geom)
-    for k in range(len(geom.collisionPairs)):
-        gdata_b.collisionRequests[k].security_margin = gdata.collisionRequests[k].security_margin
-    manager = pin.BroadPhaseManager_DynamicAABBTreeCollisionManager(model, geom, gdata_b)
+    for label, manager_class in (("(b) broad-phase naive manager (the checker's)",
+                                  pin.BroadPhaseManager_NaiveCollisionManager),
+                                 ("(c) broad-phase DynamicAABBTree manager",
+                                  pin.BroadPhaseManager_DynamicAABBTreeCollisionManager)):
+        gdata_b = pin.GeometryData(geom)
+        for src, dst in zip(gdata.collisionRequests, gdata_b.collisionRequests):
+            dst.security_margin = src.security_margin
+            dst.distance_upper_bound = src.distance_upper_bound
+        manager = manager_class(model, geom, gdata_b)
 
-    def broadphase(qs):
-        return [not pin.computeCollisions(model, data, manager, q, True) for q in qs]
+        def broadphase(qs, manager=manager):
+            return [not pin.computeCollisions(model, data, manager, q, True) for q in qs]
 
-    us, out = _time(broadphase, qs)
-    rows.append(("(b) broad-phase DynamicAABBTree manager", us, np.mean(out == ref)))
+        us, out = _time(broadphase, qs)
+        rows.append((label, us, np.mean(out == ref)))
 
     pool = pin.GeometryPool(model, geom, threads)
     batch = np.asfortranarray(qs.T)
@@ -64,7 +69,7 @@ def run(scene_path, samples: int, seed: int, threads: int) -> list[tuple[str, fl
         return ~np.asarray(pin.computeCollisionsInParallel(threads, pool, batch, True), dtype=bool)
 
     us, out = _time(parallel, qs)
-    rows.append((f"(c) computeCollisionsInParallel, batch of {samples}, {threads} threads", us, np.mean(out == ref)))
+    rows.append((f"(d) computeCollisionsInParallel, batch of {samples}, {threads} threads", us, np.mean(out == ref)))
 
     pairs = []
     for cp in geom.collisionPairs:
@@ -95,8 +100,8 @@ def run(scene_path, samples: int, seed: int, threads: int) -> list[tuple[str, fl
         return out
 
     us, out = _time(per_pair, qs, repeat=1)
-    rows.append(("(d) Python loop of coal.collide, cached transforms", us, np.mean(out == ref)))
-    rows.append(("CollisionChecker.is_state_valid (limits + (a) + counters)", ref_us, 1.0))
+    rows.append(("(e) Python loop of coal.collide, cached transforms", us, np.mean(out == ref)))
+    rows.append(("CollisionChecker.is_state_valid (limits + (b) + counters)", ref_us, 1.0))
     return rows, checker.pair_count, float(np.mean(ref))
 
 
