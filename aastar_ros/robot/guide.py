@@ -150,28 +150,38 @@ class WorkspaceGuide:
         return np.array([self.tool_point(q) for q in configs]).reshape(-1, 3)
 
     def _wavefront(self, goal_point: np.ndarray) -> np.ndarray:
+        """Return the route length [m] from every voxel to the goal's voxel (6-connected, through free voxels)."""
         grid = self.grid
         voxel, shape = grid.options.voxel, tuple(grid.shape)
         # The goal may sit close to a surface: free its neighbourhood so the wave can leave it.
-        near_goal = np.linalg.norm(grid.centres - goal_point, axis=1) <= grid.options.clearance + 1.5 * voxel
-        free = grid.free | near_goal.reshape(shape)
-        source = tuple(grid.index(goal_point[None, :])[0])
-        steps = np.full(shape, -1, dtype=np.int32)
-        frontier = np.zeros(shape, dtype=bool)
-        frontier[source] = True
-        steps[source] = 0
+        free = np.pad(grid.free, 1)   # a blocked border: neighbours never leave the grid
+        radius = grid.options.clearance + 1.5 * voxel
+        source = grid.index(goal_point[None, :])[0]
+        reach = int(math.ceil(radius / voxel)) + 1
+        box = tuple(slice(max(c - reach, 0), min(c + reach + 1, n)) for c, n in zip(source, shape))
+        centres = grid.centres.reshape(shape + (3,))[box]
+        near = np.linalg.norm(centres - goal_point, axis=-1) <= radius
+        inner = free[1:-1, 1:-1, 1:-1]   # a view: writes go to `free`
+        inner[box] |= near
+        # Breadth-first over the frontier's flat indices: each voxel is touched once per neighbour.
+        padded = free.shape
+        free = free.ravel()
+        offsets = np.array([1, -1, padded[2], -padded[2], padded[1] * padded[2], -padded[1] * padded[2]])
+        steps = np.full(free.size, -1, dtype=np.int32)
+        owner = np.empty(free.size, dtype=np.int64)   # which copy of a voxel reached twice in a layer is kept
+        frontier = np.array([np.ravel_multi_index(tuple(source + 1), padded)])
+        steps[frontier] = 0
         n = 0
-        while frontier.any():
+        while frontier.size:
             n += 1
-            grown = np.zeros(shape, dtype=bool)
-            for axis in range(3):
-                lo = [slice(None)] * 3
-                hi = [slice(None)] * 3
-                lo[axis], hi[axis] = slice(1, None), slice(None, -1)
-                grown[tuple(lo)] |= frontier[tuple(hi)]
-                grown[tuple(hi)] |= frontier[tuple(lo)]
-            frontier = grown & free & (steps < 0)
-            steps[frontier] = n
+            nb = (frontier[:, None] + offsets).ravel()
+            nb = nb[free[nb] & (steps[nb] < 0)]
+            steps[nb] = n
+            # Keep one copy of each voxel: exactly one position wins the write of its index.
+            positions = np.arange(nb.size)
+            owner[nb] = positions
+            frontier = nb[owner[nb] == positions]
+        steps = steps.reshape(padded)[1:-1, 1:-1, 1:-1]
         distance = steps.astype(float) * voxel
         # Unreachable voxels (inside obstacles, enclosed): beyond every reachable one.
         distance[steps < 0] = (n + 1) * voxel

@@ -127,6 +127,43 @@ def test_guide_values_are_the_route_lengths_of_the_tool_points_voxels(r2, scenes
     np.testing.assert_array_equal(guide(configs[:1]), expected[:1])
 
 
+def _plain_wavefront(grid, goal_point):
+    """Breadth-first search voxel by voxel (a reference independent of guide.py's array code)."""
+    from collections import deque
+    shape = tuple(int(n) for n in grid.shape)
+    voxel = grid.options.voxel
+    centres = grid.centres.reshape(shape + (3,))
+    near = np.linalg.norm(centres - goal_point, axis=-1) <= grid.options.clearance + 1.5 * voxel
+    free = grid.free | near
+    source = tuple(int(v) for v in grid.index(goal_point[None, :])[0])
+    steps = np.full(shape, -1)
+    steps[source] = 0
+    queue = deque([source])
+    while queue:
+        v = queue.popleft()
+        for axis in range(3):
+            for d in (-1, 1):
+                w = list(v)
+                w[axis] += d
+                w = tuple(w)
+                if 0 <= w[axis] < shape[axis] and free[w] and steps[w] < 0:
+                    steps[w] = steps[v] + 1
+                    queue.append(w)
+    distance = steps * voxel
+    distance[steps < 0] = (steps.max() + 2) * voxel
+    return distance
+
+
+@pytest.mark.parametrize("goal", [[0.41, 0.28, 0.97, -0.58, 1.07, -0.53],    # tool between two boards
+                                  [0.23, 0.69, 1.78, 1.23, 1.25, -1.64]])       # tool 0.11 m above the floor
+def test_wavefront_matches_a_plain_breadth_first_search(r2, scenes_dir, goal):
+    grid = WorkspaceGrid(r2, load_scene(scenes_dir / "shelf.yaml"), GuideOptions(voxel=0.12))
+    guide = grid.guide(np.array(goal), 1.0)
+    reference = _plain_wavefront(grid, guide.tool_points(np.array(goal)[None, :])[0])
+    np.testing.assert_array_equal(guide.distance, reference)
+    assert (reference == reference.max()).sum() > 100   # the boards' and floor's voxels are unreachable
+
+
 # Found by sampling the window scene (seeded) and checked below: valid configurations whose tool points lie
 # behind the wall's solid part (below-right of the window), in front of it opposite, and behind the wall
 # near the first one.
