@@ -53,8 +53,11 @@ def greedy_shortcut(path: np.ndarray, is_motion_valid: Callable[[np.ndarray, np.
                     deadline: Callable[[], bool] | None = None) -> tuple[np.ndarray, int]:
     """Keep only the points a straight checked segment cannot skip; return (path, motion checks).
 
-    From each kept point the goal is tried first (one check often straightens a whole path in free space);
-    otherwise the segment is extended point by point while the motion check accepts it. Segments of the
+    From each kept point i the goal is tried first (one check often straightens a whole path in free space).
+    Otherwise the chord is extended by a galloping search: points i + 2, i + 4, i + 8, ... while the motion
+    check accepts the chord to them, then a bisection between the last accepted point and the first refused
+    one. That takes O(log d) checks for a chord over d points instead of d, and it reaches at least as far as
+    extending point by point would (every point before the first refused one is accepted). Segments of the
     input path itself are taken as valid. The result keeps start and goal and only points of the input.
     """
     path = np.asarray(path, dtype=float)
@@ -64,23 +67,37 @@ def greedy_shortcut(path: np.ndarray, is_motion_valid: Callable[[np.ndarray, np.
     keep = [0]
     checks = 0
     i = 0
+
+    def more_time() -> bool:
+        return deadline is None or not deadline()
+
     while i < n - 1:
-        if deadline is not None and deadline():
+        if not more_time():
             keep.extend(range(i + 1, n))
             break
-        j = i + 1
-        if j < n - 1:
+        lo = i + 1   # reached: a segment of the input
+        if lo < n - 1:
             checks += 1
             if is_motion_valid(path[i], path[n - 1]):
-                j = n - 1
+                lo = n - 1
             else:
-                while j + 1 < n - 1 and (deadline is None or not deadline()):
+                hi, step = n - 1, 1   # hi: refused
+                while lo + step < hi and more_time():
                     checks += 1
-                    if not is_motion_valid(path[i], path[j + 1]):
+                    if not is_motion_valid(path[i], path[lo + step]):
+                        hi = lo + step
                         break
-                    j += 1
-        keep.append(j)
-        i = j
+                    lo += step
+                    step *= 2
+                while hi - lo > 1 and more_time():
+                    mid = (lo + hi) // 2
+                    checks += 1
+                    if is_motion_valid(path[i], path[mid]):
+                        lo = mid
+                    else:
+                        hi = mid
+        keep.append(lo)
+        i = lo
     return path[keep].copy(), checks
 
 

@@ -34,6 +34,18 @@ def test_path_around_a_block_keeps_the_corner_it_needs():
     assert checks == 5 == world.motion_calls
 
 
+def test_a_long_chord_is_found_in_logarithmically_many_checks():
+    # Up the free column x = 0 to the corner (0, 16), then along the free row y = 16; cells 1..15 x 0..15 are
+    # blocked, so from (0, 0) the chords reach the corner (index 16) but no point after it.
+    world = GridWorld((0, 0), (16, 16), blocked=[(x, y) for x in range(1, 16) for y in range(16)])
+    path = np.array([[0, y] for y in range(17)] + [[x, 16] for x in range(1, 17)], dtype=float)
+    out, checks = greedy_shortcut(path, world.is_motion_valid)
+    np.testing.assert_array_equal(out, [[0, 0], [0, 16], [16, 16]])
+    # From (0, 0): the goal (refused); gallop to indices 2, 4, 8, 16 (accepted); bisect 24, 20, 18, 17
+    # (refused); from the corner: the goal. Extending point by point would take 18 checks.
+    assert checks == 10 == world.motion_calls
+
+
 def test_corner_cutting_takes_the_largest_cut_that_passes():
     world = GridWorld((0, 0), (4, 4), blocked=BLOCK)
     corner = np.array([[0, 0], [0, 3], [3, 3]], dtype=float)
@@ -114,6 +126,22 @@ def test_greedy_pass_keeps_a_valid_subsequence(case):
     for a, b in zip(out[:-1], out[1:]):
         assert world.is_motion_valid(a, b)
     assert checks <= 2 * (len(path) - 1)
+    # From each kept point the chord reaches at least as far as extending it point by point would, and
+    # (the galloping search's bisection) the chord one point farther is refused. On the walk with its loops
+    # erased, as a search path never passes a point twice (so each kept point has one index).
+    simple = []
+    for q in path.tolist():
+        simple = simple[:simple.index(q)] if q in simple else simple
+        simple.append(q)
+    path = np.array(simple)
+    out, _ = greedy_shortcut(path, world.is_motion_valid)
+    kept = [simple.index(q) for q in out.tolist()]
+    for i, j in zip(kept[:-1], kept[1:]):
+        linear = i + 1
+        while linear + 1 < len(path) and world.is_motion_valid(path[i], path[linear + 1]):
+            linear += 1
+        assert j >= linear
+        assert j == len(path) - 1 or not world.is_motion_valid(path[i], path[j + 1])
 
 
 @PROPERTY
