@@ -198,8 +198,13 @@ class CollisionChecker:
         Consecutive samples are at most `resolution` [rad, inf-norm] apart, and no robot point moves more than
         max_displacement [m] between them.
         """
-        res = self.resolution if resolution is None else resolution
         delta = np.asarray(q1, dtype=float) - np.asarray(q0, dtype=float)
+        fractions = self._fractions(delta, resolution)
+        return self._no_samples if fractions is None else q0 + fractions * delta
+
+    def _fractions(self, delta: np.ndarray, resolution: float | None = None) -> np.ndarray | None:
+        """Return the fractions (n - 1, 1) of the interior samples of a segment, coarse to fine, or None."""
+        res = self.resolution if resolution is None else resolution
         # Plain floats: for six joints this is several times faster than numpy reductions.
         size = [abs(v) for v in delta.tolist()]
         steps = max(size) / res
@@ -207,27 +212,36 @@ class CollisionChecker:
             steps = max(steps, sum(s * lever for s, lever in zip(size, self._lever_list)) / self.max_displacement)
         n = math.ceil(steps - 1e-9)
         if n < 2:
-            return self._no_samples
+            return None
         fractions = self._order_cache.get(n)
         if fractions is None:
             fractions = self._order_cache[n] = (_bisection_order(n) / n)[:, None]
-        return q0 + fractions * delta
+        return fractions
 
     def is_motion_valid(self, q0: np.ndarray, q1: np.ndarray) -> bool:
         """Return True if the straight joint-space segment q0 -> q1 is valid; the endpoints are assumed checked."""
         self.motion_checks += 1
+        delta = q1 - q0
+        fractions = self._fractions(delta)
+        if fractions is None:
+            return True
         # The joint limits are a box: a segment between two states within them stays within them, so the
         # samples only need the collision check (inlined: the search makes tens of thousands of these calls).
         model, data, manager = self._model, self._data, self._manager
         clock, collide = time.perf_counter, pin.computeCollisions
-        checked, spent, hit = 0, 0.0, False
-        for q in self.interior_samples(q0, q1):
-            checked += 1
-            t0 = clock()
-            hit = collide(model, data, manager, q, True)
-            spent += clock() - t0
-            if hit:
-                break
+        # The midpoint alone first: most refused motions (the goal connections the search tries from every
+        # expanded point) fail there, before the other samples are computed.
+        t0 = clock()
+        hit = collide(model, data, manager, q0 + fractions[0, 0] * delta, True)
+        spent, checked = clock() - t0, 1
+        if not hit:
+            for q in q0 + fractions[1:] * delta:
+                checked += 1
+                t0 = clock()
+                hit = collide(model, data, manager, q, True)
+                spent += clock() - t0
+                if hit:
+                    break
         self.state_checks += checked
         self.collision_time += spent
         return not hit
