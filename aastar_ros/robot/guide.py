@@ -83,7 +83,6 @@ class WorkspaceGrid:
         for obstacle in scene.obstacles:
             occupied |= _inside(obstacle, self.centres, options.clearance)
         self.free = ~occupied.reshape(tuple(self.shape))
-        self._origin = tuple(self.origin.tolist())
         self._last = n - 1
 
     _cache: "OrderedDict[tuple, WorkspaceGrid]" = OrderedDict()
@@ -105,17 +104,11 @@ class WorkspaceGrid:
                 cls._cache.popitem(last=False)
         return grid
 
-    def voxel_of(self, x: float, y: float, z: float) -> tuple[int, int, int]:
-        """Return the index of the voxel whose centre is nearest to the point (x, y, z) [m], clipped to the grid."""
-        # Plain floats: the search asks for a few points at a time, where numpy's per-call cost is several
-        # times that of this arithmetic.
-        voxel, last = self.options.voxel, self._last
-        return tuple(min(max(int(math.floor((c - o) / voxel + 0.5)), 0), last) for c, o in zip((x, y, z), self._origin))
-
     def index(self, points: np.ndarray) -> np.ndarray:
-        """Return the voxel index (n, 3) of each point (rows of `points`, m)."""
-        return np.array([self.voxel_of(*p) for p in np.asarray(points, dtype=float).reshape(-1, 3).tolist()],
-                        dtype=int).reshape(-1, 3)
+        """Return the index (n, 3) of the voxel whose centre is nearest to each point (rows of `points`, m),
+        clipped to the grid."""
+        offset = (np.asarray(points, dtype=float).reshape(-1, 3) - self.origin) / self.options.voxel
+        return np.clip(np.floor(offset + 0.5).astype(int), 0, self._last)
 
     def guide(self, goal, cost_per_radian: float) -> "WorkspaceGuide":
         """Return the guide towards the goal configuration `goal` [rad]."""
@@ -147,7 +140,7 @@ class WorkspaceGuide:
 
     def tool_points(self, configs: np.ndarray) -> np.ndarray:
         """Return the tool point [m] of each configuration (rows of `configs`)."""
-        return np.array([self.tool_point(q) for q in configs]).reshape(-1, 3)
+        return np.array([self.tool_point(q).tolist() for q in configs]).reshape(-1, 3)
 
     def _wavefront(self, goal_point: np.ndarray) -> np.ndarray:
         """Return the route length [m] from every voxel to the goal's voxel (6-connected, through free voxels)."""
@@ -189,6 +182,5 @@ class WorkspaceGuide:
 
     def __call__(self, configs: np.ndarray) -> np.ndarray:
         """Return the guide value [cost units] of each configuration (rows of `configs`)."""
-        # Row by row (a few configurations per call from the search): see WorkspaceGrid.voxel_of.
-        voxel_of, item, point = self.grid.voxel_of, self.distance.item, self.tool_point
-        return self.scale * np.array([item(voxel_of(*point(q).tolist())) for q in configs])
+        idx = self.grid.index(self.tool_points(configs))
+        return self.scale * self.distance[idx[:, 0], idx[:, 1], idx[:, 2]]
