@@ -11,7 +11,7 @@ aastar_planner:
     resolution: 0.1               # rad, step of the initial unit matrix rows
     motion_check_step: 0.05       # rad, collision checks along a motion
     margin: 0.011                 # m, safety distance to obstacles (> half the 2 cm sample displacement)
-    epsilon: 5.0                  # heuristic inflation of the first solution
+    epsilon: 3.0                  # heuristic inflation of the first solution
     final_epsilon: 1.0            # anytime target
     anytime: false
     timeout: 10.0                 # s, default planning budget (request timeout 0)

@@ -8,6 +8,7 @@ config/tasks/*_train.yaml, never on the evaluation sets the benchmark measures, 
     .venv/bin/python scripts/planner_sweep.py --epsilons 4 --connect-steps 1,3,8,inf
     .venv/bin/python scripts/planner_sweep.py --epsilons 5 --guide-turns 1,2,4,9
     .venv/bin/python scripts/planner_sweep.py --augmented --epsilons 5 --guide-turns 1,2,4
+    .venv/bin/python scripts/planner_sweep.py --augmented --epsilons 5 --guide-turns 2 --levers 0.2,0.4,0.8
 
 --augmented plans the benchmark's training sets instead of the files alone: each file's tasks plus 3 jittered
 copies of each (aastar bench's defaults, seed 1), the sets the benchmark learns on.
@@ -24,6 +25,7 @@ import time
 from aastar_ros.core import AAStarError
 from aastar_ros.paths import config_dir
 from aastar_ros.robot.checker import SAFE_MARGIN, CollisionChecker
+from aastar_ros.robot.guide import GuideOptions
 from aastar_ros.robot.model import RobotModel
 from aastar_ros.robot.planner import JointSpacePlanner, PlannerOptions
 from aastar_ros.robot.tasks import load_tasks
@@ -54,20 +56,29 @@ def main() -> None:
     parser.add_argument("--epsilons", default="4", help="comma-separated starting epsilons (default 4)")
     parser.add_argument("--connect-steps", default="inf", help="comma-separated goal regions in steps, inf = all")
     parser.add_argument("--guide-turns", default="1", help="comma-separated guided pops per anchor pop (default 1)")
+    parser.add_argument("--levers", default="0.4", help="comma-separated guide levers [m/rad] (GuideOptions.lever)")
+    parser.add_argument("--clearances", default="0.05",
+                        help="comma-separated guide clearances [m] (GuideOptions.clearance)")
+    parser.add_argument("--voxels", default="0.08", help="comma-separated guide voxel edges [m] (GuideOptions.voxel)")
     parser.add_argument("--suffix", default="_train", help="task-set file suffix (default _train)")
     parser.add_argument("--scenes", default="free,table,window,shelf")
     parser.add_argument("--max-expansions", type=int, default=40000)
     parser.add_argument("--augmented", action="store_true",
                         help="the benchmark's training sets: the files plus their jittered copies (seed 1)")
     args = parser.parse_args()
-    settings = list(itertools.product([float(e) for e in args.epsilons.split(",")],
-                                      [float(c) for c in args.connect_steps.split(",")],
-                                      [int(t) for t in args.guide_turns.split(",")]))
+    def numbers(text, kind=float):
+        return [kind(v) for v in text.split(",")]
+
+    settings = list(itertools.product(numbers(args.epsilons), numbers(args.connect_steps),
+                                      numbers(args.guide_turns, int), numbers(args.levers),
+                                      numbers(args.clearances), numbers(args.voxels)))
     robot = RobotModel.manutec_r2()
     total = dict.fromkeys(settings, 0.0)
     for scene, path, checker, tasks in task_sets(robot, args):
-        for eps, steps, turns in settings:
+        for setting in settings:
+            eps, steps, turns, lever, clearance, voxel = setting
             options = PlannerOptions(epsilon=eps, connect_steps=steps, guide_turns=turns,
+                                     guide_options=GuideOptions(voxel=voxel, clearance=clearance, lever=lever),
                                      max_expansions=args.max_expansions)
             planner = JointSpacePlanner(robot, checker, options=options)
             cells, summed = [], 0.0
@@ -80,11 +91,15 @@ def main() -> None:
                     cell = f"failed ({type(exc).__name__})"
                 summed += time.perf_counter() - t0
                 cells.append(f"{task.name}: {cell}")
-            total[(eps, steps, turns)] += summed
-            print(f"{path.name:18s} eps {eps:g} connect {steps:g} turns {turns}: {1e3 * summed:7.0f} ms | "
-                  + " | ".join(cells), flush=True)
-    print("total [ms]: " + ", ".join(f"eps {e:g} connect {c:g} turns {t}: {1e3 * v:.0f}"
-                                     for (e, c, t), v in total.items()))
+            total[setting] += summed
+            print(f"{path.name:18s} {label(setting)}: {1e3 * summed:7.0f} ms | " + " | ".join(cells), flush=True)
+    print("total [ms]: " + ", ".join(f"{label(setting)}: {1e3 * v:.0f}" for setting, v in total.items()))
+
+
+def label(setting) -> str:
+    """Return a short name of a sweep setting."""
+    eps, steps, turns, lever, clearance, voxel = setting
+    return f"eps {eps:g} connect {steps:g} turns {turns} lever {lever:g} clearance {clearance:g} voxel {voxel:g}"
 
 
 if __name__ == "__main__":

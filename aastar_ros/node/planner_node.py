@@ -59,7 +59,7 @@ PARAMETERS = {
     "motion_check_step": (0.05, "Largest joint step [rad, inf-norm] between collision checks along a motion."),
     "margin": (SAFE_MARGIN, "Safety distance [m] kept between the robot and obstacles; above half the checker's 2 cm "
                        "displacement bound per motion sample, every checked motion is collision-free in between."),
-    "epsilon": (5.0, "Starting heuristic inflation f = g + epsilon * h (>= 1)."),
+    "epsilon": (3.0, "Starting heuristic inflation f = g + epsilon * h (>= 1)."),
     "final_epsilon": (1.0, "Anytime target inflation (>= 1, <= epsilon)."),
     "anytime": (False, "Keep improving after the first solution until final_epsilon or the timeout."),
     "timeout": (10.0, "Default planning budget [s] when a request gives timeout 0."),

@@ -20,10 +20,11 @@ class PlannerOptions:
     """Options of JointSpacePlanner (defaults chosen by measurement on the bundled manutec r2 training tasks).
 
     joint_step: step [rad] of the unit matrix rows (+- one step per joint).
-    epsilon: starting heuristic inflation (f = g + epsilon * h). Default 5, chosen with connect_steps on the
-        training task sets at the node's margin (scripts/planner_sweep.py --augmented, README "Default
-        resolution, ε, goal region and the guide"): summed planning time 8.2 s on the benchmark's training sets,
-        against 9.7 s at ε 4 and 12.2 s at ε 3.
+    epsilon: starting heuristic inflation (f = g + epsilon * h). Default 3, chosen with guide_turns and the
+        guide's lever on the training task sets at the node's margin (scripts/planner_sweep.py --augmented,
+        README "Default resolution, ε, goal region and the guide"): with lever 0.2 and 2 guide turns the summed
+        planning time on the benchmark's training sets is 1.5 s at ε 3, 2.3 s at ε 4 and 2.5 s at ε 5 (with the
+        former lever 0.4: 8.8 / 6.7 / 5.8 s).
     final_epsilon, epsilon_step, anytime: ARA*-style improvement after the first solution.
     timeout: wall-clock budget [s] per plan call (None = unlimited).
     max_expansions: expansion budget per plan call (None = unlimited).
@@ -31,9 +32,10 @@ class PlannerOptions:
         answer is still proved with the admissible heuristic.
     guide_after: expansions before the guide is built and consulted (easy tasks never pay for it).
     guide_turns: pops from the guided list per pop from the admissible anchor list (SearchOptions.guide_turns).
-        Default 2, chosen on the benchmark's training sets (scripts/planner_sweep.py --augmented): summed time
-        7.96 s against 8.81 s with strict alternation (1), 9.30 s with 3 and 10.59 s with 4 (the shelf gains
-        with every turn, but a misleading guide on a table task costs more and more).
+        Default 2, chosen on the benchmark's training sets (scripts/planner_sweep.py --augmented): at ε 3 and
+        lever 0.2 summed time 1.5 s against 1.9 s with strict alternation (1); at ε 5, 2.5 s against 2.0 s (1),
+        3.4 s (3) and 3.5 s (4): the shelf gains with every turn, but a misleading guide on a table task costs
+        more and more.
     guide_options: voxel size [m], clearance [m] and lever [m/rad] of the guide.
     connect_steps: goal region of the search in steps of the matrix per dimension (SearchOptions.connect_steps):
         points within it try the goal by a straight checked motion. Default math.inf, every expanded point tries
@@ -51,7 +53,7 @@ class PlannerOptions:
     """
 
     joint_step: float = 0.1
-    epsilon: float = 5.0
+    epsilon: float = 3.0
     final_epsilon: float = 1.0
     epsilon_step: float = 0.5
     anytime: bool = False
