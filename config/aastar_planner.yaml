@@ -20,6 +20,7 @@ aastar_planner:
     guide: true                   # workspace guide (tool-point route around obstacles) in passes with epsilon > 1
     guide_after: 200              # expansions before the guide is consulted
     guide_turns: 2                # guided-list pops per pop from the admissible anchor list
+    guide_lever: 0.2              # m of tool route the guide weighs like 1 rad of joint motion
     goal_connect_steps: 0.0       # goal region in steps per joint; 0 = every expanded point tries the goal
     shortcut: true                # straighten the found path between its own points (checked) before timing it
     learning:

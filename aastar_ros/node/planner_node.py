@@ -34,7 +34,7 @@ from ..core import (AAStarError, BudgetExceededError, InvalidGoalError, InvalidI
 from ..robot.checker import SAFE_MARGIN, CollisionChecker
 from ..robot.errors import RobotError, SceneError
 from ..robot.model import RobotModel
-from ..robot.guide import WorkspaceGrid
+from ..robot.guide import GuideOptions, WorkspaceGrid
 from ..robot.planner import JointSpacePlanner, PlannerOptions
 from ..robot.scene import Scene, load_scene
 from . import conversions
@@ -71,6 +71,9 @@ PARAMETERS = {
     "guide_after": (200, "Expansions before the workspace guide is consulted (easy tasks never pay for it)."),
     "guide_turns": (2, "Pops from the guided list per pop from the admissible anchor list (>= 1; 1 = strict "
                        "alternation)."),
+    "guide_lever": (GuideOptions().lever, "Tool travel [m] the guide assumes per radian of joint motion (> 0): a "
+                                          "metre of the tool's route weighs as much as 1 / guide_lever rad; "
+                                          "smaller values let the guide lead more."),
     "goal_connect_steps": (0.0, "Goal region in steps of the matrix per joint: points within it try a straight "
                                 "checked motion to the goal; 0 = every expanded point tries it."),
     "shortcut": (True, "Straighten the found path between its own points where the motion check allows, before "
@@ -172,6 +175,8 @@ class PlannerNode(Node):
                                                     stop_at_corners=p["trajectory.stop_at_corners"])
         if not p["goal_connect_steps"] >= 0:
             raise ConfigError(f"goal_connect_steps must be >= 0 (0 = every point), got {p['goal_connect_steps']}")
+        if not (p["guide_lever"] > 0 and math.isfinite(p["guide_lever"])):
+            raise ConfigError(f"guide_lever must be a finite length > 0 m/rad, got {p['guide_lever']}")
         if not (p["timeout"] > 0 and math.isfinite(p["timeout"])):
             raise ConfigError(f"timeout must be > 0 s, got {p['timeout']}")
         self.planner_options = PlannerOptions(
@@ -179,7 +184,7 @@ class PlannerNode(Node):
             anytime=p["anytime"], timeout=p["timeout"],
             max_expansions=p["max_expansions"] if p["max_expansions"] > 0 else None,
             guide=p["guide"], guide_after=max(0, p["guide_after"]), guide_turns=p["guide_turns"],
-            shortcut=p["shortcut"],
+            guide_options=GuideOptions(lever=p["guide_lever"]), shortcut=p["shortcut"],
             connect_steps=p["goal_connect_steps"] if p["goal_connect_steps"] > 0 else math.inf)
         self.planner_options.search_options()   # validates epsilon and friends now, naming the field
 

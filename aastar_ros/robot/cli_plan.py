@@ -11,6 +11,7 @@ import json
 import math
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -73,6 +74,8 @@ def add_robot_arguments(parser: argparse.ArgumentParser) -> None:
                              "(the tool point's route around obstacles)")
     search.add_argument("--guide-turns", type=int, default=d.guide_turns, metavar="N",
                         help="pops from the guided list per pop from the admissible anchor list " + DEFAULTS_NOTE)
+    search.add_argument("--guide-lever", type=float, default=d.guide_options.lever, metavar="M_PER_RAD",
+                        help="tool travel [m] the guide assumes per radian of joint motion, > 0 " + DEFAULTS_NOTE)
     search.add_argument("--goal-connect-steps", type=float, default=d.connect_steps, metavar="STEPS",
                         help="goal region in steps of the matrix per joint: points within it try a straight motion "
                              "to the goal; inf = every expanded point " + DEFAULTS_NOTE)
@@ -103,6 +106,7 @@ def check_numbers(args) -> None:
         need(math.isfinite(args.resolution) and args.resolution > 0, "--resolution", args.resolution, "> 0 rad")
     need(math.isfinite(args.epsilon) and args.epsilon >= 1, "--epsilon", args.epsilon, ">= 1")
     need(args.guide_turns >= 1, "--guide-turns", args.guide_turns, "an integer >= 1")
+    need(math.isfinite(args.guide_lever) and args.guide_lever > 0, "--guide-lever", args.guide_lever, "> 0 m/rad")
     need(args.goal_connect_steps > 0, "--goal-connect-steps", args.goal_connect_steps, "> 0 steps (inf = every point)")
     need(math.isfinite(args.final_epsilon) and args.final_epsilon >= 1, "--final-epsilon", args.final_epsilon,
          ">= 1")
@@ -129,7 +133,8 @@ def planner_options(args, anytime: bool = False):
                           epsilon=args.epsilon, final_epsilon=args.final_epsilon, epsilon_step=args.epsilon_step,
                           anytime=anytime, timeout=args.timeout, max_expansions=args.max_expansions,
                           guide=not args.no_guide, shortcut=not args.no_shortcut,
-                          guide_turns=args.guide_turns, connect_steps=args.goal_connect_steps)
+                          guide_turns=args.guide_turns, connect_steps=args.goal_connect_steps,
+                          guide_options=replace(d.guide_options, lever=args.guide_lever))
 
 
 def matrix_step(learned: LearnedMatrix) -> float | None:

@@ -43,6 +43,14 @@ class GuideOptions:
     lever: float = 0.2
     frame: str | None = None
 
+    def __post_init__(self):
+        for name, low, strict in (("voxel", 0.0, True), ("clearance", 0.0, False), ("lever", 0.0, True)):
+            value = getattr(self, name)
+            ok = isinstance(value, (int, float)) and math.isfinite(value) and (value > low if strict else value >= low)
+            if not ok:
+                raise ValueError(f"guide {name} must be a finite number {'>' if strict else '>='} {low:g}, "
+                                 f"got {value!r}")
+
 
 def _inside(obstacle, points: np.ndarray, inflate: float) -> np.ndarray:
     """Return which points [m, base frame] lie inside the obstacle grown by `inflate` [m]."""

@@ -103,6 +103,8 @@ def test_plan_usage_errors_exit_2(table, capsys):
     assert "--epsilon must be >= 1" in capsys.readouterr().err
     assert cli.main(["plan", "--tasks", str(taskset.source), "--task", "train_a", "--guide-turns", "0"]) == 2
     assert "--guide-turns must be an integer >= 1" in capsys.readouterr().err
+    assert cli.main(["plan", "--tasks", str(taskset.source), "--task", "train_a", "--guide-lever", "-0.1"]) == 2
+    assert "--guide-lever must be > 0 m/rad, got -0.1" in capsys.readouterr().err
     assert cli.main(["plan", "--tasks", str(taskset.source), "--task", "train_a", "--goal-connect-steps", "nan"]) == 2
     assert "--goal-connect-steps must be > 0" in capsys.readouterr().err
     with pytest.raises(SystemExit) as exc:
@@ -170,6 +172,6 @@ def test_help_explains_options_with_units(command, units, capsys):
     text = capsys.readouterr().out
     for unit in units:
         assert unit in text
-    for option in ("--epsilon", "--timeout", "--resolution", "--no-guide", "--guide-turns", "--goal-connect-steps",
-                   "--urdf"):
+    for option in ("--epsilon", "--timeout", "--resolution", "--no-guide", "--guide-turns", "--guide-lever",
+                   "--goal-connect-steps", "--urdf"):
         assert option in text

@@ -75,6 +75,13 @@ def test_grid_marks_the_inflated_obstacle_occupied_and_far_voxels_free(r2, name,
     assert far.sum() > 0.9 * len(free)
 
 
+@pytest.mark.parametrize("field, value", [("voxel", 0.0), ("clearance", -0.01), ("lever", float("nan")),
+                                          ("lever", 0)])
+def test_bad_guide_options_are_refused_naming_the_field(field, value):
+    with pytest.raises(ValueError, match=f"guide {field} must be a finite number"):
+        GuideOptions(**{field: value})
+
+
 def test_grid_of_an_empty_scene_is_all_free_and_covers_the_reach(r2):
     grid = WorkspaceGrid(r2, Scene())
     assert grid.free.all()
