@@ -118,7 +118,9 @@ class WorkspaceGrid:
         """Return the index (n, 3) of the voxel whose centre is nearest to each point (rows of `points`, m),
         clipped to the grid."""
         offset = (np.asarray(points, dtype=float).reshape(-1, 3) - self.origin) / self.options.voxel
-        return np.clip(np.floor(offset + 0.5).astype(int), 0, self._last)
+        idx = np.floor(offset + 0.5).astype(int)
+        np.maximum(idx, 0, out=idx)   # in place: np.clip costs twice as much on a few points
+        return np.minimum(idx, self._last, out=idx)
 
     def guide(self, goal, cost_per_radian: float) -> "WorkspaceGuide":
         """Return the guide towards the goal configuration `goal` [rad]."""
