@@ -113,7 +113,8 @@ class CollisionChecker:
         It tests the bounding boxes of the geometries, inflated by the pairs' security margins, before any
         narrow-phase call, so it answers exactly as a call on every pair does (test_checker compares the two).
         The naive manager, which tests every box pair, is the fastest for a robot and a cell of a few dozen
-        geometries: 2.9 us per shelf state against 8.3 us for all pairs and 7.7 us for a dynamic AABB tree.
+        geometries: on the shelf 3-4 us per state against 8-10 us for the call on every pair and 7.7 us for a
+        dynamic AABB tree (python -m aastar_ros.robot.checkbench; README "Where a state check's time goes").
         """
         self._bp_gdata = pin.GeometryData(self._geom)
         for src, dst in zip(self._gdata.collisionRequests, self._bp_gdata.collisionRequests):
