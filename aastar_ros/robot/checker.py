@@ -220,7 +220,10 @@ class CollisionChecker:
         return fractions
 
     def is_motion_valid(self, q0: np.ndarray, q1: np.ndarray) -> bool:
-        """Return True if the straight joint-space segment q0 -> q1 is valid; the endpoints are assumed checked."""
+        """Return True if the straight joint-space segment q0 -> q1 is valid; the endpoints are assumed checked.
+
+        q0, q1: numpy arrays (dof,), as for is_state_valid (the search's hot path takes no conversions).
+        """
         self.motion_checks += 1
         delta = q1 - q0
         fractions = self._fractions(delta)
