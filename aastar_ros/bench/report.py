@@ -78,7 +78,8 @@ def markdown(report: dict) -> str:
         f"(OMPL process seed and training tasks), {o['repetitions']} repetitions, planners interleaved per task.",
         "",
         f"Settings: checker resolution {report['checker'].get('resolution_rad')} rad (OMPL's longest valid segment "
-        f"set to it), obstacle margin {report['checker'].get('margin_m')} m, AA* unit step {po.get('joint_step')} rad, starting eps {po.get('epsilon')} (single pass: "
+        f"set to it), obstacle margin {report['checker'].get('margin_m')} m, AA* unit step {po.get('joint_step')} "
+        f"rad, starting eps {po.get('epsilon')} (single pass: "
         f"time to first solution), workspace guide {'on' if po.get('guide') else 'off'} after "
         f"{po.get('guide_after')} expansions (one row with it off), first-solution budget {o['budget_s']} s, anytime and optimising-OMPL budget "
         f"{o['anytime_budget_s']} s, BFS <= {o['bfs_max_expansions']} and exact A* <= {o['astar_max_expansions']} "
@@ -89,7 +90,8 @@ def markdown(report: dict) -> str:
         "joint space; validity checks count Pinocchio/Coal state checks (motion checks included); "
         "'in collision calls' is the share of planning time spent inside Pinocchio/Coal. Every raw and simplified "
         "path was re-checked densely (a quarter of the resolution) for contact (margin "
-        f"{report['checker'].get('recheck_margin_m', report['checker'].get('margin_m'))} m); failures are named in the planner column.",
+        f"{report['checker'].get('recheck_margin_m', report['checker'].get('margin_m'))} m); failures are named in "
+        "the planner column.",
         "",
         "## All task sets",
         "",

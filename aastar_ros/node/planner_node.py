@@ -57,8 +57,9 @@ PARAMETERS = {
     "frame_id": ("base_link", "Frame of the trajectory header and of the scene markers."),
     "resolution": (0.1, "Step of the initial unit matrix rows [rad]."),
     "motion_check_step": (0.05, "Largest joint step [rad, inf-norm] between collision checks along a motion."),
-    "margin": (SAFE_MARGIN, "Safety distance [m] kept between the robot and obstacles; above half the checker's 2 cm "
-                       "displacement bound per motion sample, every checked motion is collision-free in between."),
+    "margin": (SAFE_MARGIN, "Safety distance [m] kept between the robot and obstacles; above half the checker's "
+                            "2 cm displacement bound per motion sample, every checked motion is collision-free in "
+                            "between."),
     "epsilon": (3.0, "Starting heuristic inflation f = g + epsilon * h (>= 1)."),
     "final_epsilon": (1.0, "Anytime target inflation (>= 1, <= epsilon)."),
     "anytime": (False, "Keep improving after the first solution until final_epsilon or the timeout."),

@@ -570,7 +570,7 @@ def run_kills(work: Path, domain_id: int, mix: RequestMix, scene: Path, kills: i
                     k += 1
                     sent_learn += 1
                     response = call(client, plan_request(start, goal, True, mix.timeout_s),
-                                            mix.timeout_s + mix.margin_s, abort=stop)
+                                    mix.timeout_s + mix.margin_s, abort=stop)
                     if response is None:
                         return
                     # An answer that arrived before the kill counts: its step was saved before it was sent.

@@ -12,7 +12,7 @@ import coal
 import numpy as np
 import pinocchio as pin
 
-from .checker import CollisionChecker
+from .checker import CollisionChecker, geometry_data_like
 from .model import RobotModel, data_path
 from .scene import load_scene
 
@@ -50,10 +50,7 @@ def run(scene_path, samples: int, seed: int, threads: int) -> list[tuple[str, fl
                                   pin.BroadPhaseManager_NaiveCollisionManager),
                                  ("(c) broad-phase DynamicAABBTree manager",
                                   pin.BroadPhaseManager_DynamicAABBTreeCollisionManager)):
-        gdata_b = pin.GeometryData(geom)
-        for src, dst in zip(gdata.collisionRequests, gdata_b.collisionRequests):
-            dst.security_margin = src.security_margin
-            dst.distance_upper_bound = src.distance_upper_bound
+        gdata_b = geometry_data_like(geom, gdata)
         manager = manager_class(model, geom, gdata_b)
 
         def broadphase(qs, manager=manager):

@@ -40,6 +40,15 @@ def _bisection_order(n: int) -> np.ndarray:
     return np.array(order, dtype=int)
 
 
+def geometry_data_like(geom: pin.GeometryModel, gdata: pin.GeometryData) -> pin.GeometryData:
+    """Return new geometry data of `geom` with the collision requests (margins, bounds) of `gdata`."""
+    out = pin.GeometryData(geom)
+    for src, dst in zip(gdata.collisionRequests, out.collisionRequests):
+        dst.security_margin = src.security_margin
+        dst.distance_upper_bound = src.distance_upper_bound
+    return out
+
+
 class CollisionChecker:
     """Check states and motions of `robot` against itself and the obstacles of `scene`.
 
@@ -116,10 +125,7 @@ class CollisionChecker:
         geometries: on the shelf 3-4 us per state against 8-10 us for the call on every pair and 7.7 us for a
         dynamic AABB tree (python -m aastar_ros.robot.checkbench; README "Where a state check's time goes").
         """
-        self._bp_gdata = pin.GeometryData(self._geom)
-        for src, dst in zip(self._gdata.collisionRequests, self._bp_gdata.collisionRequests):
-            dst.security_margin = src.security_margin
-            dst.distance_upper_bound = src.distance_upper_bound
+        self._bp_gdata = geometry_data_like(self._geom, self._gdata)   # kept alive beside the manager
         return pin.BroadPhaseManager_NaiveCollisionManager(self._model, self._geom, self._bp_gdata)
 
     def _lever_arms(self) -> np.ndarray:
