@@ -41,9 +41,12 @@ class Lattice:
 
     @staticmethod
     @functools.lru_cache(maxsize=64)
-    def of(matrix, quantum: float) -> "Lattice":
-        """Return the lattice of an AdaptiveMatrix (immutable, so built once and kept)."""
-        return Lattice(matrix.moves, matrix.costs, quantum)
+    def of(matrix, quantum: float, reverse: bool = False) -> "Lattice":
+        """Return the lattice of an AdaptiveMatrix (immutable, so built once and kept).
+
+        reverse: the lattice of the negated rows, on which a search from the goal walks the rows backwards.
+        """
+        return Lattice(-matrix.moves if reverse else matrix.moves, matrix.costs, quantum)
 
     def __init__(self, moves: np.ndarray, costs: np.ndarray, quantum: float):
         if not (quantum > 0 and math.isfinite(quantum)):

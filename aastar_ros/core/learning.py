@@ -270,7 +270,8 @@ def _random_row(matrix: AdaptiveMatrix, moves, costs, weights, i: int, rng, quan
 
 def plan_with_fallback(learned: LearnedMatrix | AdaptiveMatrix, start, goal, is_state_valid: Callable,
                        is_motion_valid: Callable, options: SearchOptions = SearchOptions(),
-                       guide: Callable | None = None, adaptive_share: float = 0.5) -> PlanResult:
+                       guide: Callable | None = None, adaptive_share: float = 0.5,
+                       reverse_guide: Callable | None = None) -> PlanResult:
     """Plan with the current matrix; if it fails, retry with the initial matrix.
 
     Learning must never make a solvable task unsolvable: long learned rows can skip over the only narrow
@@ -286,7 +287,7 @@ def plan_with_fallback(learned: LearnedMatrix | AdaptiveMatrix, start, goal, is_
     else:
         current, initial = learned, learned.initial()
     if current == initial:
-        return plan(current, start, goal, is_state_valid, is_motion_valid, options, guide)
+        return plan(current, start, goal, is_state_valid, is_motion_valid, options, guide, reverse_guide)
     started = time.perf_counter()
     share = options
     if options.timeout is not None:
@@ -294,7 +295,7 @@ def plan_with_fallback(learned: LearnedMatrix | AdaptiveMatrix, start, goal, is_
     if options.max_expansions is not None:
         share = replace(share, max_expansions=max(1, int(options.max_expansions * adaptive_share)))
     try:
-        return plan(current, start, goal, is_state_valid, is_motion_valid, share, guide)
+        return plan(current, start, goal, is_state_valid, is_motion_valid, share, guide, reverse_guide)
     except (SearchExhaustedError, BudgetExceededError) as failed:
         if isinstance(failed, BudgetExceededError) and share is options:
             raise  # the adaptive attempt had the whole budget: nothing is left for a retry
@@ -304,7 +305,7 @@ def plan_with_fallback(learned: LearnedMatrix | AdaptiveMatrix, start, goal, is_
     if options.max_expansions is not None:
         left = options.max_expansions - first.get("expansions", 0)
         options = replace(options, max_expansions=max(1, left))
-    result = plan(initial, start, goal, is_state_valid, is_motion_valid, options, guide)
+    result = plan(initial, start, goal, is_state_valid, is_motion_valid, options, guide, reverse_guide)
     return replace(result, matrix="initial",
                    expansions=result.expansions + first.get("expansions", 0),
                    state_checks=result.state_checks + first.get("state_checks", 0),

@@ -19,6 +19,13 @@ negative and the most positive row component, 0 included; by default one step). 
 ``connect_steps``, and paths stay optimal in the graph of rows plus connect steps. A row that lands exactly on
 the goal reaches it too.
 
+Both directions. With ``bidirectional`` a second search runs from the goal towards the start on the lattice of
+the negated rows (anchored at the goal; its edge from a to b is the forward motion b -> a). The two take turns of
+``bidirectional_slice`` expansions; the first to find a path answers, reversed into a path from the start made of
+the same rows, and alone goes on improving it. A narrow way out of the goal's surroundings is often easy to find
+from the goal and hard to hit from the start (and the other way round); a search that runs out of reference
+points leaves the turns to the other. The bounds of an answer refer to the lattice of the search that found it.
+
 Anytime mode follows ARA* (Likhachev, Gordon, Thrun 2003): the first pass runs with f = g + epsilon * h;
 each later pass lowers epsilon by ``epsilon_step`` and reuses every cost found, re-opening only points whose
 cost improved. Every solution carries the bound it proves: cost <= epsilon * optimum, where epsilon is
@@ -69,6 +76,9 @@ class SearchOptions:
             goal by a straight, checked CONNECT step (> 0; 1 = one step; math.inf = every point tries it).
         guide_turns: pops from the guided list for each pop from the anchor list once a guide is consulted
             (integer >= 1; 1 = strict alternation). The bound is proved from the anchor list either way.
+        bidirectional: also search from the goal (rows reversed), in turns with the forward search; the first
+            to find a path answers (see the module's docstring).
+        bidirectional_slice: expansions per turn of the two searches (integer >= 1).
     """
 
     epsilon: float = 1.0
@@ -81,6 +91,8 @@ class SearchOptions:
     guide_after: int = 0
     connect_steps: float = 1.0
     guide_turns: int = 1
+    bidirectional: bool = False
+    bidirectional_slice: int = 100
 
     def __post_init__(self):
         def bad(name, why):
@@ -104,6 +116,11 @@ class SearchOptions:
             bad("connect_steps", "must be > 0 (math.inf: every point tries the goal)")
         if not isinstance(self.guide_turns, int) or isinstance(self.guide_turns, bool) or self.guide_turns < 1:
             bad("guide_turns", "must be an integer >= 1")
+        if not isinstance(self.bidirectional, bool):
+            bad("bidirectional", "must be True or False")
+        if (not isinstance(self.bidirectional_slice, int) or isinstance(self.bidirectional_slice, bool)
+                or self.bidirectional_slice < 1):
+            bad("bidirectional_slice", "must be an integer >= 1")
         if not isinstance(self.guide_after, int) or self.guide_after < 0:
             bad("guide_after", "must be an integer >= 0")
         if self.timeout is not None and (not isinstance(self.timeout, (int, float))
@@ -129,6 +146,7 @@ class PlanResult:
         solutions: (time_s, cost, epsilon) of every solution found, in order.
         termination: why the search stopped: "optimal", "final_epsilon", "single_pass", "timeout",
             "max_expansions".
+        direction: "forward", or "reverse" when the search from the goal found the path (bidirectional).
         matrix: "adaptive" (the matrix given) or "initial" (the fallback of plan_with_fallback).
         shortcut_path: the path after `core.shortcut` (straight checked segments between points of `path`), or
             None when it was not shortcut; `path`, `rows`, `cost` and `path_points` stay the lattice path's.
@@ -147,6 +165,7 @@ class PlanResult:
     solutions: tuple = ()
     termination: str = "single_pass"
     matrix: str = "adaptive"
+    direction: str = "forward"
     extra: dict = field(default_factory=dict, compare=False)
     shortcut_path: np.ndarray | None = field(default=None, compare=False)
 
@@ -160,7 +179,8 @@ class PlanResult:
         return {"path_points": self.path_points, "reference_points": self.reference_points,
                 "expansions": self.expansions, "state_checks": self.state_checks,
                 "motion_checks": self.motion_checks, "cost": self.cost, "epsilon": self.epsilon,
-                "time": self.time, "termination": self.termination, "matrix": self.matrix}
+                "time": self.time, "termination": self.termination, "matrix": self.matrix,
+                "direction": self.direction}
 
 
 def _vector(value, k: int, name: str) -> np.ndarray:
@@ -191,10 +211,11 @@ class _Search:
     """State of one call of `plan`: lattice, costs, lists, caches and counters."""
 
     def __init__(self, matrix, start, goal, is_state_valid, is_motion_valid, options, started,
-                 guide=None):
+                 guide=None, reverse=False):
         self.options = options
         self.guide = guide
-        self.lattice = Lattice.of(matrix, float(options.quantum))
+        self.reverse = reverse     # a search from the goal: `start` is the task's goal, rows negated
+        self.lattice = Lattice.of(matrix, float(options.quantum), reverse)
         self.start, self.goal = start, goal
         self.state_ok, self.motion_ok = is_state_valid, is_motion_valid
         self.goal_off = (goal - start) / options.quantum           # goal offset in quanta (float)
@@ -214,6 +235,11 @@ class _Search:
         self.guide_values: dict = {}   # point -> guide value (a guide is a pure function of the point)
         self.configs: dict = {}        # point -> its configuration (read-only), computed once
         self.tie = 0
+        self.lists: list = []          # [anchor] or [anchor, guided] of the current pass
+        self.incons: list = []         # entries of points closed in this pass whose cost improved
+        self.closed: set = set()       # points expanded in the current pass
+        self.turn = 0                  # position in the guided / anchor cycle of the current pass
+        self.pause_at: int | None = None   # expansions at which improve returns "pause" (turns of two searches)
 
     # -- geometry -----------------------------------------------------------------------------------
     def config(self, key) -> np.ndarray:
@@ -264,6 +290,8 @@ class _Search:
     # -- budget -------------------------------------------------------------------------------------
     def budget_hit(self) -> str | None:
         opts = self.options
+        if self.pause_at is not None and self.count.expansions >= self.pause_at:
+            return "pause"
         if opts.max_expansions is not None and self.count.expansions >= opts.max_expansions:
             return "max_expansions"
         if self.deadline is not None and time.perf_counter() >= self.deadline:
@@ -271,8 +299,17 @@ class _Search:
         return None
 
     # -- one ARA* pass ------------------------------------------------------------------------------
-    def improve(self, lists: list, incons: list, eps: float) -> str | None:
+    def begin(self, eps: float) -> None:
+        """Open the first pass at `eps` with the start point alone."""
+        h0 = float(self.lattice.heuristic(self.goal_off, np.zeros((1, len(self.start))))[0])
+        self.lists = [[(eps * h0, 0.0, 0, 0.0, h0, h0, (0,) * len(self.start), None, None)]]
+        self.incons = []
+
+    def improve(self, eps: float) -> str | None:
         """Expand until the goal's cost is <= the smallest key; return a budget reason if one ran out.
+
+        A budget (or a "pause" at `pause_at` expansions) leaves the pass resumable: calling improve again goes
+        on where it stopped.
 
         `lists` is [anchor] or [anchor, guided]: heaps of the same entries keyed by g + eps * h and by
         g + eps * max(h, guide); the guided heap is added once `guide_after` expansions are made. With a
@@ -283,7 +320,7 @@ class _Search:
         """
         lat = self.lattice
         g, parent, count = self.g, self.parent, self.count
-        closed: set = set()
+        lists, incons, closed = self.lists, self.incons, self.closed
         steps, costs = lat.steps, lat.costs
         goal_off = self.goal_off
         goal_lattice_key = self.goal_lattice_key
@@ -296,7 +333,7 @@ class _Search:
         start, quantum = self.start, self.options.quantum
         guide_values = self.guide_values
         wants_guide = self.guide is not None and eps > 1.0 and guided is None
-        turn, cycle = 0, self.options.guide_turns + 1
+        turn, cycle = self.turn, self.options.guide_turns + 1
         tie = self.tie
         while anchor:
             goal_g = g.get(_GOAL, inf)
@@ -311,7 +348,7 @@ class _Search:
             reason = self.budget_hit()
             if reason:
                 heappush(source, entry)  # not evaluated: it stays open for the bound and later passes
-                self.tie = tie
+                self.tie, self.turn = tie, turn
                 return reason
             if from_key is not None and not self.edge_valid(from_key, row, key):
                 continue
@@ -369,7 +406,7 @@ class _Search:
                     heappush(anchor, item)
                     if guided is not None:
                         heappush(guided, item)
-        self.tie = tie
+        self.tie, self.turn = tie, turn
         return None
 
     def frontier_bound(self, entries) -> float:
@@ -392,21 +429,24 @@ class _Search:
         heapq.heapify(guided)
         lists[:] = [anchor, guided]
 
-    def reopen(self, anchor: list, incons: list, eps: float) -> list:
-        """Rebuild the lists under a new epsilon from the anchor and inconsistent entries, dropping stale ones.
+    def reopen(self, eps: float) -> None:
+        """Open the next pass: rebuild the lists under a new epsilon from the anchor and inconsistent
+        entries, dropping stale ones.
 
         Every live entry is in the anchor list (the guided list holds copies), so the anchor and the
         inconsistent entries are all there is.
         """
         g, inf = self.g, math.inf
-        live = [e for e in anchor + incons if e[3] < g.get(e[6], inf)]
+        live = [e for e in self.lists[0] + self.incons if e[3] < g.get(e[6], inf)]
         new_anchor = [(e[3] + eps * e[4],) + e[1:] for e in live]
         heapq.heapify(new_anchor)
+        self.incons, self.closed, self.turn = [], set(), 0
         if self.guide is None or eps <= 1.0 or self.count.expansions < self.options.guide_after:
-            return [new_anchor]
+            self.lists = [new_anchor]
+            return
         new_guided = [(e[3] + eps * e[5],) + e[1:] for e in live]
         heapq.heapify(new_guided)
-        return [new_anchor, new_guided]
+        self.lists = [new_anchor, new_guided]
 
     def path_cost(self, path: np.ndarray, rows: tuple) -> float:
         lat = self.lattice
@@ -431,18 +471,22 @@ class _Search:
 
 
 def plan(matrix: AdaptiveMatrix, start, goal, is_state_valid: StateCheck, is_motion_valid: MotionCheck,
-         options: SearchOptions = SearchOptions(), guide: Guide | None = None) -> PlanResult:
+         options: SearchOptions = SearchOptions(), guide: Guide | None = None,
+         reverse_guide: Guide | None = None) -> PlanResult:
     """Plan a path from start to goal with the effective rows of `matrix`.
 
     guide: optional informed estimate of the cost to go, (n, k) configurations -> (n,) costs, that need
     not be admissible (for example a workspace distance around obstacles). Passes with epsilon > 1 order
     the open list by g + epsilon * max(h, guide); the pass at epsilon 1 uses h alone, so the anytime
     search still ends optimal. The bound of a guided pass is the frontier bound alone.
+    reverse_guide: the same towards the start, for the search from the goal (options.bidirectional); None
+    leaves that search unguided.
 
     Raises:
         InvalidInputError: start or goal malformed.
         InvalidStartError, InvalidGoalError: the state check refuses the start or the goal.
-        SearchExhaustedError: no path exists with this matrix (every reachable point expanded).
+        SearchExhaustedError: no path exists with this matrix (every reachable point expanded; with
+            bidirectional, in both directions).
         BudgetExceededError: max_expansions or timeout reached before a first solution.
     """
     started = time.perf_counter()
@@ -470,32 +514,41 @@ def plan(matrix: AdaptiveMatrix, start, goal, is_state_valid: StateCheck, is_mot
             return PlanResult(path, rows, cost, 1.0, len(path), 1, 0, count.state_checks,
                               count.motion_checks, elapsed, ((elapsed, cost, 1.0),), "optimal")
 
+    searches = [search]
+    if options.bidirectional:
+        # Its edge a -> b is the forward motion b -> a; the start and the goal are checked already.
+        back = _Search(matrix, goal, start, is_state_valid, lambda a, b: is_motion_valid(b, a), options,
+                       started, reverse_guide, reverse=True)
+        back.state_cache[start_key] = True
+        back.seen.add(start_key)
+        back.count.generated = 1
+        searches.append(back)
     eps = float(options.epsilon)
-    h0 = float(search.lattice.heuristic(search.goal_off, np.zeros((1, matrix.k)))[0])
-    lists = [[(eps * h0, 0.0, 0, 0.0, h0, h0, start_key, None, None)]]
-    incons: list = []
+    for each in searches:
+        each.begin(eps)
+    search, reason = _first_pass(searches, eps, options)
     solutions = []
     best = None
     eps_proved = math.inf  # epsilon of the last pass that ran to its end
     while True:
-        reason = search.improve(lists, incons, eps)
-        if not reason and (guide is None or eps <= 1.0):
+        if not reason and (search.guide is None or eps <= 1.0):
             eps_proved = min(eps_proved, eps)
         if _GOAL not in search.g:
-            stats = count.as_dict()
+            stats = _total(searches)
+            expanded = stats["expansions"]
             if reason:
                 raise BudgetExceededError(
-                    f"{reason.replace('_', ' ')} reached after {count.expansions} expansions "
+                    f"{reason.replace('_', ' ')} reached after {expanded} expansions "
                     f"({time.perf_counter() - started:.3f} s) before a first solution", stats, reason)
+            where = " in either direction" if len(searches) > 1 else ""
             raise SearchExhaustedError(
-                f"no path with this matrix: all {count.expansions} reachable reference points expanded",
-                stats)
+                f"no path with this matrix{where}: all {expanded} reachable reference points expanded", stats)
         path, rows = search.extract()
         cost = search.path_cost(path, rows)
         if best is None or cost < best[2]:
             best = (path, rows, cost)
         # With epsilon 1 a finished pass is optimal (consistent heuristic); else bound by the frontier.
-        lower = math.inf if eps_proved == 1.0 else search.frontier_bound(lists[0] + incons)
+        lower = math.inf if eps_proved == 1.0 else search.frontier_bound(search.lists[0] + search.incons)
         bound = 1.0 if lower == math.inf else max(1.0, min(eps_proved, best[2] / lower))
         if bound <= 1.0 + 1e-12:
             bound = 1.0  # rounding noise of the connect cost, not a gap
@@ -513,14 +566,58 @@ def plan(matrix: AdaptiveMatrix, start, goal, is_state_valid: StateCheck, is_mot
             termination = "final_epsilon"
             break
         eps = max(options.final_epsilon, min(eps - options.epsilon_step, bound))
-        lists = search.reopen(lists[0], incons, eps)
-        incons = []
+        search.reopen(eps)
+        reason = search.improve(eps)
     path, rows, cost = best
+    if search.reverse:
+        path, rows = path[::-1].copy(), rows[::-1]
+    stats = _total(searches)
     return PlanResult(path=path, rows=rows, cost=float(cost), epsilon=float(bound), path_points=len(path),
-                      reference_points=count.generated, expansions=count.expansions,
-                      state_checks=count.state_checks, motion_checks=count.motion_checks,
+                      reference_points=stats["reference_points"], expansions=stats["expansions"],
+                      state_checks=stats["state_checks"], motion_checks=stats["motion_checks"],
                       time=time.perf_counter() - started, solutions=tuple(solutions),
-                      termination=termination)
+                      termination=termination, direction="reverse" if search.reverse else "forward",
+                      extra={"expansions_by_direction": [s.count.expansions for s in searches]}
+                      if len(searches) > 1 else {})
+
+
+def _total(searches: list) -> dict:
+    """Return the counters of the searches summed."""
+    total: dict = {}
+    for each in searches:
+        for name, value in each.count.as_dict().items():
+            total[name] = total.get(name, 0) + value
+    return total
+
+
+def _first_pass(searches: list, eps: float, options: SearchOptions):
+    """Run the first pass; return (search, budget reason or None).
+
+    One search: its pass. Two: they take turns of options.bidirectional_slice expansions, sharing the
+    expansion budget, until one finds a path (returned), a budget ends (returned with its reason) or both
+    run out of reference points (the last one returned, without a path).
+    """
+    if len(searches) == 1:
+        return searches[0], searches[0].improve(eps)
+    live = list(searches)
+    while True:
+        for each in list(live):
+            turn = options.bidirectional_slice
+            if options.max_expansions is not None:
+                left = options.max_expansions - sum(s.count.expansions for s in searches)
+                if left <= 0:
+                    return each, "max_expansions"
+                turn = min(turn, left)
+            each.pause_at = each.count.expansions + turn
+            reason = each.improve(eps)
+            each.pause_at = None
+            if reason == "pause":
+                continue
+            if reason or _GOAL in each.g:
+                return each, reason
+            live.remove(each)   # no path on its lattice: the other goes on alone
+            if not live:
+                return each, None
 
 
 def breadth_first_search(matrix: AdaptiveMatrix, start, goal, is_state_valid: StateCheck,

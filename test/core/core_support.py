@@ -178,7 +178,11 @@ def goal_region(lat, connect_steps=1.0):
 
 
 def check_path(result, matrix, start, goal, state_ok, motion_ok, quantum=1e-6, lat=None, connect_steps=1.0):
-    """Assert the result's path is valid step by step and its cost is the sum of its step costs."""
+    """Assert the result's path is valid step by step and its cost is the sum of its step costs.
+
+    The connect step is the last one, or the first one of an answer of the search from the goal
+    (result.direction "reverse"); its offset lies in the same region either way.
+    """
     lat = lat or Lattice(matrix.moves, matrix.costs, quantum)
     lo, hi = goal_region(lat, connect_steps)
     path = np.asarray(result.path)
@@ -192,7 +196,8 @@ def check_path(result, matrix, start, goal, state_ok, motion_ok, quantum=1e-6, l
         assert state_ok(b), f"step {i} ends in an invalid state {b}"
         assert motion_ok(a, b), f"step {i} ({a} -> {b}) crosses an obstacle"
         if row == CONNECT:
-            assert i == len(result.rows) - 1, "only the last step may be the connect step"
+            where = 0 if result.direction == "reverse" else len(result.rows) - 1
+            assert i == where, f"only step {where} may be the connect step ({result.direction} search)"
             offset_q = (b - a) / quantum
             assert np.all(offset_q >= lo - 1e-6) and np.all(offset_q <= hi + 1e-6)
             total += lat.connect_cost(b - a)
