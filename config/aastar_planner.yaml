@@ -22,6 +22,8 @@ aastar_planner:
     guide_turns: 2                # guided-list pops per pop from the admissible anchor list
     guide_lever: 0.2              # m of tool route the guide weighs like 1 rad of joint motion
     goal_connect_steps: 0.0       # goal region in steps per joint; 0 = every expanded point tries the goal
+    bidirectional: true           # a search from the goal takes turns with the forward one; the first path answers
+    bidirectional_slice: 100      # expansions per turn
     shortcut: true                # straighten the found path between its own points (checked) before timing it
     learning:
       enabled: true

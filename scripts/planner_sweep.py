@@ -1,6 +1,7 @@
 """Planning time of the robot planner's unit matrix per epsilon, goal region and guide turns, on the training sets.
 
-The defaults of JointSpacePlanner (epsilon, connect_steps, guide_turns) are chosen with this sweep on
+The defaults of JointSpacePlanner (epsilon, connect_steps, guide_turns, the guide's options, the bidirectional
+turn) are chosen with this sweep on
 config/tasks/*_train.yaml, never on the evaluation sets the benchmark measures, with the benchmark's checker
 (obstacle margin SAFE_MARGIN):
 
@@ -9,6 +10,7 @@ config/tasks/*_train.yaml, never on the evaluation sets the benchmark measures, 
     .venv/bin/python scripts/planner_sweep.py --epsilons 5 --guide-turns 1,2,4,9
     .venv/bin/python scripts/planner_sweep.py --augmented --epsilons 5 --guide-turns 1,2,4
     .venv/bin/python scripts/planner_sweep.py --augmented --epsilons 5 --guide-turns 2 --levers 0.2,0.4,0.8
+    .venv/bin/python scripts/planner_sweep.py --augmented --epsilons 3 --guide-turns 2 --levers 0.2 --slices 0,50,100,200
 
 --augmented plans the benchmark's training sets instead of the files alone: each file's tasks plus 3 jittered
 copies of each (aastar bench's defaults, seed 1), the sets the benchmark learns on.
@@ -60,6 +62,8 @@ def main() -> None:
     parser.add_argument("--clearances", default="0.05",
                         help="comma-separated guide clearances [m] (GuideOptions.clearance)")
     parser.add_argument("--voxels", default="0.08", help="comma-separated guide voxel edges [m] (GuideOptions.voxel)")
+    parser.add_argument("--slices", default="100",
+                        help="comma-separated bidirectional turns [expansions] (0 = forward search only)")
     parser.add_argument("--suffix", default="_train", help="task-set file suffix (default _train)")
     parser.add_argument("--scenes", default="free,table,window,shelf")
     parser.add_argument("--max-expansions", type=int, default=40000)
@@ -71,14 +75,16 @@ def main() -> None:
 
     settings = list(itertools.product(numbers(args.epsilons), numbers(args.connect_steps),
                                       numbers(args.guide_turns, int), numbers(args.levers),
-                                      numbers(args.clearances), numbers(args.voxels)))
+                                      numbers(args.clearances), numbers(args.voxels),
+                                      numbers(args.slices, int)))
     robot = RobotModel.manutec_r2()
     total = dict.fromkeys(settings, 0.0)
     for scene, path, checker, tasks in task_sets(robot, args):
         for setting in settings:
-            eps, steps, turns, lever, clearance, voxel = setting
+            eps, steps, turns, lever, clearance, voxel, turn = setting
             options = PlannerOptions(epsilon=eps, connect_steps=steps, guide_turns=turns,
                                      guide_options=GuideOptions(voxel=voxel, clearance=clearance, lever=lever),
+                                     bidirectional=turn > 0, bidirectional_slice=max(turn, 1),
                                      max_expansions=args.max_expansions)
             planner = JointSpacePlanner(robot, checker, options=options)
             cells, summed = [], 0.0
@@ -98,8 +104,9 @@ def main() -> None:
 
 def label(setting) -> str:
     """Return a short name of a sweep setting."""
-    eps, steps, turns, lever, clearance, voxel = setting
-    return f"eps {eps:g} connect {steps:g} turns {turns} lever {lever:g} clearance {clearance:g} voxel {voxel:g}"
+    eps, steps, turns, lever, clearance, voxel, turn = setting
+    return (f"eps {eps:g} connect {steps:g} turns {turns} lever {lever:g} clearance {clearance:g} voxel {voxel:g} "
+            f"slice {turn}")
 
 
 if __name__ == "__main__":

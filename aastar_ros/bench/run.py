@@ -245,7 +245,7 @@ class SceneBench:
                "collision_time": None, "path_length": None, "path_points": None, "epsilon": None, "cost": None,
                "simplified_length": None, "simplify_time": None, "path_valid": None, "simplified_valid": None,
                "termination": None, "matrix_used": None, "error": None, "path_sha": None,
-               "lattice_length": None, "shortcut_time": None, "shortcut_cut": None}
+               "lattice_length": None, "shortcut_time": None, "shortcut_cut": None, "direction": None}
         checker.reset_counters()
         t0 = time.perf_counter()
         path = simplified = None
@@ -282,7 +282,7 @@ class SceneBench:
                            termination=result.termination, matrix_used=result.matrix,
                            path_points=int(result.path_points), lattice_length=_length(result.path),
                            shortcut_time=result.extra.get("shortcut_time"),
-                           shortcut_cut=result.extra.get("shortcut_cut"))
+                           shortcut_cut=result.extra.get("shortcut_cut"), direction=result.direction)
         except (BudgetExceededError, SearchExhaustedError) as exc:
             rec.update(time=time.perf_counter() - t0, expansions=int(exc.stats.get("expansions", 0)),
                        state_checks=checker.state_checks, motion_checks=checker.motion_checks,

@@ -77,6 +77,9 @@ PARAMETERS = {
                                           "smaller values let the guide lead more."),
     "goal_connect_steps": (0.0, "Goal region in steps of the matrix per joint: points within it try a straight "
                                 "checked motion to the goal; 0 = every expanded point tries it."),
+    "bidirectional": (True, "Also search from the goal (rows reversed), in turns with the forward search; the first "
+                            "to find a path answers."),
+    "bidirectional_slice": (100, "Expansions per turn of the two searches (>= 1)."),
     "shortcut": (True, "Straighten the found path between its own points where the motion check allows, before "
                        "timing it (deterministic; path_points and path_cost stay the search's)."),
     "learning.enabled": (True, "Apply a learning step after plans requested with learn = true."),
@@ -178,6 +181,8 @@ class PlannerNode(Node):
             raise ConfigError(f"goal_connect_steps must be >= 0 (0 = every point), got {p['goal_connect_steps']}")
         if not (p["guide_lever"] > 0 and math.isfinite(p["guide_lever"])):
             raise ConfigError(f"guide_lever must be a finite length > 0 m/rad, got {p['guide_lever']}")
+        if p["bidirectional_slice"] < 1:
+            raise ConfigError(f"bidirectional_slice must be >= 1 expansion, got {p['bidirectional_slice']}")
         if not (p["timeout"] > 0 and math.isfinite(p["timeout"])):
             raise ConfigError(f"timeout must be > 0 s, got {p['timeout']}")
         self.planner_options = PlannerOptions(
@@ -186,7 +191,8 @@ class PlannerNode(Node):
             max_expansions=p["max_expansions"] if p["max_expansions"] > 0 else None,
             guide=p["guide"], guide_after=max(0, p["guide_after"]), guide_turns=p["guide_turns"],
             guide_options=GuideOptions(lever=p["guide_lever"]), shortcut=p["shortcut"],
-            connect_steps=p["goal_connect_steps"] if p["goal_connect_steps"] > 0 else math.inf)
+            connect_steps=p["goal_connect_steps"] if p["goal_connect_steps"] > 0 else math.inf,
+            bidirectional=p["bidirectional"], bidirectional_slice=p["bidirectional_slice"])
         self.planner_options.search_options()   # validates epsilon and friends now, naming the field
 
         scene_path = _resolve(p["scene_file"], paths.config_dir() / "scenes", "scene_file")

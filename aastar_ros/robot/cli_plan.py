@@ -79,6 +79,10 @@ def add_robot_arguments(parser: argparse.ArgumentParser) -> None:
     search.add_argument("--goal-connect-steps", type=float, default=d.connect_steps, metavar="STEPS",
                         help="goal region in steps of the matrix per joint: points within it try a straight motion "
                              "to the goal; inf = every expanded point " + DEFAULTS_NOTE)
+    search.add_argument("--forward-only", action="store_true",
+                        help="search from the start alone, without the search from the goal that takes turns with it")
+    search.add_argument("--bidirectional-slice", type=int, default=d.bidirectional_slice, metavar="N",
+                        help="expansions per turn of the searches from the start and from the goal " + DEFAULTS_NOTE)
     search.add_argument("--no-shortcut", action="store_true",
                         help="return the lattice path as found, without straightening it between its own points")
 
@@ -107,6 +111,7 @@ def check_numbers(args) -> None:
     need(math.isfinite(args.epsilon) and args.epsilon >= 1, "--epsilon", args.epsilon, ">= 1")
     need(args.guide_turns >= 1, "--guide-turns", args.guide_turns, "an integer >= 1")
     need(math.isfinite(args.guide_lever) and args.guide_lever > 0, "--guide-lever", args.guide_lever, "> 0 m/rad")
+    need(args.bidirectional_slice >= 1, "--bidirectional-slice", args.bidirectional_slice, "an integer >= 1")
     need(args.goal_connect_steps > 0, "--goal-connect-steps", args.goal_connect_steps, "> 0 steps (inf = every point)")
     need(math.isfinite(args.final_epsilon) and args.final_epsilon >= 1, "--final-epsilon", args.final_epsilon,
          ">= 1")
@@ -134,6 +139,7 @@ def planner_options(args, anytime: bool = False):
                           anytime=anytime, timeout=args.timeout, max_expansions=args.max_expansions,
                           guide=not args.no_guide, shortcut=not args.no_shortcut,
                           guide_turns=args.guide_turns, connect_steps=args.goal_connect_steps,
+                          bidirectional=not args.forward_only, bidirectional_slice=args.bidirectional_slice,
                           guide_options=replace(d.guide_options, lever=args.guide_lever))
 
 

@@ -41,6 +41,9 @@ class PlannerOptions:
         points within it try the goal by a straight checked motion. Default math.inf, every expanded point tries
         it (chosen on the training task sets, scripts/planner_sweep.py: at ε 5 the summed planning time fell from
         4.4 s at one step to 1.8 s, and the free-space tasks are solved by the start's own connection).
+    bidirectional: a search from the goal takes turns with the forward search (SearchOptions.bidirectional), with
+        its own workspace guide towards the start; the first to find a path answers.
+    bidirectional_slice: expansions per turn of the two searches.
     shortcut: straighten the found path where the motion check allows (greedy shortcut between its own
         points, result.shortcut_path, core/shortcut.py); the time it takes is part of result.time.
     shortcut_rounds: corner-cutting rounds after the greedy pass of a single-pass plan (0 = none: they cost
@@ -64,6 +67,8 @@ class PlannerOptions:
     guide_turns: int = 2
     guide_options: GuideOptions = GuideOptions()
     connect_steps: float = math.inf
+    bidirectional: bool = True
+    bidirectional_slice: int = 100
     shortcut: bool = True
     shortcut_rounds: int = 0
     anytime_shortcut_rounds: int = 2
@@ -81,7 +86,8 @@ class PlannerOptions:
                              epsilon_step=self.epsilon_step, anytime=self.anytime,
                              max_expansions=self.max_expansions, timeout=self.timeout,
                              guide_after=self.guide_after, connect_steps=self.connect_steps,
-                             guide_turns=self.guide_turns)
+                             guide_turns=self.guide_turns, bidirectional=self.bidirectional,
+                             bidirectional_slice=self.bidirectional_slice)
 
 
 class JointSpacePlanner:
@@ -125,12 +131,14 @@ class JointSpacePlanner:
         why = self.checker.explain(goal)
         if why:
             raise InvalidGoalError(f"goal is not a valid state: {why}")
-        guide = _LazyGuide(self, goal, opts) if opts.guide and opts.epsilon > 1.0 else None
+        guided = opts.guide and opts.epsilon > 1.0
+        guide = _LazyGuide(self, goal, opts) if guided else None
+        reverse_guide = _LazyGuide(self, start, opts) if guided and opts.bidirectional else None
         search = opts.search_options()
         if opts.shortcut and opts.anytime and opts.timeout is not None:
             search = replace(search, timeout=opts.timeout * (1.0 - opts.shortcut_reserve))
         result = plan_with_fallback(self.matrix, start, goal, self.checker.is_state_valid,
-                                    self.checker.is_motion_valid, search, guide)
+                                    self.checker.is_motion_valid, search, guide, reverse_guide=reverse_guide)
         if not opts.shortcut:
             return result
         t0 = time.perf_counter()

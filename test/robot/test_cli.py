@@ -105,6 +105,8 @@ def test_plan_usage_errors_exit_2(table, capsys):
     assert "--guide-turns must be an integer >= 1" in capsys.readouterr().err
     assert cli.main(["plan", "--tasks", str(taskset.source), "--task", "train_a", "--guide-lever", "-0.1"]) == 2
     assert "--guide-lever must be > 0 m/rad, got -0.1" in capsys.readouterr().err
+    assert cli.main(["plan", "--tasks", str(taskset.source), "--task", "train_a", "--bidirectional-slice", "0"]) == 2
+    assert "--bidirectional-slice must be an integer >= 1, got 0" in capsys.readouterr().err
     assert cli.main(["plan", "--tasks", str(taskset.source), "--task", "train_a", "--goal-connect-steps", "nan"]) == 2
     assert "--goal-connect-steps must be > 0" in capsys.readouterr().err
     with pytest.raises(SystemExit) as exc:
@@ -173,5 +175,19 @@ def test_help_explains_options_with_units(command, units, capsys):
     for unit in units:
         assert unit in text
     for option in ("--epsilon", "--timeout", "--resolution", "--no-guide", "--guide-turns", "--guide-lever",
-                   "--goal-connect-steps", "--urdf"):
+                   "--goal-connect-steps", "--forward-only", "--bidirectional-slice", "--urdf"):
         assert option in text
+
+
+def test_direction_options_reach_the_planner():
+    import argparse
+
+    from aastar_ros.robot import cli_plan
+
+    parser = argparse.ArgumentParser()
+    cli_plan.add_arguments(parser)
+    default = cli_plan.planner_options(parser.parse_args(["--scene", "free"])).search_options()
+    assert default.bidirectional is True and default.bidirectional_slice == 100
+    chosen = cli_plan.planner_options(parser.parse_args(["--scene", "free", "--forward-only",
+                                                         "--bidirectional-slice", "40"])).search_options()
+    assert chosen.bidirectional is False and chosen.bidirectional_slice == 40

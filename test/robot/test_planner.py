@@ -110,7 +110,8 @@ def test_anytime_search_leaves_time_for_the_shortcut(r2, tasks_dir):
     ts = load_tasks(tasks_dir / "window.yaml", r2)
     task = next(t for t in ts if t.name == "through_from_right")
     checker = CollisionChecker(r2, ts.scene(), margin=PLAN_MARGIN)
-    opts = PlannerOptions(anytime=True, final_epsilon=1.0, timeout=0.5)
+    # The forward search alone: its last lattice path here is one that corner cutting shortens.
+    opts = PlannerOptions(anytime=True, final_epsilon=1.0, timeout=0.5, bidirectional=False)
     result = JointSpacePlanner(r2, checker, options=opts).plan(task.start, task.goal)
     if result.termination == "timeout":   # the search used its share: 90 % of the budget
         assert max(s[0] for s in result.solutions) <= 0.45 + 0.05
@@ -130,3 +131,17 @@ def test_a_shortcut_within_the_budget_is_marked_complete(r2, tasks_dir):
     result = planner.plan(task.start, task.goal)
     assert len(result.path) > 2   # there was something to shortcut
     assert result.extra["shortcut_cut"] is False and result.extra["shortcut_checks"] >= 1
+
+
+def test_the_search_from_the_goal_answers_with_a_path_from_the_start(r2, tasks_dir):
+    """Both directions (the default): on window through_from_right the search from the goal finds a path first; the
+    answer runs from the start to the goal, passes the dense re-check and takes fewer expansions than forward alone."""
+    ts = load_tasks(tasks_dir / "window.yaml", r2)
+    task = next(t for t in ts if t.name == "through_from_right")
+    start, goal = np.array(task.start), np.array(task.goal)
+    both = _plan_and_verify(r2, ts.scene(), start, goal)
+    assert both.direction == "reverse" and both.rows[0] == CONNECT
+    forward = _plan_and_verify(r2, ts.scene(), start, goal, bidirectional=False)
+    assert forward.direction == "forward" and forward.rows[-1] == CONNECT
+    assert both.expansions < forward.expansions
+    assert sum(both.extra["expansions_by_direction"]) == both.expansions
