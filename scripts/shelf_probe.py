@@ -6,8 +6,10 @@ tasks and the benchmark's checker (margin SAFE_MARGIN). Prints one Markdown row 
 OMPL vertices) and planning time per task, tasks solved, summed and median time.
 
     .venv/bin/python scripts/shelf_probe.py --settings 3:0.2,5:0.4,3:0.4,5:0.2 --tasks 12
+    .venv/bin/python scripts/shelf_probe.py --settings 3:0.2:0,3:0.2:50,3:0.2:100,3:0.2:200
 
---settings lists epsilon:guide_lever pairs of the AA* unit matrix (JointSpacePlanner defaults otherwise).
+--settings lists epsilon:guide_lever[:slice] settings of the AA* unit matrix (JointSpacePlanner defaults
+otherwise); slice is the bidirectional turn in expansions, 0 = the forward search alone.
 """
 
 from __future__ import annotations
@@ -69,7 +71,8 @@ def row(label: str, cells: list[tuple[bool, int, float]]) -> str:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--settings", default="3:0.2,5:0.4", help="comma-separated epsilon:guide_lever pairs")
+    parser.add_argument("--settings", default="3:0.2:0,3:0.2:100",
+                        help="comma-separated epsilon:guide_lever[:bidirectional slice, 0 = forward only] settings")
     parser.add_argument("--tasks", type=int, default=12, help="random tasks (default 12)")
     parser.add_argument("--seed", type=int, default=2026, help="seed of the random tasks (default 2026)")
     parser.add_argument("--max-expansions", type=int, default=40000, help="AA* expansion budget (default 40000)")
@@ -82,9 +85,12 @@ def main() -> None:
     print("| planner | " + " | ".join(name for name, _, _ in tasks) + " | solved | summed [s] | median [ms] |")
     print("|---" * (len(tasks) + 4) + "|")
     for setting in args.settings.split(","):
-        eps, lever = (float(v) for v in setting.split(":"))
+        fields = setting.split(":")
+        eps, lever = float(fields[0]), float(fields[1])
+        turn = int(fields[2]) if len(fields) > 2 else PlannerOptions().bidirectional_slice
         planner = JointSpacePlanner(robot, checker, options=PlannerOptions(
-            epsilon=eps, guide_options=GuideOptions(lever=lever), max_expansions=args.max_expansions))
+            epsilon=eps, guide_options=GuideOptions(lever=lever), max_expansions=args.max_expansions,
+            bidirectional=turn > 0, bidirectional_slice=max(turn, 1)))
         cells = []
         for _, start, goal in tasks:
             t0 = time.perf_counter()
@@ -92,7 +98,8 @@ def main() -> None:
                 cells.append((True, planner.plan(start, goal).expansions, time.perf_counter() - t0))
             except AAStarError:
                 cells.append((False, 0, time.perf_counter() - t0))
-        print(row(f"AA* unit, ε {eps:g}, lever {lever:g}", cells), flush=True)
+        way = f"both directions, turns of {turn}" if turn > 0 else "forward only"
+        print(row(f"AA* unit, ε {eps:g}, lever {lever:g}, {way}", cells), flush=True)
 
     from aastar_ros.bench.ompl_planners import OmplJointPlanner, OmplOptions, seed_ompl
 
