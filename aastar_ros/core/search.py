@@ -582,9 +582,10 @@ def plan(matrix: AdaptiveMatrix, start, goal, is_state_valid: StateCheck, is_mot
 
 
 def _total(searches: list) -> dict:
-    """Return the counters of the searches summed."""
+    """Return the counters of the searches summed (a search from the goal that never had a turn counts nothing,
+    not even its own origin)."""
     total: dict = {}
-    for each in searches:
+    for each in searches[:1] + [s for s in searches[1:] if s.count.expansions]:
         for name, value in each.count.as_dict().items():
             total[name] = total.get(name, 0) + value
     return total

@@ -263,6 +263,7 @@ def _stats_rows(result, matrix_label, checker, elapsed) -> list:
         ("first solution", f"{result.solutions[0][0]:.3f} s" if result.solutions else "-"),
         ("solutions", len(result.solutions)),
         ("expansions", result.expansions),
+        ("found by", "the search from the start" if result.direction == "forward" else "the search from the goal"),
         ("reference points #r_C", result.reference_points),
         ("path points #P_opt", result.path_points),
         ("path length", f"{path_length(result.path):.3f} rad"),

@@ -80,8 +80,8 @@ def test_a_slice_longer_than_the_forward_search_changes_nothing():
     forward = plan(*args, SearchOptions(epsilon=2.0))
     both = plan(*args, SearchOptions(epsilon=2.0, bidirectional=True, bidirectional_slice=10_000))
     np.testing.assert_array_equal(both.path, forward.path)
-    assert (both.rows, both.cost, both.expansions, both.direction) == (forward.rows, forward.cost,
-                                                                       forward.expansions, "forward")
+    assert (both.rows, both.cost, both.expansions, both.reference_points, both.state_checks, both.direction) == (
+        forward.rows, forward.cost, forward.expansions, forward.reference_points, forward.state_checks, "forward")
     assert both.extra["expansions_by_direction"] == [forward.expansions, 0]
 
 

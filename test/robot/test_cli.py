@@ -1,6 +1,7 @@
 """The `aastar plan` and `aastar learn` commands, run in-process on the real planner and checker."""
 
 import json
+import re
 
 import numpy as np
 import pytest
@@ -52,6 +53,8 @@ def test_plan_table_task_prints_stats_and_rechecks(tmp_path, tasks_dir, table, c
     assert record["stats"]["path_points"] == len(lattice) >= len(path)
     assert np.array_equal(lattice[0], path[0]) and np.array_equal(lattice[-1], path[-1])
     assert f"{record['stats']['expansions']}" in text
+    assert re.search(r"found by +the search from the start\n", text)   # 35 expansions: within the first turn
+    assert record["stats"]["direction"] == "forward"
     # Independent of the command's own re-check: a fresh checker, twice as fine.
     fresh = CollisionChecker(r2, load_scene(taskset.scene_path))
     assert verify_path(fresh, path, step=checker.resolution / 8).ok
