@@ -24,6 +24,7 @@ aastar_planner:
     goal_connect_steps: 0.0       # goal region in steps per joint; 0 = every expanded point tries the goal
     bidirectional: true           # a search from the goal takes turns with the forward one; the first path answers
     bidirectional_slice: 100      # expansions per turn
+    bidirectional_after: 1000     # expansions of the forward search alone before the search from the goal starts
     shortcut: true                # straighten the found path between its own points (checked) before timing it
     learning:
       enabled: true

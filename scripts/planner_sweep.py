@@ -10,7 +10,8 @@ config/tasks/*_train.yaml, never on the evaluation sets the benchmark measures, 
     .venv/bin/python scripts/planner_sweep.py --epsilons 5 --guide-turns 1,2,4,9
     .venv/bin/python scripts/planner_sweep.py --augmented --epsilons 5 --guide-turns 1,2,4
     .venv/bin/python scripts/planner_sweep.py --augmented --epsilons 5 --guide-turns 2 --levers 0.2,0.4,0.8
-    .venv/bin/python scripts/planner_sweep.py --augmented --epsilons 3 --guide-turns 2 --levers 0.2 --slices 0,50,100,200
+    .venv/bin/python scripts/planner_sweep.py --augmented --epsilons 3 --guide-turns 2 --levers 0.2 --slices 0,100 \
+        --afters 0,500,1000,2000
 
 --augmented plans the benchmark's training sets instead of the files alone: each file's tasks plus 3 jittered
 copies of each (aastar bench's defaults, seed 1), the sets the benchmark learns on.
@@ -64,6 +65,8 @@ def main() -> None:
     parser.add_argument("--voxels", default="0.08", help="comma-separated guide voxel edges [m] (GuideOptions.voxel)")
     parser.add_argument("--slices", default="100",
                         help="comma-separated bidirectional turns [expansions] (0 = forward search only)")
+    parser.add_argument("--afters", default="0",
+                        help="comma-separated forward expansions before the search from the goal starts")
     parser.add_argument("--suffix", default="_train", help="task-set file suffix (default _train)")
     parser.add_argument("--scenes", default="free,table,window,shelf")
     parser.add_argument("--max-expansions", type=int, default=40000)
@@ -76,15 +79,21 @@ def main() -> None:
     settings = list(itertools.product(numbers(args.epsilons), numbers(args.connect_steps),
                                       numbers(args.guide_turns, int), numbers(args.levers),
                                       numbers(args.clearances), numbers(args.voxels),
-                                      numbers(args.slices, int)))
+                                      numbers(args.slices, int), numbers(args.afters, int)))
     robot = RobotModel.manutec_r2()
     total = dict.fromkeys(settings, 0.0)
     for scene, path, checker, tasks in task_sets(robot, args):
+        # Untimed warm-up: the scene's guide grid and the unit matrix's lattice are built once and kept, which
+        # would otherwise be charged to the first setting.
+        warm = JointSpacePlanner(robot, checker)
+        warm.guide(tasks[0].goal)
+        warm.plan(tasks[0].start, tasks[0].goal)
         for setting in settings:
-            eps, steps, turns, lever, clearance, voxel, turn = setting
+            eps, steps, turns, lever, clearance, voxel, turn, after = setting
             options = PlannerOptions(epsilon=eps, connect_steps=steps, guide_turns=turns,
                                      guide_options=GuideOptions(voxel=voxel, clearance=clearance, lever=lever),
                                      bidirectional=turn > 0, bidirectional_slice=max(turn, 1),
+                                     bidirectional_after=after,
                                      max_expansions=args.max_expansions)
             planner = JointSpacePlanner(robot, checker, options=options)
             cells, summed = [], 0.0
@@ -104,9 +113,9 @@ def main() -> None:
 
 def label(setting) -> str:
     """Return a short name of a sweep setting."""
-    eps, steps, turns, lever, clearance, voxel, turn = setting
+    eps, steps, turns, lever, clearance, voxel, turn, after = setting
     return (f"eps {eps:g} connect {steps:g} turns {turns} lever {lever:g} clearance {clearance:g} voxel {voxel:g} "
-            f"slice {turn}")
+            f"slice {turn} after {after}")
 
 
 if __name__ == "__main__":

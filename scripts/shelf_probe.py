@@ -6,10 +6,11 @@ tasks and the benchmark's checker (margin SAFE_MARGIN). Prints one Markdown row 
 OMPL vertices) and planning time per task, tasks solved, summed and median time.
 
     .venv/bin/python scripts/shelf_probe.py --settings 3:0.2,5:0.4,3:0.4,5:0.2 --tasks 12
-    .venv/bin/python scripts/shelf_probe.py --settings 3:0.2:0,3:0.2:50,3:0.2:100,3:0.2:200
+    .venv/bin/python scripts/shelf_probe.py --settings 3:0.2:0,3:0.2:100:0,3:0.2:100:500,3:0.2:100:1000
 
---settings lists epsilon:guide_lever[:slice] settings of the AA* unit matrix (JointSpacePlanner defaults
-otherwise); slice is the bidirectional turn in expansions, 0 = the forward search alone.
+--settings lists epsilon:guide_lever[:slice[:after]] settings of the AA* unit matrix (JointSpacePlanner defaults
+otherwise); slice is the bidirectional turn in expansions (0 = the forward search alone), after the forward
+search's expansions before the search from the goal starts.
 """
 
 from __future__ import annotations
@@ -71,8 +72,8 @@ def row(label: str, cells: list[tuple[bool, int, float]]) -> str:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--settings", default="3:0.2:0,3:0.2:100",
-                        help="comma-separated epsilon:guide_lever[:bidirectional slice, 0 = forward only] settings")
+    parser.add_argument("--settings", default="3:0.2:0,3:0.2:100:1000",
+                        help="comma-separated epsilon:guide_lever[:bidirectional slice (0 = forward only)[:after]]")
     parser.add_argument("--tasks", type=int, default=12, help="random tasks (default 12)")
     parser.add_argument("--seed", type=int, default=2026, help="seed of the random tasks (default 2026)")
     parser.add_argument("--max-expansions", type=int, default=40000, help="AA* expansion budget (default 40000)")
@@ -88,9 +89,10 @@ def main() -> None:
         fields = setting.split(":")
         eps, lever = float(fields[0]), float(fields[1])
         turn = int(fields[2]) if len(fields) > 2 else PlannerOptions().bidirectional_slice
+        after = int(fields[3]) if len(fields) > 3 else PlannerOptions().bidirectional_after
         planner = JointSpacePlanner(robot, checker, options=PlannerOptions(
             epsilon=eps, guide_options=GuideOptions(lever=lever), max_expansions=args.max_expansions,
-            bidirectional=turn > 0, bidirectional_slice=max(turn, 1)))
+            bidirectional=turn > 0, bidirectional_slice=max(turn, 1), bidirectional_after=after))
         cells = []
         for _, start, goal in tasks:
             t0 = time.perf_counter()
@@ -98,7 +100,7 @@ def main() -> None:
                 cells.append((True, planner.plan(start, goal).expansions, time.perf_counter() - t0))
             except AAStarError:
                 cells.append((False, 0, time.perf_counter() - t0))
-        way = f"both directions, turns of {turn}" if turn > 0 else "forward only"
+        way = f"both directions, turns of {turn} after {after}" if turn > 0 else "forward only"
         print(row(f"AA* unit, ε {eps:g}, lever {lever:g}, {way}", cells), flush=True)
 
     from aastar_ros.bench.ompl_planners import OmplJointPlanner, OmplOptions, seed_ompl

@@ -79,6 +79,8 @@ class SearchOptions:
         bidirectional: also search from the goal (rows reversed), in turns with the forward search; the first
             to find a path answers (see the module's docstring).
         bidirectional_slice: expansions per turn of the two searches (integer >= 1).
+        bidirectional_after: expansions the forward search makes alone before the search from the goal takes its
+            first turn (integer >= 0): tasks the forward search solves within them cost nothing extra.
     """
 
     epsilon: float = 1.0
@@ -93,6 +95,7 @@ class SearchOptions:
     guide_turns: int = 1
     bidirectional: bool = False
     bidirectional_slice: int = 100
+    bidirectional_after: int = 0
 
     def __post_init__(self):
         def bad(name, why):
@@ -121,6 +124,9 @@ class SearchOptions:
         if (not isinstance(self.bidirectional_slice, int) or isinstance(self.bidirectional_slice, bool)
                 or self.bidirectional_slice < 1):
             bad("bidirectional_slice", "must be an integer >= 1")
+        if (not isinstance(self.bidirectional_after, int) or isinstance(self.bidirectional_after, bool)
+                or self.bidirectional_after < 0):
+            bad("bidirectional_after", "must be an integer >= 0")
         if not isinstance(self.guide_after, int) or self.guide_after < 0:
             bad("guide_after", "must be an integer >= 0")
         if self.timeout is not None and (not isinstance(self.timeout, (int, float))
@@ -594,9 +600,10 @@ def _total(searches: list) -> dict:
 def _first_pass(searches: list, eps: float, options: SearchOptions):
     """Run the first pass; return (search, budget reason or None).
 
-    One search: its pass. Two: they take turns of options.bidirectional_slice expansions, sharing the
-    expansion budget, until one finds a path (returned), a budget ends (returned with its reason) or both
-    run out of reference points (the last one returned, without a path).
+    One search: its pass. Two: the forward search makes options.bidirectional_after expansions alone, then
+    they take turns of options.bidirectional_slice expansions, sharing the expansion budget, until one finds a
+    path (returned), a budget ends (returned with its reason) or both run out of reference points (the last one
+    returned, without a path).
     """
     if len(searches) == 1:
         return searches[0], searches[0].improve(eps)
@@ -604,6 +611,8 @@ def _first_pass(searches: list, eps: float, options: SearchOptions):
     while True:
         for each in list(live):
             turn = options.bidirectional_slice
+            if each is searches[0] and each.count.expansions == 0 and options.bidirectional_after > 0:
+                turn = options.bidirectional_after
             if options.max_expansions is not None:
                 left = options.max_expansions - sum(s.count.expansions for s in searches)
                 if left <= 0:

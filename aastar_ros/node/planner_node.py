@@ -80,6 +80,8 @@ PARAMETERS = {
     "bidirectional": (True, "Also search from the goal (rows reversed), in turns with the forward search; the first "
                             "to find a path answers."),
     "bidirectional_slice": (100, "Expansions per turn of the two searches (>= 1)."),
+    "bidirectional_after": (1000, "Expansions the search from the start makes alone before the search from the goal "
+                                  "starts (>= 0): tasks it solves within them cost nothing extra."),
     "shortcut": (True, "Straighten the found path between its own points where the motion check allows, before "
                        "timing it (deterministic; path_points and path_cost stay the search's)."),
     "learning.enabled": (True, "Apply a learning step after plans requested with learn = true."),
@@ -183,6 +185,8 @@ class PlannerNode(Node):
             raise ConfigError(f"guide_lever must be a finite length > 0 m/rad, got {p['guide_lever']}")
         if p["bidirectional_slice"] < 1:
             raise ConfigError(f"bidirectional_slice must be >= 1 expansion, got {p['bidirectional_slice']}")
+        if p["bidirectional_after"] < 0:
+            raise ConfigError(f"bidirectional_after must be >= 0 expansions, got {p['bidirectional_after']}")
         if not (p["timeout"] > 0 and math.isfinite(p["timeout"])):
             raise ConfigError(f"timeout must be > 0 s, got {p['timeout']}")
         self.planner_options = PlannerOptions(
@@ -192,7 +196,8 @@ class PlannerNode(Node):
             guide=p["guide"], guide_after=max(0, p["guide_after"]), guide_turns=p["guide_turns"],
             guide_options=GuideOptions(lever=p["guide_lever"]), shortcut=p["shortcut"],
             connect_steps=p["goal_connect_steps"] if p["goal_connect_steps"] > 0 else math.inf,
-            bidirectional=p["bidirectional"], bidirectional_slice=p["bidirectional_slice"])
+            bidirectional=p["bidirectional"], bidirectional_slice=p["bidirectional_slice"],
+            bidirectional_after=p["bidirectional_after"])
         self.planner_options.search_options()   # validates epsilon and friends now, naming the field
 
         scene_path = _resolve(p["scene_file"], paths.config_dir() / "scenes", "scene_file")

@@ -83,6 +83,9 @@ def add_robot_arguments(parser: argparse.ArgumentParser) -> None:
                         help="search from the start alone, without the search from the goal that takes turns with it")
     search.add_argument("--bidirectional-slice", type=int, default=d.bidirectional_slice, metavar="N",
                         help="expansions per turn of the searches from the start and from the goal " + DEFAULTS_NOTE)
+    search.add_argument("--bidirectional-after", type=int, default=d.bidirectional_after, metavar="N",
+                        help="expansions of the search from the start alone before the search from the goal starts "
+                             + DEFAULTS_NOTE)
     search.add_argument("--no-shortcut", action="store_true",
                         help="return the lattice path as found, without straightening it between its own points")
 
@@ -112,6 +115,7 @@ def check_numbers(args) -> None:
     need(args.guide_turns >= 1, "--guide-turns", args.guide_turns, "an integer >= 1")
     need(math.isfinite(args.guide_lever) and args.guide_lever > 0, "--guide-lever", args.guide_lever, "> 0 m/rad")
     need(args.bidirectional_slice >= 1, "--bidirectional-slice", args.bidirectional_slice, "an integer >= 1")
+    need(args.bidirectional_after >= 0, "--bidirectional-after", args.bidirectional_after, "an integer >= 0")
     need(args.goal_connect_steps > 0, "--goal-connect-steps", args.goal_connect_steps, "> 0 steps (inf = every point)")
     need(math.isfinite(args.final_epsilon) and args.final_epsilon >= 1, "--final-epsilon", args.final_epsilon,
          ">= 1")
@@ -140,6 +144,7 @@ def planner_options(args, anytime: bool = False):
                           guide=not args.no_guide, shortcut=not args.no_shortcut,
                           guide_turns=args.guide_turns, connect_steps=args.goal_connect_steps,
                           bidirectional=not args.forward_only, bidirectional_slice=args.bidirectional_slice,
+                          bidirectional_after=args.bidirectional_after,
                           guide_options=replace(d.guide_options, lever=args.guide_lever))
 
 

@@ -44,6 +44,12 @@ class PlannerOptions:
     bidirectional: a search from the goal takes turns with the forward search (SearchOptions.bidirectional), with
         its own workspace guide towards the start; the first to find a path answers.
     bidirectional_slice: expansions per turn of the two searches.
+    bidirectional_after: expansions the forward search makes alone before the search from the goal starts.
+        Default 1000, chosen on the benchmark's training sets and a probe of random shelf tasks
+        (scripts/planner_sweep.py --augmented --slices 0,100 --afters 0,500,1000,2000, scripts/shelf_probe.py; README
+        "Both directions"): with 1000 every training task is solved exactly as by the forward search alone
+        (6,438 shelf expansions summed; 11,497 with 0, 8,034 with 500), while the probe's solved tasks go from 8
+        to 11 of 12.
     shortcut: straighten the found path where the motion check allows (greedy shortcut between its own
         points, result.shortcut_path, core/shortcut.py); the time it takes is part of result.time.
     shortcut_rounds: corner-cutting rounds after the greedy pass of a single-pass plan (0 = none: they cost
@@ -69,6 +75,7 @@ class PlannerOptions:
     connect_steps: float = math.inf
     bidirectional: bool = True
     bidirectional_slice: int = 100
+    bidirectional_after: int = 1000
     shortcut: bool = True
     shortcut_rounds: int = 0
     anytime_shortcut_rounds: int = 2
@@ -87,7 +94,8 @@ class PlannerOptions:
                              max_expansions=self.max_expansions, timeout=self.timeout,
                              guide_after=self.guide_after, connect_steps=self.connect_steps,
                              guide_turns=self.guide_turns, bidirectional=self.bidirectional,
-                             bidirectional_slice=self.bidirectional_slice)
+                             bidirectional_slice=self.bidirectional_slice,
+                             bidirectional_after=self.bidirectional_after)
 
 
 class JointSpacePlanner:

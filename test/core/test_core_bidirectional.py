@@ -83,6 +83,17 @@ def test_a_slice_longer_than_the_forward_search_changes_nothing():
     assert (both.rows, both.cost, both.expansions, both.reference_points, both.state_checks, both.direction) == (
         forward.rows, forward.cost, forward.expansions, forward.reference_points, forward.state_checks, "forward")
     assert both.extra["expansions_by_direction"] == [forward.expansions, 0]
+    # A head start one longer than the forward search's expansions: the turn ends only at the next entry after
+    # them, which is the goal's.
+    ahead = plan(*args, SearchOptions(epsilon=2.0, bidirectional=True, bidirectional_slice=1,
+                                      bidirectional_after=forward.expansions + 1))
+    np.testing.assert_array_equal(ahead.path, forward.path)
+    assert ahead.extra["expansions_by_direction"] == [forward.expansions, 0]
+    # Two short of it: the search from the goal gets turns of one expansion each time the forward one pauses.
+    close = plan(*args, SearchOptions(epsilon=2.0, bidirectional=True, bidirectional_slice=1,
+                                      bidirectional_after=forward.expansions - 2))
+    assert close.extra["expansions_by_direction"][1] >= 1
+    assert sum(close.extra["expansions_by_direction"]) == close.expansions
 
 
 def reverse_graph(matrix, p, world):
@@ -94,8 +105,8 @@ def reverse_graph(matrix, p, world):
 
 @settings(derandomize=True, max_examples=60, deadline=None, database=None,
           suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
-@given(problems(), st.sampled_from([1, 3, 100]))
-def test_both_directions_match_their_oracles(p, turn):
+@given(problems(), st.sampled_from([1, 3, 100]), st.sampled_from([0, 0, 2, 50]))
+def test_both_directions_match_their_oracles(p, turn, after):
     matrix, world = build(p)
     q, region = p["quantum"], p.get("connect", 1.0)
     best = {"forward": Graph(matrix, p["start"], p["goal"], world.cell_free, world.is_motion_valid, q,
@@ -104,7 +115,8 @@ def test_both_directions_match_their_oracles(p, turn):
     args = (matrix, p["start"], p["goal"], world.is_state_valid, world.is_motion_valid)
 
     def options(**fields):
-        return SearchOptions(quantum=q, connect_steps=region, bidirectional=True, bidirectional_slice=turn, **fields)
+        return SearchOptions(quantum=q, connect_steps=region, bidirectional=True, bidirectional_slice=turn,
+                             bidirectional_after=after, **fields)
 
     if all(math.isinf(v) for v in best.values()):
         with pytest.raises(SearchExhaustedError):

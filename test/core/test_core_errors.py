@@ -101,6 +101,8 @@ def test_invalid_input_types():
     (dict(bidirectional_slice=0), "bidirectional_slice"),
     (dict(bidirectional_slice=True), "bidirectional_slice"),
     (dict(bidirectional_slice=2.5), "bidirectional_slice"),
+    (dict(bidirectional_after=-1), "bidirectional_after"),
+    (dict(bidirectional_after=1.5), "bidirectional_after"),
     (dict(connect_steps=-1.0), "connect_steps"),
     (dict(connect_steps=math.nan), "connect_steps"),
     (dict(epsilon_step=-1.0), "epsilon_step"),

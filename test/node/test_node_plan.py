@@ -191,8 +191,9 @@ def test_goal_region_parameter_reaches_the_planner_and_is_validated(ros, planner
     assert default.planner_options.guide_options.lever == 0.2
     assert default.planner_options.search_options().bidirectional is True
     assert default.planner_options.search_options().bidirectional_slice == 100
+    assert default.planner_options.search_options().bidirectional_after == 1000
     node = ros.start_planner(namespace="region", scene_file="free.yaml", goal_connect_steps=2.0,
-                             guide_lever=0.35, bidirectional=False, bidirectional_slice=25,
+                             guide_lever=0.35, bidirectional=False, bidirectional_slice=25, bidirectional_after=0,
                              matrix_file=str(tmp_path / "region.json"))
     try:
         assert node.planner_options.connect_steps == 2.0
@@ -200,11 +201,15 @@ def test_goal_region_parameter_reaches_the_planner_and_is_validated(ros, planner
         assert node.planner_options.guide_options.lever == 0.35
         assert node.planner_options.search_options().bidirectional is False
         assert node.planner_options.search_options().bidirectional_slice == 25
+        assert node.planner_options.search_options().bidirectional_after == 0
     finally:
         ros.stop_planner(node)
     with pytest.raises(ConfigError, match="goal_connect_steps must be >= 0"):
         ros.start_planner(namespace="bad_region", scene_file="free.yaml", goal_connect_steps=-1.0,
                           matrix_file=str(tmp_path / "bad.json"))
+    with pytest.raises(ConfigError, match="bidirectional_after must be >= 0 expansions, got -5"):
+        ros.start_planner(namespace="bad_after", scene_file="free.yaml", bidirectional_after=-5,
+                          matrix_file=str(tmp_path / "bad_after.json"))
     with pytest.raises(ConfigError, match="bidirectional_slice must be >= 1 expansion, got 0"):
         ros.start_planner(namespace="bad_slice", scene_file="free.yaml", bidirectional_slice=0,
                           matrix_file=str(tmp_path / "bad_slice.json"))

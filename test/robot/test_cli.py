@@ -110,6 +110,8 @@ def test_plan_usage_errors_exit_2(table, capsys):
     assert "--guide-lever must be > 0 m/rad, got -0.1" in capsys.readouterr().err
     assert cli.main(["plan", "--tasks", str(taskset.source), "--task", "train_a", "--bidirectional-slice", "0"]) == 2
     assert "--bidirectional-slice must be an integer >= 1, got 0" in capsys.readouterr().err
+    assert cli.main(["plan", "--tasks", str(taskset.source), "--task", "train_a", "--bidirectional-after", "-1"]) == 2
+    assert "--bidirectional-after must be an integer >= 0, got -1" in capsys.readouterr().err
     assert cli.main(["plan", "--tasks", str(taskset.source), "--task", "train_a", "--goal-connect-steps", "nan"]) == 2
     assert "--goal-connect-steps must be > 0" in capsys.readouterr().err
     with pytest.raises(SystemExit) as exc:
@@ -178,7 +180,8 @@ def test_help_explains_options_with_units(command, units, capsys):
     for unit in units:
         assert unit in text
     for option in ("--epsilon", "--timeout", "--resolution", "--no-guide", "--guide-turns", "--guide-lever",
-                   "--goal-connect-steps", "--forward-only", "--bidirectional-slice", "--urdf"):
+                   "--goal-connect-steps", "--forward-only", "--bidirectional-slice",
+                   "--bidirectional-after", "--urdf"):
         assert option in text
 
 
@@ -191,6 +194,7 @@ def test_direction_options_reach_the_planner():
     cli_plan.add_arguments(parser)
     default = cli_plan.planner_options(parser.parse_args(["--scene", "free"])).search_options()
     assert default.bidirectional is True and default.bidirectional_slice == 100
-    chosen = cli_plan.planner_options(parser.parse_args(["--scene", "free", "--forward-only",
-                                                         "--bidirectional-slice", "40"])).search_options()
-    assert chosen.bidirectional is False and chosen.bidirectional_slice == 40
+    assert default.bidirectional_after == 1000
+    chosen = cli_plan.planner_options(parser.parse_args(["--scene", "free", "--forward-only", "--bidirectional-slice",
+                                                         "40", "--bidirectional-after", "0"])).search_options()
+    assert chosen.bidirectional is False and chosen.bidirectional_slice == 40 and chosen.bidirectional_after == 0

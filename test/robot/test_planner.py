@@ -134,14 +134,18 @@ def test_a_shortcut_within_the_budget_is_marked_complete(r2, tasks_dir):
 
 
 def test_the_search_from_the_goal_answers_with_a_path_from_the_start(r2, tasks_dir):
-    """Both directions (the default): on window through_from_right the search from the goal finds a path first; the
-    answer runs from the start to the goal, passes the dense re-check and takes fewer expansions than forward alone."""
+    """Both directions from the first expansion: on window through_from_right the search from the goal finds a path
+    first; the answer runs from the start to the goal, passes the dense re-check and takes fewer expansions than
+    forward alone. With the default head start of the forward search (1000 expansions) the forward one answers."""
     ts = load_tasks(tasks_dir / "window.yaml", r2)
     task = next(t for t in ts if t.name == "through_from_right")
     start, goal = np.array(task.start), np.array(task.goal)
-    both = _plan_and_verify(r2, ts.scene(), start, goal)
+    both = _plan_and_verify(r2, ts.scene(), start, goal, bidirectional_after=0)
     assert both.direction == "reverse" and both.rows[0] == CONNECT
     forward = _plan_and_verify(r2, ts.scene(), start, goal, bidirectional=False)
     assert forward.direction == "forward" and forward.rows[-1] == CONNECT
     assert both.expansions < forward.expansions
     assert sum(both.extra["expansions_by_direction"]) == both.expansions
+    default = _plan_and_verify(r2, ts.scene(), start, goal)
+    np.testing.assert_array_equal(default.path, forward.path)
+    assert default.direction == "forward" and default.extra["expansions_by_direction"] == [forward.expansions, 0]
