@@ -17,6 +17,7 @@ which is still an admissible, consistent bound (each y.d is), only less informed
 
 from __future__ import annotations
 
+import copy
 import functools
 import itertools
 import math
@@ -41,12 +42,9 @@ class Lattice:
 
     @staticmethod
     @functools.lru_cache(maxsize=64)
-    def of(matrix, quantum: float, reverse: bool = False) -> "Lattice":
-        """Return the lattice of an AdaptiveMatrix (immutable, so built once and kept).
-
-        reverse: the lattice of the negated rows, on which a search from the goal walks the rows backwards.
-        """
-        return Lattice(-matrix.moves if reverse else matrix.moves, matrix.costs, quantum)
+    def of(matrix, quantum: float) -> "Lattice":
+        """Return the lattice of an AdaptiveMatrix (immutable, so built once and kept)."""
+        return Lattice(matrix.moves, matrix.costs, quantum)
 
     def __init__(self, moves: np.ndarray, costs: np.ndarray, quantum: float):
         if not (quantum > 0 and math.isfinite(quantum)):
@@ -72,6 +70,25 @@ class Lattice:
         # point, h = max over duals of (duals_q @ (goal_key - key) - duals_q @ step_i).
         self.duals_q = self.duals * self.quantum
         self.dual_steps = self.duals_q @ self.steps.T             # (n_duals, m)
+        self._reversed: Lattice | None = None
+
+    def reversed(self) -> "Lattice":
+        """Return the lattice of the negated rows, on which a search from the goal walks the rows backwards.
+
+        Derived from this one, without solving anything again: the negated rows span the space as these do,
+        and y is dual-feasible for them exactly when -y is for these (LP'(d) = LP(-d)).
+        """
+        if self._reversed is None:
+            other = copy.copy(self)
+            other.steps, other.moves, other.duals = -self.steps, -self.moves, -self.duals
+            other.step_tuples = [tuple(row) for row in other.steps.tolist()]
+            other.reach_lo = np.minimum(0, other.steps.min(axis=0)) - 1e-6
+            other.reach_hi = np.maximum(0, other.steps.max(axis=0)) + 1e-6
+            other.duals_q = -self.duals_q
+            other.dual_steps = other.duals_q @ other.steps.T        # equal to this lattice's
+            other._reversed = self
+            self._reversed = other
+        return self._reversed
 
     # -- positive span ---------------------------------------------------------------------------
     def _check_positive_span(self) -> None:

@@ -20,9 +20,10 @@ negative and the most positive row component, 0 included; by default one step). 
 the goal reaches it too.
 
 Both directions. With ``bidirectional`` a second search runs from the goal towards the start on the lattice of
-the negated rows (anchored at the goal; its edge from a to b is the forward motion b -> a). The two take turns of
-``bidirectional_slice`` expansions; the first to find a path answers, reversed into a path from the start made of
-the same rows, and alone goes on improving it. A narrow way out of the goal's surroundings is often easy to find
+the negated rows (anchored at the goal; its edge from a to b is the forward motion b -> a). Once the forward
+search has made ``bidirectional_after`` expansions alone, the two take turns of ``bidirectional_slice``
+expansions; the first to find a path answers, reversed into a path from the start made of the same rows, and alone
+goes on improving it. A narrow way out of the goal's surroundings is often easy to find
 from the goal and hard to hit from the start (and the other way round); a search that runs out of reference
 points leaves the turns to the other. The bounds of an answer refer to the lattice of the search that found it.
 
@@ -221,7 +222,9 @@ class _Search:
         self.options = options
         self.guide = guide
         self.reverse = reverse     # a search from the goal: `start` is the task's goal, rows negated
-        self.lattice = Lattice.of(matrix, float(options.quantum), reverse)
+        self.lattice = Lattice.of(matrix, float(options.quantum))
+        if reverse:
+            self.lattice = self.lattice.reversed()
         self.start, self.goal = start, goal
         self.state_ok, self.motion_ok = is_state_valid, is_motion_valid
         self.goal_off = (goal - start) / options.quantum           # goal offset in quanta (float)

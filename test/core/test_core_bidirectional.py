@@ -133,3 +133,34 @@ def test_both_directions_match_their_oracles(p, turn, after):
             assert math.isclose(result.cost, optimum, rel_tol=1e-9, abs_tol=1e-9)
         first, second = result.extra.get("expansions_by_direction", [result.expansions, 0])
         assert first + second == result.expansions
+
+
+@pytest.mark.parametrize("inexact", [False, True])
+def test_the_reversed_lattice_equals_the_lattice_of_the_negated_rows(inexact, monkeypatch):
+    from aastar_ros.core import lattice as lattice_module
+
+    if inexact:
+        monkeypatch.setattr(lattice_module, "MAX_VERTEX_SUBSETS", 0)
+    rng = np.random.default_rng(3)
+    moves = np.vstack([np.eye(3), -np.eye(3), rng.uniform(-2, 2, size=(4, 3))])
+    costs = rng.uniform(0.5, 3.0, size=len(moves))
+    forward = lattice_module.Lattice(moves, costs, 0.01)
+    built = lattice_module.Lattice(-moves, costs, 0.01)
+    derived = forward.reversed()
+    assert derived.exact == built.exact == (not inexact) and derived.reversed() is forward
+    np.testing.assert_array_equal(derived.steps, built.steps)
+    np.testing.assert_array_equal(derived.reach_lo, built.reach_lo)
+    np.testing.assert_array_equal(derived.reach_hi, built.reach_hi)
+    assert derived.step_tuples == built.step_tuples
+    goal = rng.integers(-300, 300, size=3).astype(float)
+    keys = rng.integers(-300, 300, size=(50, 3))
+    if not inexact:   # the exact bound is the LP itself: the same whichever vertices represent it
+        np.testing.assert_allclose(derived.heuristic(goal, keys), built.heuristic(goal, keys), atol=1e-9)
+        np.testing.assert_allclose(derived.successor_heuristic(goal, keys[0]), built.successor_heuristic(goal, keys[0]),
+                                   atol=1e-9)
+    for d in rng.uniform(-1, 1, size=(10, 3)):
+        assert math.isclose(derived.connect_cost(d), built.connect_cost(d), rel_tol=1e-7, abs_tol=1e-9)
+        assert math.isclose(derived.connect_cost(d), forward.connect_cost(-d), rel_tol=1e-7, abs_tol=1e-9)
+    # The subset of duals stays admissible for the negated rows: never above the LP.
+    lp = np.array([built._lp((goal - k) * 0.01) for k in keys])
+    assert np.all(derived.heuristic(goal, keys) <= lp + 1e-7)
