@@ -115,13 +115,18 @@ def test_trajectory_is_collision_free_when_replayed_densely(planner, free_checke
     response = RosHarness.call(client, plan_request(start=(-1.0, 0.2, 1.5, 0.5, 0.5, 0.5),
                                                     goal=(1.2, 0.6, 0.8, -0.5, 1.0, -0.5)))
     assert response.error_code == R.SUCCESS, response.message
-    times, pos, vel = trajectory_arrays(response.trajectory)
+    _assert_replays_collision_free(response.trajectory, free_checker)
+
+
+def _assert_replays_collision_free(trajectory, checker):
+    """Replay a trajectory by cubic Hermite interpolation, 9 states per interval, and check each state."""
+    times, pos, vel = trajectory_arrays(trajectory)
     for i in range(len(times) - 1):
         h = times[i + 1] - times[i]
         for s in np.linspace(0.0, 1.0, 9):
             q = ((2 * s**3 - 3 * s**2 + 1) * pos[i] + (s**3 - 2 * s**2 + s) * h * vel[i]
                  + (-2 * s**3 + 3 * s**2) * pos[i + 1] + (s**3 - s**2) * h * vel[i + 1])
-            assert free_checker.explain(q) is None, (i, s)
+            assert checker.explain(q) is None, (i, s)
 
 
 CASES = [
@@ -216,3 +221,33 @@ def test_goal_region_parameter_reaches_the_planner_and_is_validated(ros, planner
     with pytest.raises(ConfigError, match="guide_lever must be a finite length > 0 m/rad, got 0.0"):
         ros.start_planner(namespace="bad_lever", scene_file="free.yaml", guide_lever=0.0,
                           matrix_file=str(tmp_path / "bad_lever.json"))
+
+
+def test_a_path_found_from_the_goal_is_sent_from_the_start(ros, tmp_path):
+    """With the search from the goal taking turns from the first expansion, window through_from_right is answered
+    by it (the same plan in-process says so); the node's trajectory still starts exactly at the start, ends exactly
+    at the goal and replays collision-free."""
+    from aastar_ros.robot.checker import SAFE_MARGIN
+    from aastar_ros.robot.planner import JointSpacePlanner, PlannerOptions
+    from aastar_ros.robot.tasks import load_tasks
+
+    tasks = load_tasks(paths.config_dir() / "tasks" / "window.yaml", RobotModel.manutec_r2())
+    task = next(t for t in tasks if t.name == "through_from_right")
+    robot = RobotModel.manutec_r2()
+    checker = CollisionChecker(robot, tasks.scene(), margin=SAFE_MARGIN)
+    expected = JointSpacePlanner(robot, checker, options=PlannerOptions(bidirectional_after=0, timeout=10.0)).plan(
+        task.start, task.goal)
+    assert expected.direction == "reverse"
+    node = ros.start_planner(namespace="both", scene_file="window.yaml", bidirectional_after=0,
+                             matrix_file=str(tmp_path / "both.json"))
+    try:
+        client = ros.client(PlanPath, "/both/aastar_planner/plan")
+        response = ros.call(client, plan_request(start=tuple(task.start), goal=tuple(task.goal), timeout=10.0))
+    finally:
+        ros.stop_planner(node)
+    assert response.error_code == R.SUCCESS, response.message
+    assert (response.expansions, response.path_points) == (expected.expansions, expected.path_points)
+    _times, pos, _vel = trajectory_arrays(response.trajectory)
+    np.testing.assert_array_equal(pos[0], task.start)
+    np.testing.assert_array_equal(pos[-1], task.goal)
+    _assert_replays_collision_free(response.trajectory, CollisionChecker(robot, tasks.scene()))
