@@ -84,8 +84,7 @@ class Lattice:
             other.step_tuples = [tuple(row) for row in other.steps.tolist()]
             other.reach_lo = np.minimum(0, other.steps.min(axis=0)) - 1e-6
             other.reach_hi = np.maximum(0, other.steps.max(axis=0)) + 1e-6
-            other.duals_q = -self.duals_q
-            other.dual_steps = other.duals_q @ other.steps.T        # equal to this lattice's
+            other.duals_q = -self.duals_q      # dual_steps = duals_q @ steps.T: both negated, so it is kept
             other._reversed = self
             self._reversed = other
         return self._reversed

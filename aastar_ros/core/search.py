@@ -268,7 +268,6 @@ class _Search:
             raise InvalidStartError(f"start {self.start.tolist()} is not a valid state")
         if not self.state_ok(self.goal):
             raise InvalidGoalError(f"goal {self.goal.tolist()} is not a valid state")
-        self.state_cache[(0,) * len(self.start)] = True
 
     def state_valid(self, key) -> bool:
         ok = self.state_cache.get(key)
@@ -309,9 +308,13 @@ class _Search:
 
     # -- one ARA* pass ------------------------------------------------------------------------------
     def begin(self, eps: float) -> None:
-        """Open the first pass at `eps` with the start point alone."""
+        """Open the first pass at `eps` with the start point alone (a valid state: `check_ends` checked it)."""
+        origin = (0,) * len(self.start)
+        self.state_cache[origin] = True
+        self.seen.add(origin)
+        self.count.generated = 1
         h0 = float(self.lattice.heuristic(self.goal_off, np.zeros((1, len(self.start))))[0])
-        self.lists = [[(eps * h0, 0.0, 0, 0.0, h0, h0, (0,) * len(self.start), None, None)]]
+        self.lists = [[(eps * h0, 0.0, 0, 0.0, h0, h0, origin, None, None)]]
         self.incons = []
 
     def improve(self, eps: float) -> str | None:
@@ -509,9 +512,6 @@ def plan(matrix: AdaptiveMatrix, start, goal, is_state_valid: StateCheck, is_mot
     count = search.count
     search.check_ends()
 
-    start_key = (0,) * matrix.k
-    search.seen.add(start_key)
-    count.generated = 1
     if np.all(np.abs(search.goal_off) < 0.5):
         # Start and goal share a reference point: the path is the direct segment (or nothing).
         count.motion_checks += 1
@@ -526,12 +526,8 @@ def plan(matrix: AdaptiveMatrix, start, goal, is_state_valid: StateCheck, is_mot
     searches = [search]
     if options.bidirectional:
         # Its edge a -> b is the forward motion b -> a; the start and the goal are checked already.
-        back = _Search(matrix, goal, start, is_state_valid, lambda a, b: is_motion_valid(b, a), options,
-                       started, reverse_guide, reverse=True)
-        back.state_cache[start_key] = True
-        back.seen.add(start_key)
-        back.count.generated = 1
-        searches.append(back)
+        searches.append(_Search(matrix, goal, start, is_state_valid, lambda a, b: is_motion_valid(b, a), options,
+                                started, reverse_guide, reverse=True))
     eps = float(options.epsilon)
     for each in searches:
         each.begin(eps)

@@ -102,18 +102,15 @@ def test_plan_usage_errors_exit_2(table, capsys):
     assert cli.main(["plan", "--scene", scene]) == 2
     assert cli.main(["plan", "--tasks", str(taskset.source)]) == 2
     assert "train_a" in capsys.readouterr().err
-    assert cli.main(["plan", "--tasks", str(taskset.source), "--task", "train_a", "--epsilon", "0.5"]) == 2
-    assert "--epsilon must be >= 1" in capsys.readouterr().err
-    assert cli.main(["plan", "--tasks", str(taskset.source), "--task", "train_a", "--guide-turns", "0"]) == 2
-    assert "--guide-turns must be an integer >= 1" in capsys.readouterr().err
-    assert cli.main(["plan", "--tasks", str(taskset.source), "--task", "train_a", "--guide-lever", "-0.1"]) == 2
-    assert "--guide-lever must be > 0 m/rad, got -0.1" in capsys.readouterr().err
-    assert cli.main(["plan", "--tasks", str(taskset.source), "--task", "train_a", "--bidirectional-slice", "0"]) == 2
-    assert "--bidirectional-slice must be an integer >= 1, got 0" in capsys.readouterr().err
-    assert cli.main(["plan", "--tasks", str(taskset.source), "--task", "train_a", "--bidirectional-after", "-1"]) == 2
-    assert "--bidirectional-after must be an integer >= 0, got -1" in capsys.readouterr().err
-    assert cli.main(["plan", "--tasks", str(taskset.source), "--task", "train_a", "--goal-connect-steps", "nan"]) == 2
-    assert "--goal-connect-steps must be > 0" in capsys.readouterr().err
+    for option, value, message in [("--epsilon", "0.5", "--epsilon must be >= 1"),
+                                   ("--guide-turns", "0", "--guide-turns must be an integer >= 1"),
+                                   ("--guide-lever", "-0.1", "--guide-lever must be > 0 m/rad, got -0.1"),
+                                   ("--bidirectional-slice", "0", "--bidirectional-slice must be an integer >= 1, got 0"),
+                                   ("--bidirectional-after", "-1",
+                                    "--bidirectional-after must be an integer >= 0, got -1"),
+                                   ("--goal-connect-steps", "nan", "--goal-connect-steps must be > 0")]:
+        assert cli.main(["plan", "--tasks", str(taskset.source), "--task", "train_a", option, value]) == 2, option
+        assert message in capsys.readouterr().err
     with pytest.raises(SystemExit) as exc:
         cli.main(["plan", "--start", "zero"])
     assert exc.value.code == 2
