@@ -12,7 +12,9 @@ is a lower bound on the cost of every path (a path is an integer n), and it is c
 LP(d) <= c_i + LP(d - v_i) for every row i. By LP duality LP(d) = max_y y.d over the vertices y of the
 polytope {y : V y <= c}, which is bounded exactly when the rows positively span the space. For small matrices
 all vertices are enumerated and LP(d) is exact; for large ones a subset of dual-feasible vectors is used,
-which is still an admissible, consistent bound (each y.d is), only less informed.
+which is still an admissible, consistent bound (each y.d is), only less informed. "Small" counts the rows
+that shape the polytope: a row parallel to a row no more expensive per length is redundant, so a matrix of
+the 2k unit rows and their longer copies is exact with the 2^k vertices of the unit rows.
 """
 
 from __future__ import annotations
@@ -106,12 +108,32 @@ class Lattice:
         return float(res.fun) if res.status == 0 else math.inf
 
     # -- dual vertices -----------------------------------------------------------------------------
-    def _dual_vertices(self) -> np.ndarray:
-        m, k = self.m, self.k
+    def _distinct_rows(self) -> np.ndarray:
+        """Return the indices of the rows whose constraints V_i y <= c_i shape the dual polytope.
+
+        A row parallel to another (same direction) at a cost per length no lower is redundant: its constraint
+        is implied by the other's. Long copies of short rows (learned weights, or rows of several lengths) add
+        no vertex, and dropping them keeps the enumeration exact for matrices many times the 2k rows.
+        """
         V, c = self.moves, self.costs
-        self._exact = math.comb(m, k) <= MAX_VERTEX_SUBSETS
+        length = np.linalg.norm(V, axis=1)
+        direction = V / length[:, None]
+        rate = c / length
+        parallel = direction @ direction.T > 1.0 - 1e-12
+        # Row j makes row i redundant: parallel, and cheaper per length, or as cheap and listed first (a strict
+        # order, so of each set of parallel rows exactly the cheapest is kept).
+        index = np.arange(self.m)
+        before = (rate[None, :] < rate[:, None]) | ((rate[None, :] == rate[:, None])
+                                                    & (index[None, :] < index[:, None]))
+        return np.flatnonzero(~np.any(parallel & before, axis=1))
+
+    def _dual_vertices(self) -> np.ndarray:
+        k = self.k
+        V, c = self.moves, self.costs
+        rows = self._distinct_rows()
+        self._exact = math.comb(rows.size, k) <= MAX_VERTEX_SUBSETS
         if self._exact:
-            subsets = np.array(list(itertools.combinations(range(m), k)), dtype=np.int64)
+            subsets = rows[np.array(list(itertools.combinations(range(rows.size), k)), dtype=np.int64)]
             A = V[subsets]                       # (s, k, k)
             b = c[subsets]                       # (s, k)
             det = np.linalg.det(A)

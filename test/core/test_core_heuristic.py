@@ -92,3 +92,32 @@ def test_row_shorter_than_the_quantum_raises_matrix_error():
     matrix = AdaptiveMatrix([[1, 0], [-1, 0], [0, 1], [0, -1], [0.1, 0.1]], [1, 1, 1, 1, 1])
     with pytest.raises(MatrixError, match="row 4 is shorter than the lattice quantum"):
         plan(matrix, (0, 0), (1, 1), lambda q: True, lambda a, b: True, SearchOptions(quantum=0.5))
+
+
+def test_longer_copies_of_the_unit_rows_keep_the_bound_exact():
+    """48 rows in 6D (the unit rows and copies 3, 5 and 10 times as long, costs alike): too many 6-row subsets to
+    enumerate, but the copies are redundant, so the bound is the unit rows' exact one, vertex for vertex."""
+    unit = AdaptiveMatrix.unit([0.1] * 6)
+    scales = (1.0, 3.0, 5.0, 10.0)
+    moves = np.vstack([unit.moves * f for f in scales])
+    costs = np.concatenate([unit.costs * f for f in scales])
+    assert math.comb(len(moves), 6) > lattice_module.MAX_VERTEX_SUBSETS
+    lat = Lattice(moves, costs, 1e-3)
+    assert lat.exact
+    assert np.array_equal(lat.duals, Lattice(unit.moves, unit.costs, 1e-3).duals)
+    check_bound(lat, np.random.default_rng(7), exact=True)
+
+
+@pytest.mark.parametrize("seed,k,m,integer", CASES)
+def test_parallel_rows_cheaper_or_dearer_per_length_keep_the_lp_bound(seed, k, m, integer):
+    """Every row gets a parallel copy of random length whose cost per length is lower, equal or higher: the
+    cheaper of each pair shapes the bound, which stays the LP of all rows."""
+    rng = np.random.default_rng(200 + seed)
+    matrix = random_spanning(rng, k, m, integer)
+    factor = rng.choice([0.5, 2.0, 3.0], size=matrix.m)
+    rate = rng.choice([0.7, 1.0, 1.3], size=matrix.m)
+    moves = np.vstack([matrix.moves, matrix.moves * factor[:, None]])
+    costs = np.concatenate([matrix.costs, matrix.costs * factor * rate])
+    lat = Lattice(moves, costs, 1e-3)
+    assert lat.exact
+    check_bound(lat, rng, exact=True)
