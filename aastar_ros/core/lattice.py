@@ -10,27 +10,27 @@ Heuristic. For an offset d to the goal, the cheapest *fractional* combination of
 
 is a lower bound on the cost of every path (a path is an integer n), and it is consistent:
 LP(d) <= c_i + LP(d - v_i) for every row i. By LP duality LP(d) = max_y y.d over the vertices y of the
-polytope {y : V y <= c}, which is bounded exactly when the rows positively span the space. For small matrices
-all vertices are enumerated and LP(d) is exact; for large ones a subset of dual-feasible vectors is used,
-which is still an admissible, consistent bound (each y.d is), only less informed. "Small" counts the rows
-that shape the polytope: a row parallel to a row no more expensive per length is redundant, so a matrix of
-the 2k unit rows and their longer copies is exact with the 2^k vertices of the unit rows.
+polytope {y : V y <= c}, which is bounded exactly when the rows positively span the space. The vertices come
+from Qhull's half-space intersection (the 12-row 6D unit matrix: 64; with its 60 two-joint diagonals: 448), so
+LP(d) is exact for any matrix whose polytope has at most MAX_DUAL_VERTICES of them; beyond that a subset of
+dual-feasible vectors is used, which is still an admissible, consistent bound (each y.d is), only less
+informed.
 """
 
 from __future__ import annotations
 
 import copy
 import functools
-import itertools
 import math
 
 import numpy as np
 from scipy.optimize import linprog
+from scipy.spatial import HalfspaceIntersection, QhullError
 
 from .errors import MatrixError
 
-#: Largest number of k-row subsets enumerated to find the dual vertices exactly.
-MAX_VERTEX_SUBSETS = 200_000
+#: Most dual vertices kept for the exact bound (each expansion evaluates all of them against every row).
+MAX_DUAL_VERTICES = 4096
 
 
 class Lattice:
@@ -93,6 +93,17 @@ class Lattice:
 
     # -- positive span ---------------------------------------------------------------------------
     def _check_positive_span(self) -> None:
+        """Raise MatrixError, naming a direction no combination of rows reaches, unless the rows span positively.
+
+        Rows span positively exactly when they span linearly and some strictly positive combination of them is
+        zero (then any linear combination turns positive by adding enough of it): one feasibility LP,
+        V^T n = 0 with every n_i >= 1. Only a failure asks each axis direction, to name one.
+        """
+        if np.linalg.matrix_rank(self.moves) == self.k:
+            res = linprog(np.zeros(self.m), A_eq=self.moves.T, b_eq=np.zeros(self.k), bounds=(1.0, None),
+                          method="highs")
+            if res.status == 0:
+                return
         for j in range(self.k):
             for sign in (-1.0, 1.0):
                 d = np.zeros(self.k)
@@ -108,46 +119,32 @@ class Lattice:
         return float(res.fun) if res.status == 0 else math.inf
 
     # -- dual vertices -----------------------------------------------------------------------------
-    def _distinct_rows(self) -> np.ndarray:
-        """Return the indices of the rows whose constraints V_i y <= c_i shape the dual polytope.
+    def _dual_vertices(self) -> np.ndarray:
+        """Return the vertices of the dual polytope {y : V y <= c}, or dual-feasible vectors when inexact.
 
-        A row parallel to another (same direction) at a cost per length no lower is redundant: its constraint
-        is implied by the other's. Long copies of short rows (learned weights, or rows of several lengths) add
-        no vertex, and dropping them keeps the enumeration exact for matrices many times the 2k rows.
+        Qhull intersects the m half-spaces around y = 0, which is strictly inside (every cost is > 0); the
+        polytope is bounded because the rows span positively. Each vertex is then solved again from k of its
+        tight rows, so the bound does not carry Qhull's rounding. More than MAX_DUAL_VERTICES vertices (each
+        one costs every expansion m products), or a Qhull failure, give the LP duals of the axis directions.
         """
         V, c = self.moves, self.costs
-        length = np.linalg.norm(V, axis=1)
-        direction = V / length[:, None]
-        rate = c / length
-        parallel = direction @ direction.T > 1.0 - 1e-12
-        # Row j makes row i redundant: parallel, and cheaper per length, or as cheap and listed first (a strict
-        # order, so of each set of parallel rows exactly the cheapest is kept).
-        index = np.arange(self.m)
-        before = (rate[None, :] < rate[:, None]) | ((rate[None, :] == rate[:, None])
-                                                    & (index[None, :] < index[:, None]))
-        return np.flatnonzero(~np.any(parallel & before, axis=1))
-
-    def _dual_vertices(self) -> np.ndarray:
-        k = self.k
-        V, c = self.moves, self.costs
-        rows = self._distinct_rows()
-        self._exact = math.comb(rows.size, k) <= MAX_VERTEX_SUBSETS
-        if self._exact:
-            subsets = rows[np.array(list(itertools.combinations(range(rows.size), k)), dtype=np.int64)]
-            A = V[subsets]                       # (s, k, k)
-            b = c[subsets]                       # (s, k)
-            det = np.linalg.det(A)
-            ok = np.abs(det) > 1e-12 * np.max(np.abs(V)) ** k
-            y = np.linalg.solve(A[ok], b[ok][..., None])[..., 0]   # (s', k)
-            tol = 1e-9 * (1.0 + np.abs(c))
-            feasible = np.all(V @ y.T <= (c + tol)[:, None], axis=0)
-            y = y[feasible]
+        y = None
+        if self.k == 1:   # an interval (Qhull needs two dimensions): each row bounds y on one side
+            found = (c / V[:, 0])[:, None]
         else:
+            try:
+                found = HalfspaceIntersection(np.column_stack([V, -c]), np.zeros(self.k)).intersections
+            except QhullError:
+                found = None
+        if found is not None and len(found) <= MAX_DUAL_VERTICES:
+            y = self._polish(found)
+        self._exact = y is not None
+        if y is None:
             # A subset of dual-feasible vectors: the LP duals of the axis directions.
             ys = []
-            for j in range(k):
+            for j in range(self.k):
                 for sign in (-1.0, 1.0):
-                    d = np.zeros(k)
+                    d = np.zeros(self.k)
                     d[j] = sign
                     res = linprog(-d, A_ub=V, b_ub=c, bounds=(None, None), method="highs")
                     if res.status == 0:
@@ -157,10 +154,38 @@ class Lattice:
             slack = np.max((V @ y.T) / c[:, None], axis=0)
             y = y / np.maximum(slack, 1.0)[:, None]
         if y.size == 0:
-            return np.zeros((1, k))
+            return np.zeros((1, self.k))
         # Drop duplicates so the per-node product stays small.
-        y = np.unique(np.round(y, 12), axis=0)
-        return y
+        return np.unique(np.round(y, 12), axis=0)
+
+    def _polish(self, found: np.ndarray) -> np.ndarray | None:
+        """Return the feasible candidate vertices, each solved from k independent rows tight at it, or None
+        if one has fewer (Qhull's answer is then not trusted)."""
+        V, c, k = self.moves, self.costs, self.k
+        near = np.abs(found @ V.T - c) <= 1e-7 * (1.0 + np.abs(c))      # (n, m): rows tight at each vertex
+        subsets = []
+        for tight in near:
+            rows = np.flatnonzero(tight)
+            if rows.size > k:   # a degenerate vertex (or parallel rows): the first k independent ones
+                chosen: list[int] = []
+                for i in rows.tolist():
+                    if np.linalg.matrix_rank(V[chosen + [i]]) == len(chosen) + 1:
+                        chosen.append(i)
+                        if len(chosen) == k:
+                            break
+                rows = np.array(chosen, dtype=np.int64)
+            if rows.size < k:
+                return None
+            subsets.append(rows)
+        if not subsets:
+            return None
+        subsets = np.array(subsets)
+        try:
+            y = np.linalg.solve(V[subsets], c[subsets][..., None])[..., 0]
+        except np.linalg.LinAlgError:
+            return None
+        feasible = np.all(V @ y.T <= (c + 1e-9 * (1.0 + np.abs(c)))[:, None], axis=0)
+        return y[feasible]
 
     # -- queries ------------------------------------------------------------------------------------
     def heuristic(self, goal_key: np.ndarray, keys: np.ndarray) -> np.ndarray:

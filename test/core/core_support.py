@@ -63,16 +63,17 @@ class GridWorld:
 
 
 def positively_spans(moves: np.ndarray) -> bool:
-    """Return whether the rows positively span R^k (rank k and a strictly positive combination is 0).
+    """Return whether the rows positively span R^k, by the definition: every axis direction +e_j and -e_j is a
+    non-negative combination of them.
 
-    Independent of the core's test (which solves one LP per axis direction).
+    Independent of the core's test (rank k and one strictly positive combination that is 0).
     """
     moves = np.asarray(moves, dtype=float)
     m, k = moves.shape
-    if np.linalg.matrix_rank(moves) < k:
-        return False
-    res = linprog(np.zeros(m), A_eq=moves.T, b_eq=np.zeros(k), bounds=(1.0, None), method="highs")
-    return res.status == 0
+    for d in np.vstack([np.eye(k), -np.eye(k)]):
+        if linprog(np.zeros(m), A_eq=moves.T, b_eq=d, bounds=(0.0, None), method="highs").status != 0:
+            return False
+    return True
 
 
 def lp_cost(moves, costs, d) -> float:

@@ -140,7 +140,7 @@ def test_the_reversed_lattice_equals_the_lattice_of_the_negated_rows(inexact, mo
     from aastar_ros.core import lattice as lattice_module
 
     if inexact:
-        monkeypatch.setattr(lattice_module, "MAX_VERTEX_SUBSETS", 0)
+        monkeypatch.setattr(lattice_module, "MAX_DUAL_VERTICES", 0)
     rng = np.random.default_rng(3)
     moves = np.vstack([np.eye(3), -np.eye(3), rng.uniform(-2, 2, size=(4, 3))])
     costs = rng.uniform(0.5, 3.0, size=len(moves))

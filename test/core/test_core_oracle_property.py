@@ -133,7 +133,7 @@ def test_search_with_the_inexact_dual_bound_matches_the_oracle(p):
     """Forcing the subset-of-duals heuristic (no vertex enumeration) keeps the optimum."""
     cached = getattr(lattice_module.Lattice, "of", None)  # plan may reuse lattices built before the patch
     with pytest.MonkeyPatch.context() as mp:
-        mp.setattr(lattice_module, "MAX_VERTEX_SUBSETS", 0)
+        mp.setattr(lattice_module, "MAX_DUAL_VERTICES", 0)
         if cached is not None:
             cached.cache_clear()
         try:
