@@ -12,11 +12,18 @@ config/tasks/*_train.yaml, never on the evaluation sets the benchmark measures, 
     .venv/bin/python scripts/planner_sweep.py --augmented --epsilons 5 --guide-turns 2 --levers 0.2,0.4,0.8
     .venv/bin/python scripts/planner_sweep.py --augmented --epsilons 3 --guide-turns 2 --levers 0.2 --slices 0,100 \
         --afters 0,500,1000,2000
+    .venv/bin/python scripts/planner_sweep.py --augmented --epsilons 3 --guide-turns 2 --levers 0.2 --slices 100 \
+        --afters 1000 --long-rows 1,3,5,3+5 --scenes table,window,shelf
 
 --augmented plans the benchmark's training sets instead of the files alone: each file's tasks plus 3 jittered
 copies of each (aastar bench's defaults, seed 1), the sets the benchmark learns on.
 
-Prints, per task set and setting, the summed planning time and each task's expansions and time; then the totals.
+--long-rows plans with fixed matrices of the unit rows plus copies of them scaled by each factor ("1" = the unit
+matrix alone, "3+5" = the 12 unit rows, 12 rows 3x as long and 12 rows 5x as long, costs scaled alike): what
+longer rows give before any learning chooses among them.
+
+Prints, per task set and setting, the summed planning time and expansions and each task's expansions and time;
+then the totals.
 """
 
 from __future__ import annotations
@@ -25,7 +32,9 @@ import argparse
 import itertools
 import time
 
-from aastar_ros.core import AAStarError
+import numpy as np
+
+from aastar_ros.core import AAStarError, AdaptiveMatrix
 from aastar_ros.paths import config_dir
 from aastar_ros.robot.checker import SAFE_MARGIN, CollisionChecker
 from aastar_ros.robot.guide import GuideOptions
@@ -38,8 +47,6 @@ def task_sets(robot, args):
     """Yield (scene, file, checker, tasks) per scene: the training files, or the benchmark's training sets."""
     scenes = args.scenes.split(",")
     if args.augmented:
-        import numpy as np
-
         from aastar_ros.bench.run import BenchOptions, SceneBench, bundled_task_files
 
         rng = np.random.default_rng(BenchOptions().seed)   # consumed in the benchmark's order of the files
@@ -67,6 +74,9 @@ def main() -> None:
                         help="comma-separated bidirectional turns [expansions] (0 = forward search only)")
     parser.add_argument("--afters", default="0",
                         help="comma-separated forward expansions before the search from the goal starts")
+    parser.add_argument("--long-rows", default="1",
+                        help="comma-separated row-length sets: '+'-joined factors of copies of the unit rows "
+                             "(1 = the unit matrix alone)")
     parser.add_argument("--suffix", default="_train", help="task-set file suffix (default _train)")
     parser.add_argument("--scenes", default="free,table,window,shelf")
     parser.add_argument("--max-expansions", type=int, default=40000)
@@ -79,9 +89,11 @@ def main() -> None:
     settings = list(itertools.product(numbers(args.epsilons), numbers(args.connect_steps),
                                       numbers(args.guide_turns, int), numbers(args.levers),
                                       numbers(args.clearances), numbers(args.voxels),
-                                      numbers(args.slices, int), numbers(args.afters, int)))
+                                      numbers(args.slices, int), numbers(args.afters, int),
+                                      args.long_rows.split(",")))
     robot = RobotModel.manutec_r2()
     total = dict.fromkeys(settings, 0.0)
+    total_expansions = dict.fromkeys(settings, 0)
     for scene, path, checker, tasks in task_sets(robot, args):
         # Untimed warm-up: the scene's guide grid and the unit matrix's lattice are built once and kept, which
         # would otherwise be charged to the first setting.
@@ -89,33 +101,49 @@ def main() -> None:
         warm.guide(tasks[0].goal)
         warm.plan(tasks[0].start, tasks[0].goal)
         for setting in settings:
-            eps, steps, turns, lever, clearance, voxel, turn, after = setting
+            eps, steps, turns, lever, clearance, voxel, turn, after, rows = setting
             options = PlannerOptions(epsilon=eps, connect_steps=steps, guide_turns=turns,
                                      guide_options=GuideOptions(voxel=voxel, clearance=clearance, lever=lever),
                                      bidirectional=turn > 0, bidirectional_slice=max(turn, 1),
                                      bidirectional_after=after,
                                      max_expansions=args.max_expansions)
-            planner = JointSpacePlanner(robot, checker, options=options)
-            cells, summed = [], 0.0
+            planner = JointSpacePlanner(robot, checker, long_rows(robot, rows), options=options)
+            cells, summed, expansions = [], 0.0, 0
             for task in tasks:
                 t0 = time.perf_counter()
                 try:
                     result = planner.plan(task.start, task.goal)
                     cell = f"{result.expansions} exp {1e3 * (time.perf_counter() - t0):.0f} ms"
+                    expansions += result.expansions
                 except AAStarError as exc:
                     cell = f"failed ({type(exc).__name__})"
                 summed += time.perf_counter() - t0
                 cells.append(f"{task.name}: {cell}")
             total[setting] += summed
-            print(f"{path.name:18s} {label(setting)}: {1e3 * summed:7.0f} ms | " + " | ".join(cells), flush=True)
-    print("total [ms]: " + ", ".join(f"{label(setting)}: {1e3 * v:.0f}" for setting, v in total.items()))
+            total_expansions[setting] += expansions
+            print(f"{path.name:18s} {label(setting)}: {1e3 * summed:7.0f} ms, {expansions} exp solved | "
+                  + " | ".join(cells), flush=True)
+    print("total [ms, expansions of the solved tasks]: "
+          + ", ".join(f"{label(setting)}: {1e3 * v:.0f}, {total_expansions[setting]}" for setting, v in total.items()))
+
+
+def long_rows(robot, factors: str) -> AdaptiveMatrix:
+    """Return the unit matrix's rows scaled by each '+'-joined factor, stacked ("1": the unit matrix)."""
+    unit = JointSpacePlanner.unit_matrix(robot, PlannerOptions().joint_step)
+    scales = [float(f) for f in factors.split("+")]
+    if scales == [1.0]:
+        return unit
+    if 1.0 not in scales:
+        scales = [1.0] + scales
+    return AdaptiveMatrix(np.vstack([unit.base_moves * f for f in scales]),
+                          np.concatenate([unit.base_costs * f for f in scales]), names=unit.names)
 
 
 def label(setting) -> str:
     """Return a short name of a sweep setting."""
-    eps, steps, turns, lever, clearance, voxel, turn, after = setting
+    eps, steps, turns, lever, clearance, voxel, turn, after, rows = setting
     return (f"eps {eps:g} connect {steps:g} turns {turns} lever {lever:g} clearance {clearance:g} voxel {voxel:g} "
-            f"slice {turn} after {after}")
+            f"slice {turn} after {after}" + ("" if rows == "1" else f" rows 1+{rows}"))
 
 
 if __name__ == "__main__":
