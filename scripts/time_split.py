@@ -58,8 +58,12 @@ def instrument(planner: JointSpacePlanner) -> tuple[Clock, Clock]:
     checker = planner.checker
     for name in ("is_state_valid", "is_motion_valid", "is_segment_valid"):
         setattr(checker, name, checks.wrap(getattr(checker, name)))
-    make_guide = planner.guide
-    planner.guide = lambda goal, opts=None: guides.wrap(guides.wrap(make_guide)(goal, opts))
+    make_guide = guides.wrap(planner.guide)   # its wavefront towards the goal is part of the guide's time
+
+    def timed_guide(goal, opts=None):
+        return guides.wrap(make_guide(goal, opts))
+
+    planner.guide = timed_guide
     return checks, guides
 
 

@@ -129,15 +129,18 @@ class Lattice:
         """
         V, c = self.moves, self.costs
         y = None
-        if self.k == 1:   # an interval (Qhull needs two dimensions): each row bounds y on one side
-            found = (c / V[:, 0])[:, None]
+        if self.k == 1:
+            # An interval (Qhull needs two dimensions): the tightest bound of the rows on each side (both
+            # sides have rows: they span positively).
+            ratio = c / V[:, 0]
+            y = np.array([[ratio[V[:, 0] < 0].max()], [ratio[V[:, 0] > 0].min()]])
         else:
             try:
                 found = HalfspaceIntersection(np.column_stack([V, -c]), np.zeros(self.k)).intersections
             except QhullError:
                 found = None
-        if found is not None and len(found) <= MAX_DUAL_VERTICES:
-            y = self._polish(found)
+            if found is not None and len(found) <= MAX_DUAL_VERTICES:
+                y = self._polish(found)
         self._exact = y is not None
         if y is None:
             # A subset of dual-feasible vectors: the LP duals of the axis directions.
@@ -159,8 +162,8 @@ class Lattice:
         return np.unique(np.round(y, 12), axis=0)
 
     def _polish(self, found: np.ndarray) -> np.ndarray | None:
-        """Return the feasible candidate vertices, each solved from k independent rows tight at it, or None
-        if one has fewer (Qhull's answer is then not trusted)."""
+        """Return Qhull's vertices, each solved again from k independent rows tight at it, or None if one has
+        fewer or its solution is infeasible (Qhull's answer is then not trusted)."""
         V, c, k = self.moves, self.costs, self.k
         near = np.abs(found @ V.T - c) <= 1e-7 * (1.0 + np.abs(c))      # (n, m): rows tight at each vertex
         subsets = []
@@ -184,8 +187,9 @@ class Lattice:
             y = np.linalg.solve(V[subsets], c[subsets][..., None])[..., 0]
         except np.linalg.LinAlgError:
             return None
-        feasible = np.all(V @ y.T <= (c + 1e-9 * (1.0 + np.abs(c)))[:, None], axis=0)
-        return y[feasible]
+        if not np.all(V @ y.T <= (c + 1e-9 * (1.0 + np.abs(c)))[:, None]):
+            return None
+        return y
 
     # -- queries ------------------------------------------------------------------------------------
     def heuristic(self, goal_key: np.ndarray, keys: np.ndarray) -> np.ndarray:
