@@ -1,0 +1,374 @@
+"""The roadmap of solved paths as an immutable in-memory graph: nodes, edges, usage, merging and eviction.
+
+Nodes are configurations [rad] with stable integer ids (the store never reuses an id), edges join two nodes
+with their joint-space length [rad, Euclidean]. A `Roadmap` is a snapshot: changes make a new snapshot
+(`apply`), so concurrent queries each keep the one they started with.
+
+Merge rule: a point of an added path closer than `merge_radius` [rad, inf-norm] to a node (one already in the
+roadmap, or one this path added before it) becomes that node; the node keeps its position. Hence no two nodes
+are ever closer than the radius, and every stored point lies within it of its node. An edge a merge creates
+was not checked as such; like every roadmap edge it is checked in the current scene before a query uses it.
+
+Eviction: above `max_nodes` nodes, the least recently used nodes (then the least used, then the oldest) go
+with their edges, down to `evict_to` of the cap; above `max_edges` edges, the least recently used edges.
+The nodes and edges of the path being added are never evicted by its own addition.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Iterable, Sequence
+
+import numpy as np
+
+from ..core.errors import InvalidInputError
+
+
+@dataclass(frozen=True)
+class RoadmapOptions:
+    """Options of a roadmap (angles in rad).
+
+    merge_radius: points closer than this to a node [rad, inf-norm] become that node.
+    max_edge_length: segments of an added path longer than this [rad, Euclidean] are split by evenly spaced
+        nodes on them (points on a checked segment), so that later queries find nodes all along a solved path.
+    max_nodes: size cap on nodes; above it the least used nodes are evicted.
+    max_edges: size cap on edges (None = 4 * max_nodes).
+    evict_to: share of a cap kept after an eviction (0 < evict_to <= 1), so that not every addition evicts.
+    neighbors: candidate edges of a node: to its `neighbors` nearest nodes (unchecked; checked when used).
+    connect_radius: longest candidate edge between two roadmap nodes [rad, Euclidean].
+    candidate_penalty: factor (>= 1) on the length of a candidate edge: the graph search prefers the edges of
+        solved paths, which held in some scene, to untried ones.
+    """
+
+    merge_radius: float = 0.05
+    max_edge_length: float = 0.5
+    max_nodes: int = 5000
+    max_edges: int | None = None
+    evict_to: float = 0.9
+    neighbors: int = 8
+    connect_radius: float = 1.5
+    candidate_penalty: float = 1.5
+
+    def __post_init__(self):
+        def bad(name, why):
+            raise InvalidInputError(f"RoadmapOptions.{name} = {getattr(self, name)!r}: {why}")
+        for name in ("merge_radius", "max_edge_length", "connect_radius"):
+            value = getattr(self, name)
+            if not isinstance(value, (int, float)) or not value > 0 or math.isnan(value):
+                bad(name, "must be > 0 rad")
+        if not isinstance(self.max_nodes, int) or self.max_nodes < 2:
+            bad("max_nodes", "must be an integer >= 2")
+        if self.max_edges is not None and (not isinstance(self.max_edges, int) or self.max_edges < 1):
+            bad("max_edges", "must be an integer >= 1 or None")
+        if not 0.0 < self.evict_to <= 1.0:
+            bad("evict_to", "must be in (0, 1]")
+        if not isinstance(self.neighbors, int) or self.neighbors < 0:
+            bad("neighbors", "must be an integer >= 0")
+        if not (isinstance(self.candidate_penalty, (int, float)) and 1.0 <= self.candidate_penalty < math.inf):
+            bad("candidate_penalty", "must be a finite factor >= 1")
+
+    @property
+    def edge_cap(self) -> int:
+        """Return the edge cap (max_edges, or 4 * max_nodes)."""
+        return self.max_edges if self.max_edges is not None else 4 * self.max_nodes
+
+
+def edge_key(a: int, b: int) -> tuple[int, int]:
+    """Return the key of the undirected edge between nodes a and b (smaller id first)."""
+    return (a, b) if a < b else (b, a)
+
+
+@dataclass(frozen=True)
+class Usage:
+    """How often a node or edge was part of a path (`uses`), and the store tick of its latest use."""
+
+    uses: int = 0
+    last_used: int = 0
+
+
+@dataclass(frozen=True)
+class Change:
+    """One transaction's changes to a roadmap: ids are the store's."""
+
+    added_nodes: dict = field(default_factory=dict)      # id -> q (dof,)
+    removed_nodes: frozenset = frozenset()
+    added_edges: dict = field(default_factory=dict)      # (a, b) -> length
+    removed_edges: frozenset = frozenset()
+    node_usage: dict = field(default_factory=dict)       # id -> Usage (new value)
+    edge_usage: dict = field(default_factory=dict)       # (a, b) -> Usage (new value)
+    tick: int | None = None
+    paths_added: int = 0
+
+
+class Roadmap:
+    """A snapshot of the roadmap: node positions, edges with lengths, usage. Never changed after construction.
+
+    Args:
+        dof: dimensions of a configuration.
+        nodes: id -> configuration (dof,).
+        edges: (a, b) with a < b -> length [rad].
+        node_usage, edge_usage: id or (a, b) -> Usage (missing = never used).
+        tick: the store's counter of transactions that added a path.
+        generation: identifies the store's content lineage (a reset starts a new one), so that a cache keyed
+            by node ids never outlives the ids it refers to.
+        paths_added: paths added since the store was created or reset.
+    """
+
+    def __init__(self, dof: int, nodes: dict | None = None, edges: dict | None = None,
+                 node_usage: dict | None = None, edge_usage: dict | None = None, tick: int = 0,
+                 generation: str = "", paths_added: int = 0, options: RoadmapOptions = RoadmapOptions()):
+        self.dof = int(dof)
+        nodes = nodes or {}
+        self.ids = np.array(sorted(nodes), dtype=np.int64)
+        self.positions = (np.array([nodes[i] for i in self.ids.tolist()], dtype=float).reshape(-1, self.dof)
+                          if len(self.ids) else np.empty((0, self.dof)))
+        self.row = {int(i): r for r, i in enumerate(self.ids.tolist())}
+        self.edges: dict[tuple[int, int], float] = dict(edges or {})
+        self.adjacency: dict[int, dict[int, float]] = {i: {} for i in self.row}
+        for (a, b), length in self.edges.items():
+            if a not in self.row or b not in self.row:
+                raise ValueError(f"edge ({a}, {b}) refers to a node that is not in the roadmap")
+            self.adjacency[a][b] = length
+            self.adjacency[b][a] = length
+        self.node_usage = dict(node_usage or {})
+        self.edge_usage = dict(edge_usage or {})
+        self.tick = int(tick)
+        self.generation = generation
+        self.paths_added = int(paths_added)
+        self.options = options
+        self._tree = None
+        self._candidates: dict[int, tuple] = {}
+
+    # -- size and lookup ----------------------------------------------------------------------------------------
+
+    @property
+    def node_count(self) -> int:
+        return len(self.ids)
+
+    @property
+    def edge_count(self) -> int:
+        return len(self.edges)
+
+    def __contains__(self, node_id: int) -> bool:
+        return node_id in self.row
+
+    def position(self, node_id: int) -> np.ndarray:
+        """Return the configuration of node `node_id`."""
+        return self.positions[self.row[node_id]]
+
+    def usage(self, node_id: int) -> Usage:
+        return self.node_usage.get(node_id, Usage())
+
+    def _kdtree(self):
+        if self._tree is None and self.node_count:
+            from scipy.spatial import cKDTree
+
+            self._tree = cKDTree(self.positions)
+        return self._tree
+
+    def nearest(self, q, k: int, radius: float = math.inf, p: float = 2) -> list[tuple[float, int]]:
+        """Return up to k (distance, id) of the nodes nearest to q [rad, Minkowski p-norm], closer than radius."""
+        if k <= 0 or not self.node_count:
+            return []
+        tree = self._kdtree()
+        k = min(k, self.node_count)
+        dist, idx = tree.query(np.asarray(q, dtype=float), k=k, p=p,
+                               distance_upper_bound=radius if math.isfinite(radius) else np.inf)
+        dist, idx = np.atleast_1d(dist), np.atleast_1d(idx)
+        return [(float(d), int(self.ids[i])) for d, i in zip(dist.tolist(), idx.tolist()) if i < self.node_count]
+
+    def merge_target(self, q, radius: float) -> int | None:
+        """Return the node nearest to q [inf-norm] if it is closer than `radius`, else None."""
+        found = self.nearest(q, 1, p=np.inf)
+        if found and found[0][0] < radius:
+            return found[0][1]
+        return None
+
+    def candidates(self, node_id: int) -> tuple[tuple[int, float], ...]:
+        """Return (id, length) of the node's candidate edges: its nearest nodes within connect_radius."""
+        cached = self._candidates.get(node_id)
+        if cached is None:
+            opts = self.options
+            near = self.nearest(self.position(node_id), opts.neighbors + 1, opts.connect_radius)
+            cached = tuple((other, d) for d, other in near if other != node_id)
+            self._candidates[node_id] = cached
+        return cached
+
+    def within(self, q, radius: float) -> list[int]:
+        """Return the ids of the nodes closer than `radius` to q [rad, inf-norm]."""
+        if not self.node_count:
+            return []
+        d = np.max(np.abs(self.positions - np.asarray(q, dtype=float)), axis=1)
+        return [int(self.ids[r]) for r in np.flatnonzero(d < radius)]
+
+    def holds_path(self, start, goal, radius: float | None = None) -> bool:
+        """Return True if stored edges join a node near `start` to a node near `goal` (within the merge radius).
+
+        This is what an added path leaves behind while none of its nodes and edges is evicted.
+        """
+        radius = self.options.merge_radius if radius is None else radius
+        targets = set(self.within(goal, radius))
+        stack = self.within(start, radius)
+        seen = set(stack)
+        while stack:
+            u = stack.pop()
+            if u in targets:
+                return True
+            for v in self.adjacency[u]:
+                if v not in seen:
+                    seen.add(v)
+                    stack.append(v)
+        return False
+
+    # -- changes ------------------------------------------------------------------------------------------------
+
+    def apply(self, change: Change) -> "Roadmap":
+        """Return the roadmap with `change` applied (this snapshot stays as it is)."""
+        nodes = {int(i): self.positions[r] for i, r in self.row.items() if i not in change.removed_nodes}
+        for i, q in change.added_nodes.items():
+            nodes[int(i)] = np.asarray(q, dtype=float)
+        edges = {k: v for k, v in self.edges.items()
+                 if k not in change.removed_edges and k[0] in nodes and k[1] in nodes}
+        edges.update(change.added_edges)
+        node_usage = {i: u for i, u in self.node_usage.items() if i in nodes}
+        node_usage.update(change.node_usage)
+        edge_usage = {k: u for k, u in self.edge_usage.items() if k in edges}
+        edge_usage.update({k: u for k, u in change.edge_usage.items() if k in edges})
+        return Roadmap(self.dof, nodes, edges, node_usage, edge_usage,
+                       self.tick if change.tick is None else change.tick, self.generation,
+                       self.paths_added + change.paths_added, self.options)
+
+    def with_options(self, options: RoadmapOptions) -> "Roadmap":
+        """Return the same graph under other options (candidate edges depend on them)."""
+        return Roadmap(self.dof, {int(i): self.positions[r] for i, r in self.row.items()}, self.edges,
+                       self.node_usage, self.edge_usage, self.tick, self.generation, self.paths_added, options)
+
+
+# -- merging ---------------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class MergePlan:
+    """How a path enters a roadmap.
+
+    new_points: configurations of the nodes to create, in order (index j = ("new", j) in `sequence`).
+    sequence: the path as node references, ("node", id) or ("new", j), consecutive repeats removed.
+    edges: consecutive pairs of `sequence` (references as there), with their lengths [rad].
+    """
+
+    new_points: tuple
+    sequence: tuple
+    edges: tuple
+
+    def nodes_used(self) -> set:
+        return set(self.sequence)
+
+
+def subdivide(path: np.ndarray, max_length: float) -> np.ndarray:
+    """Return `path` with evenly spaced points inserted on every segment longer than max_length [rad, L2]."""
+    path = np.asarray(path, dtype=float)
+    if len(path) < 2:
+        return path.copy()
+    out = [path[0]]
+    for a, b in zip(path[:-1], path[1:]):
+        pieces = max(1, math.ceil(float(np.linalg.norm(b - a)) / max_length - 1e-12))
+        for j in range(1, pieces):
+            out.append(a + (b - a) * (j / pieces))
+        out.append(b)
+    return np.array(out)
+
+
+def merge_path(roadmap: Roadmap, path, radius: float, max_edge_length: float = math.inf) -> MergePlan:
+    """Return how `path` (n, dof) enters `roadmap` under the merge rule (see the module's docstring).
+
+    A point takes the nearest node [inf-norm] among the roadmap's and the ones this path created before it,
+    when that node is closer than `radius`; otherwise it becomes a new node.
+    """
+    path = np.asarray(path, dtype=float)
+    if path.ndim != 2 or path.shape[1] != roadmap.dof:
+        raise InvalidInputError(f"a path must have shape (n, {roadmap.dof}), got {path.shape}")
+    if not np.all(np.isfinite(path)):
+        raise InvalidInputError("a path has a non-finite value")
+    if math.isfinite(max_edge_length):
+        path = subdivide(path, max_edge_length)
+    new_points: list[np.ndarray] = []
+    sequence: list[tuple] = []
+    for q in path:
+        best, best_d = None, radius
+        found = roadmap.nearest(q, 1, p=np.inf)
+        if found and found[0][0] < best_d:
+            best_d, best = found[0][0], ("node", found[0][1])
+        if new_points:
+            d = np.max(np.abs(np.asarray(new_points) - q), axis=1)
+            j = int(np.argmin(d))
+            if d[j] < best_d:
+                best_d, best = float(d[j]), ("new", j)
+        if best is None:
+            best = ("new", len(new_points))
+            new_points.append(q.copy())
+        if not sequence or sequence[-1] != best:
+            sequence.append(best)
+
+    def position(ref):
+        return roadmap.position(ref[1]) if ref[0] == "node" else new_points[ref[1]]
+
+    edges = tuple((a, b, float(np.linalg.norm(position(b) - position(a))))
+                  for a, b in zip(sequence[:-1], sequence[1:]))
+    return MergePlan(tuple(new_points), tuple(sequence), edges)
+
+
+# -- eviction --------------------------------------------------------------------------------------------------
+
+
+def eviction_order(roadmap: Roadmap) -> list[int]:
+    """Return the node ids in eviction order: least recently used first, then least used, then oldest."""
+    return sorted(roadmap.row, key=lambda i: (roadmap.usage(i).last_used, roadmap.usage(i).uses, i))
+
+
+def plan_eviction(roadmap: Roadmap, protected_nodes: Iterable[int] = (),
+                  protected_edges: Iterable[tuple[int, int]] = ()) -> tuple[frozenset, frozenset]:
+    """Return (node ids, edge keys) to evict so that `roadmap` is within its caps (see the module's docstring).
+
+    Edges of evicted nodes are not listed; they go with their nodes.
+    """
+    opts = roadmap.options
+    keep_nodes = set(protected_nodes)
+    keep_edges = set(protected_edges)
+    nodes: set[int] = set()
+    if roadmap.node_count > opts.max_nodes:
+        target = max(1, int(opts.max_nodes * opts.evict_to))
+        excess = roadmap.node_count - target
+        for i in eviction_order(roadmap):
+            if excess <= 0:
+                break
+            if i not in keep_nodes:
+                nodes.add(i)
+                excess -= 1
+    left = [k for k in roadmap.edges if k[0] not in nodes and k[1] not in nodes]
+    edges: set[tuple[int, int]] = set()
+    if len(left) > opts.edge_cap:
+        target = max(1, int(opts.edge_cap * opts.evict_to))
+        excess = len(left) - target
+
+        def order(k):
+            u = roadmap.edge_usage.get(k, Usage())
+            return (u.last_used, u.uses, k)
+
+        for k in sorted(left, key=order):
+            if excess <= 0:
+                break
+            if k not in keep_edges:
+                edges.add(k)
+                excess -= 1
+    return frozenset(nodes), frozenset(edges)
+
+
+def path_nodes(sequence: Sequence) -> list:
+    """Return the distinct references of a sequence, in order of first appearance."""
+    seen, out = set(), []
+    for ref in sequence:
+        if ref not in seen:
+            seen.add(ref)
+            out.append(ref)
+    return out

@@ -1,0 +1,415 @@
+"""The roadmap on disk: one SQLite file per robot and joint set, shared safely by threads and processes.
+
+Schema (format "aastar_ros/roadmap", version 1)::
+
+    meta(key TEXT PRIMARY KEY, value TEXT)       format, version, robot, joints (JSON), dof, generation,
+                                                 tick, paths_added, created
+    nodes(id INTEGER PRIMARY KEY AUTOINCREMENT,  q: dof float64 values, little-endian (ids are never reused)
+          q BLOB, uses, last_used, created)
+    edges(a, b REFERENCES nodes ON DELETE CASCADE, length REAL [rad], uses, last_used, created,
+          PRIMARY KEY (a, b), CHECK (a < b))
+
+`tick` counts the transactions that added a path; `last_used` and `created` are ticks. Every addition is one
+transaction (BEGIN IMMEDIATE ... COMMIT) in WAL mode with synchronous=FULL: a SIGKILL or a power cut at any
+moment leaves the last committed state, so at most the addition in flight is lost and the file is never
+mixed. Writers of several processes take turns (SQLite's write lock, busy timeout); before writing, a store
+re-reads the file when another connection changed it (PRAGMA data_version), so no addition is overwritten.
+
+At opening (under `<file>.lock`, so that processes never quarantine a file at once) the file is checked
+(PRAGMA quick_check, the foreign keys, the meta fields, every row); a file that fails is moved aside to
+`<file>.corrupt-<UTC time>` (with its -wal and -shm), a file of another robot or joint set to
+`<file>.foreign-<UTC time>`, reported through `log`, and a fresh store starts.
+"""
+
+from __future__ import annotations
+
+import fcntl
+import json
+import logging
+import math
+import os
+import sqlite3
+import threading
+import time
+import uuid
+from contextlib import contextmanager
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Callable, Iterable, Sequence
+
+import numpy as np
+
+from .errors import RoadmapStoreError
+from .roadmap import Change, Roadmap, RoadmapOptions, Usage, edge_key, merge_path, plan_eviction
+
+FORMAT = "aastar_ros/roadmap"
+VERSION = 1
+SCHEMA = """
+CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
+CREATE TABLE IF NOT EXISTS nodes (
+    id INTEGER PRIMARY KEY AUTOINCREMENT,
+    q BLOB NOT NULL,
+    uses INTEGER NOT NULL DEFAULT 0,
+    last_used INTEGER NOT NULL DEFAULT 0,
+    created INTEGER NOT NULL DEFAULT 0
+);
+CREATE TABLE IF NOT EXISTS edges (
+    a INTEGER NOT NULL REFERENCES nodes(id) ON DELETE CASCADE,
+    b INTEGER NOT NULL REFERENCES nodes(id) ON DELETE CASCADE,
+    length REAL NOT NULL,
+    uses INTEGER NOT NULL DEFAULT 0,
+    last_used INTEGER NOT NULL DEFAULT 0,
+    created INTEGER NOT NULL DEFAULT 0,
+    PRIMARY KEY (a, b),
+    CHECK (a < b)
+) WITHOUT ROWID;
+CREATE INDEX IF NOT EXISTS edges_b ON edges(b);
+"""
+
+
+def default_roadmap_file(robot_name: str) -> Path:
+    """Return $ROS_HOME/aastar_ros/<robot>_roadmap.sqlite ($ROS_HOME defaults to ~/.ros)."""
+    home = os.environ.get("ROS_HOME") or os.path.join(os.path.expanduser("~"), ".ros")
+    return Path(home) / "aastar_ros" / f"{robot_name}_roadmap.sqlite"
+
+
+def roadmap_file_beside(matrix_file: str | os.PathLike) -> Path:
+    """Return the roadmap file next to a matrix file: <name>_matrix.json -> <name>_roadmap.sqlite."""
+    path = Path(matrix_file)
+    stem = path.stem[:-len("_matrix")] if path.stem.endswith("_matrix") else path.stem
+    return path.with_name(f"{stem}_roadmap.sqlite")
+
+
+def _utc_stamp() -> str:
+    now = time.time()
+    return time.strftime("%Y%m%dT%H%M%S", time.gmtime(now)) + f".{int(now % 1 * 1e6):06d}Z"
+
+
+def _aside(path: Path, kind: str) -> Path:
+    """Return a free name `<path>.<kind>-<UTC timestamp>`."""
+    candidate = path.with_name(f"{path.name}.{kind}-{_utc_stamp()}")
+    n = 1
+    while candidate.exists():
+        candidate = path.with_name(f"{path.name}.{kind}-{_utc_stamp()}-{n}")
+        n += 1
+    return candidate
+
+
+class _Foreign(RoadmapStoreError):
+    """The file is a sound roadmap of another robot or joint set."""
+
+
+@dataclass(frozen=True)
+class Added:
+    """What one addition did: node ids of the path in order, nodes created, nodes and edges evicted."""
+
+    path_nodes: tuple
+    created: int
+    evicted_nodes: int
+    evicted_edges: int
+    nodes: int
+    edges: int
+
+
+class RoadmapStore:
+    """The roadmap of one robot and joint set in an SQLite file: a snapshot in memory, every change on disk.
+
+    Args:
+        path: the SQLite file (created with its folder when missing).
+        robot: robot name, and joints: joint names in planning order; a file of others is moved aside.
+        options: merge radius, caps and candidate edges (RoadmapOptions).
+        log: callable(level, message), level one of "info", "warn", "error".
+        busy_timeout_s: how long a writer waits for another process's write [s].
+    """
+
+    def __init__(self, path: str | os.PathLike, robot: str, joints: Sequence[str],
+                 options: RoadmapOptions = RoadmapOptions(), log: Callable[[str, str], None] | None = None,
+                 busy_timeout_s: float = 30.0):
+        self.path = Path(path)
+        self.robot = str(robot)
+        self.joints = tuple(str(j) for j in joints)
+        self.dof = len(self.joints)
+        self.options = options
+        self.busy_timeout_s = float(busy_timeout_s)
+        self._log = log or (lambda level, msg: logging.getLogger("aastar_ros").log(
+            {"info": logging.INFO, "warn": logging.WARNING, "error": logging.ERROR}[level], msg))
+        self.quarantined: list[Path] = []
+        self._mutex = threading.RLock()
+        self._conn: sqlite3.Connection | None = None
+        self._data_version = None
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self.lock_path = self.path.with_name(self.path.name + ".lock")
+        with self._file_lock():
+            self._snapshot = self._open()
+
+    # -- opening ------------------------------------------------------------------------------------------------
+
+    @contextmanager
+    def _file_lock(self):
+        fd = os.open(self.lock_path, os.O_RDWR | os.O_CREAT, 0o644)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX)
+            yield
+        finally:
+            os.close(fd)
+
+    def _connect(self) -> sqlite3.Connection:
+        conn = sqlite3.connect(self.path, timeout=self.busy_timeout_s, isolation_level=None,
+                               check_same_thread=False)
+        try:
+            mode = conn.execute("PRAGMA journal_mode=WAL").fetchone()[0]
+            if str(mode).lower() != "wal":
+                raise RoadmapStoreError(self.path, f"cannot use WAL mode (journal mode {mode!r})")
+            conn.execute("PRAGMA synchronous=FULL")
+            conn.execute("PRAGMA foreign_keys=ON")
+        except BaseException:
+            conn.close()
+            raise
+        return conn
+
+    def _open(self, attempt: int = 0) -> Roadmap:
+        """Open, check and load the file (the caller holds the file lock); move a bad file aside."""
+        existed = self.path.exists() and self.path.stat().st_size > 0
+        conn = None
+        try:
+            conn = self._connect()
+            self._create(conn)
+            check = conn.execute("PRAGMA quick_check").fetchall()
+            if [tuple(r) for r in check] != [("ok",)]:
+                raise RoadmapStoreError(self.path, f"integrity check failed: {'; '.join(str(r[0]) for r in check[:3])}")
+            bad_keys = conn.execute("PRAGMA foreign_key_check").fetchall()
+            if bad_keys:
+                raise RoadmapStoreError(self.path, f"{len(bad_keys)} edges refer to missing nodes")
+            self._conn = conn
+            snapshot = self._load()
+        except (sqlite3.DatabaseError, RoadmapStoreError) as exc:
+            if conn is not None:
+                conn.close()
+            self._conn = None
+            if attempt > 0:
+                raise RoadmapStoreError(self.path, f"a fresh store cannot be created: {exc}") from exc
+            foreign = isinstance(exc, _Foreign)
+            problem = exc.problem if isinstance(exc, RoadmapStoreError) else f"not a readable SQLite file ({exc})"
+            moved = self._move_aside("foreign" if foreign else "corrupt")
+            self._log("error", f"roadmap file unusable: {problem}; moved {self.path} aside to {moved} (kept) "
+                               "and starting an empty roadmap")
+            return self._open(attempt + 1)
+        self._data_version = self._version()
+        if existed:
+            self._log("info", f"loaded roadmap {self.path}: {snapshot.node_count} nodes, {snapshot.edge_count} "
+                              f"edges, {snapshot.paths_added} paths added")
+        else:
+            self._log("info", f"no roadmap at {self.path}: starting an empty one")
+        return snapshot
+
+    def _create(self, conn: sqlite3.Connection) -> None:
+        """Create the schema and the meta rows of a new file; check the meta rows of an existing one."""
+        tables = {r[0] for r in conn.execute("SELECT name FROM sqlite_master WHERE type = 'table'")}
+        if "meta" not in tables:
+            if tables - {"sqlite_sequence"}:
+                raise RoadmapStoreError(self.path, f"an SQLite file, but not a roadmap (tables {sorted(tables)})")
+            conn.execute("BEGIN IMMEDIATE")
+            try:
+                for statement in SCHEMA.split(";"):
+                    if statement.strip():
+                        conn.execute(statement)
+                meta = {"format": FORMAT, "version": str(VERSION), "robot": self.robot,
+                        "joints": json.dumps(list(self.joints)), "dof": str(self.dof),
+                        "generation": uuid.uuid4().hex, "tick": "0", "paths_added": "0",
+                        "created": _utc_stamp()}
+                conn.executemany("INSERT OR IGNORE INTO meta (key, value) VALUES (?, ?)", meta.items())
+                conn.execute("COMMIT")
+            except BaseException:
+                conn.execute("ROLLBACK")
+                raise
+        meta = dict(conn.execute("SELECT key, value FROM meta").fetchall())
+        if meta.get("format") != FORMAT:
+            raise RoadmapStoreError(self.path, f"field 'format' is {meta.get('format')!r}, expected {FORMAT!r}")
+        if meta.get("version") != str(VERSION):
+            raise RoadmapStoreError(self.path, f"format version {meta.get('version')!r} is not supported "
+                                               f"(this build reads {VERSION})")
+        try:
+            joints = tuple(json.loads(meta.get("joints", "null")) or ())
+        except (TypeError, ValueError):
+            raise RoadmapStoreError(self.path, "field 'joints' is not a JSON list") from None
+        if meta.get("robot") != self.robot or joints != self.joints:
+            raise _Foreign(self.path, f"it belongs to robot {meta.get('robot')!r} with joints {list(joints)}, "
+                                      f"not {self.robot!r} with {list(self.joints)}")
+        for key in ("tick", "paths_added"):
+            try:
+                if int(meta.get(key, "x")) < 0:
+                    raise ValueError
+            except ValueError:
+                raise RoadmapStoreError(self.path, f"field '{key}' is {meta.get(key)!r}, "
+                                                   "must be an integer >= 0") from None
+        if not meta.get("generation"):
+            raise RoadmapStoreError(self.path, "field 'generation' is missing")
+
+    def _move_aside(self, kind: str) -> Path:
+        moved = _aside(self.path, kind)
+        if self.path.exists():
+            os.replace(self.path, moved)
+        for suffix in ("-wal", "-shm"):
+            side = self.path.with_name(self.path.name + suffix)
+            if side.exists():
+                os.replace(side, moved.with_name(moved.name + suffix))
+        self.quarantined.append(moved)
+        return moved
+
+    def _version(self) -> int:
+        return int(self._conn.execute("PRAGMA data_version").fetchone()[0])
+
+    def _load(self) -> Roadmap:
+        """Read the whole file into a snapshot; raise RoadmapStoreError naming the first bad row."""
+        conn = self._conn
+        meta = dict(conn.execute("SELECT key, value FROM meta").fetchall())
+        nodes, node_usage = {}, {}
+        width = 8 * self.dof
+        for node_id, blob, uses, last_used in conn.execute("SELECT id, q, uses, last_used FROM nodes"):
+            if not isinstance(blob, bytes) or len(blob) != width:
+                raise RoadmapStoreError(self.path, f"node {node_id}: q has {len(blob) if isinstance(blob, bytes) else blob!r} "
+                                                   f"bytes, expected {width} ({self.dof} float64)")
+            q = np.frombuffer(blob, dtype="<f8").copy()
+            if not np.all(np.isfinite(q)):
+                raise RoadmapStoreError(self.path, f"node {node_id}: q has a non-finite value")
+            nodes[int(node_id)] = q
+            node_usage[int(node_id)] = Usage(int(uses), int(last_used))
+        edges, edge_usage = {}, {}
+        for a, b, length, uses, last_used in conn.execute("SELECT a, b, length, uses, last_used FROM edges"):
+            if not (isinstance(length, float) and math.isfinite(length) and length >= 0):
+                raise RoadmapStoreError(self.path, f"edge ({a}, {b}): length {length!r} is not a distance >= 0")
+            if a not in nodes or b not in nodes:
+                raise RoadmapStoreError(self.path, f"edge ({a}, {b}) refers to a missing node")
+            edges[(int(a), int(b))] = float(length)
+            edge_usage[(int(a), int(b))] = Usage(int(uses), int(last_used))
+        return Roadmap(self.dof, nodes, edges, node_usage, edge_usage, int(meta["tick"]), meta["generation"],
+                       int(meta["paths_added"]), self.options)
+
+    # -- use ----------------------------------------------------------------------------------------------------
+
+    def close(self) -> None:
+        """Close the connection (a committed state is on disk already)."""
+        with self._mutex:
+            if self._conn is not None:
+                self._conn.close()
+                self._conn = None
+
+    def _need(self) -> sqlite3.Connection:
+        if self._conn is None:
+            raise RoadmapStoreError(self.path, "the store is closed")
+        return self._conn
+
+    def _refresh(self) -> None:
+        """Re-read the file if another connection committed since (the caller holds the mutex)."""
+        self._need()
+        version = self._version()
+        if version != self._data_version:
+            self._snapshot = self._load()
+            self._data_version = version
+
+    def snapshot(self) -> Roadmap:
+        """Return the current roadmap (re-read when another process changed the file)."""
+        with self._mutex:
+            self._refresh()
+            return self._snapshot
+
+    @property
+    def cached(self) -> Roadmap:
+        """Return the snapshot as last read or written, without looking at the file."""
+        return self._snapshot
+
+    @contextmanager
+    def _write(self):
+        conn = self._need()
+        conn.execute("BEGIN IMMEDIATE")
+        try:
+            self._refresh()
+            yield conn
+            conn.execute("COMMIT")
+        except BaseException:
+            if conn.in_transaction:
+                conn.execute("ROLLBACK")
+            raise
+
+    def add_path(self, path, used_nodes: Iterable[int] = (), used_edges: Iterable[tuple[int, int]] = ()) -> Added:
+        """Add a solved path (n, dof) [rad]: merge its points, store its motions as edges, evict above the caps.
+
+        used_nodes, used_edges: roadmap nodes and edges the answer came through; their usage is counted too.
+        The addition is committed before this returns. Raises RoadmapStoreError / sqlite3.Error on a failed write.
+        """
+        path = np.asarray(path, dtype=float)
+        with self._mutex, self._write() as conn:
+            old = self._snapshot
+            tick = old.tick + 1
+            plan = merge_path(old, path, self.options.merge_radius, self.options.max_edge_length)
+            ids = {}
+            for j, q in enumerate(plan.new_points):
+                cur = conn.execute("INSERT INTO nodes (q, uses, last_used, created) VALUES (?, 1, ?, ?)",
+                                   (np.asarray(q, dtype="<f8").tobytes(), tick, tick))
+                ids[("new", j)] = int(cur.lastrowid)
+            sequence = tuple(ids[r] if r[0] == "new" else r[1] for r in plan.sequence)
+            node_usage = {}
+            touched = [i for i in dict.fromkeys(list(sequence) + [int(i) for i in used_nodes]) if i > 0]
+            for i in touched:
+                if i in ids.values():
+                    node_usage[i] = Usage(1, tick)
+                elif i in old:
+                    u = old.usage(i)
+                    node_usage[i] = Usage(u.uses + 1, tick)
+                    conn.execute("UPDATE nodes SET uses = uses + 1, last_used = ? WHERE id = ?", (tick, i))
+            added_edges, edge_usage = {}, {}
+            for (ra, rb, length) in plan.edges:
+                a, b = (ids[r] if r[0] == "new" else r[1] for r in (ra, rb))
+                key = edge_key(a, b)
+                if key in old.edges or key in added_edges:
+                    continue   # counted below with the used edges
+                added_edges[key] = length
+                edge_usage[key] = Usage(1, tick)
+                conn.execute("INSERT INTO edges (a, b, length, uses, last_used, created) VALUES (?, ?, ?, 1, ?, ?)",
+                             (key[0], key[1], length, tick, tick))
+            existing = [edge_key(a, b) for a, b in zip(sequence[:-1], sequence[1:])] + \
+                [edge_key(int(a), int(b)) for a, b in used_edges]
+            for key in dict.fromkeys(existing):
+                if key in old.edges and key not in edge_usage:
+                    u = old.edge_usage.get(key, Usage())
+                    edge_usage[key] = Usage(u.uses + 1, tick)
+                    conn.execute("UPDATE edges SET uses = uses + 1, last_used = ? WHERE a = ? AND b = ?",
+                                 (tick, key[0], key[1]))
+            grown = old.apply(Change(added_nodes={ids[r]: q for r, q in
+                                                  ((("new", j), q) for j, q in enumerate(plan.new_points))},
+                                     added_edges=added_edges, node_usage=node_usage, edge_usage=edge_usage,
+                                     tick=tick, paths_added=1))
+            path_edges = {edge_key(a, b) for a, b in zip(sequence[:-1], sequence[1:])}
+            gone_nodes, gone_edges = plan_eviction(grown, set(sequence), path_edges)
+            if gone_nodes:
+                conn.executemany("DELETE FROM nodes WHERE id = ?", [(i,) for i in sorted(gone_nodes)])
+            if gone_edges:
+                conn.executemany("DELETE FROM edges WHERE a = ? AND b = ?", sorted(gone_edges))
+            conn.executemany("UPDATE meta SET value = ? WHERE key = ?",
+                             [(str(tick), "tick"), (str(grown.paths_added), "paths_added")])
+            new = grown.apply(Change(removed_nodes=gone_nodes, removed_edges=gone_edges)) \
+                if gone_nodes or gone_edges else grown
+        self._snapshot = new
+        return Added(sequence, len(plan.new_points), len(gone_nodes),
+                     old.edge_count + len(added_edges) - new.edge_count, new.node_count, new.edge_count)
+
+    def reset(self) -> Path | None:
+        """Empty the roadmap (a new generation); return the backup copy of the old content (or None if empty)."""
+        with self._mutex:
+            self._refresh()
+            backup = None
+            if self._snapshot.node_count:
+                backup = _aside(self.path, "backup")
+                target = sqlite3.connect(backup)
+                try:
+                    self._need().backup(target)
+                finally:
+                    target.close()
+            with self._write() as conn:
+                conn.execute("DELETE FROM edges")
+                conn.execute("DELETE FROM nodes")
+                generation = uuid.uuid4().hex
+                conn.executemany("UPDATE meta SET value = ? WHERE key = ?",
+                                 [("0", "tick"), ("0", "paths_added"), (generation, "generation")])
+            self._snapshot = Roadmap(self.dof, tick=0, generation=generation, options=self.options)
+            return backup
