@@ -1,0 +1,452 @@
+"""Planning from experience: the roadmap of solved paths with Adaptive AA* as its local planner, in turns with the
+plain search.
+
+A query (RoadmapQuery) joins start and goal to the roadmap by candidate edges to their nearest nodes and
+searches the graph lazily (experience/search.py): every edge it would use is checked in the current scene
+first (the nodes' states, then the motion, with the checker the search uses), and a refused edge is skipped for
+that scene only. When an end cannot be joined by a straight motion, a short budgeted AA* search (the robot
+planner, the paper's "local planner within a probabilistic roadmap frame") joins it to the nearest node it can.
+The path found is shortcut (core/shortcut.py), and each of its segments is a motion checked in the current
+scene, so a roadmap answer passes the same checks as a searched one.
+
+Validity is cached per scene: the key holds the obstacles and the checker's margins and resolutions (and the
+store's generation, so that cached ids never outlive a reset). An obstacle added across a stored path makes its
+edges invalid under the new key only; when the obstacle goes, the old key's answers apply again.
+
+`Experience.plan` runs the roadmap query in turns with the plain AA* search (see `ExperienceOptions`), so a
+request never waits long for a roadmap that cannot help, and the first path found answers.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+from collections import OrderedDict
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from ..core import (BudgetExceededError, CONNECT, InvalidGoalError, InvalidStartError, LearnedMatrix, PlanResult,
+                    SearchExhaustedError, path_length, shortcut)
+from ..experience import GOAL, START, QueryGraph, RoadmapStore, component, edge_key, lazy_shortest_path
+from ..experience.store import Added
+from .checker import CollisionChecker
+
+
+@dataclass(frozen=True)
+class ExperienceOptions:
+    """How the roadmap query takes turns with the plain search, and how it joins the roadmap (times in s).
+
+    head_start: roadmap work [s] before the plain search gets its turn (with a resumable plain search: right
+        after the search's first expansion, which tries the straight motion to the goal).
+    share: share of the wall-clock time the roadmap gets in the turns that follow (0 < share < 1).
+    slice_expansions: expansions of the plain search per turn.
+    local_expansions: expansion budget of one local AA* search that joins an end to the roadmap.
+    local_attempts: local searches per query at most.
+    end_neighbors: candidate edges from the start and from the goal to their nearest roadmap nodes.
+    shortcut: straighten the roadmap path between its own points (checked motions), as the plain search does.
+    """
+
+    head_start: float = 0.03
+    share: float = 0.25
+    slice_expansions: int = 50
+    local_expansions: int = 150
+    local_attempts: int = 2
+    end_neighbors: int = 8
+    shortcut: bool = True
+
+    def __post_init__(self):
+        if not (self.head_start >= 0 and math.isfinite(self.head_start)):
+            raise ValueError(f"head_start must be a finite time >= 0 s, got {self.head_start!r}")
+        if not 0.0 < self.share < 1.0:
+            raise ValueError(f"share must be in (0, 1), got {self.share!r}")
+        for name in ("slice_expansions", "local_expansions", "end_neighbors"):
+            if not isinstance(getattr(self, name), int) or getattr(self, name) < 1:
+                raise ValueError(f"{name} must be an integer >= 1, got {getattr(self, name)!r}")
+        if not isinstance(self.local_attempts, int) or self.local_attempts < 0:
+            raise ValueError(f"local_attempts must be an integer >= 0, got {self.local_attempts!r}")
+
+
+def scene_key(checker: CollisionChecker) -> tuple:
+    """Return what a validity answer depends on: the obstacles, the margins and the checker's resolutions."""
+    return (checker.scene.obstacles, checker.margin, checker.self_margin, checker.resolution,
+            checker.max_displacement)
+
+
+class ValidityCache:
+    """Node and edge validities per scene key, for the few most recent keys (thread-safe)."""
+
+    def __init__(self, scenes: int = 4):
+        self.scenes = scenes
+        self._caches: OrderedDict = OrderedDict()
+        self._lock = threading.Lock()
+
+    def get(self, key) -> tuple[dict, dict]:
+        """Return (node id -> bool, edge key -> bool) of `key`."""
+        with self._lock:
+            entry = self._caches.get(key)
+            if entry is None:
+                entry = self._caches[key] = ({}, {})
+                while len(self._caches) > self.scenes:
+                    self._caches.popitem(last=False)
+            else:
+                self._caches.move_to_end(key)
+            return entry
+
+    def clear(self) -> None:
+        with self._lock:
+            self._caches.clear()
+
+
+class _Known:
+    """The edge validities a query sees: the scene's for roadmap edges, the query's own for start and goal edges."""
+
+    def __init__(self, scene_edges: dict):
+        self.scene = scene_edges
+        self.local: dict = {}
+
+    def _for(self, key) -> dict:
+        return self.local if key[0] < 0 else self.scene
+
+    def get(self, key, default=None):
+        return self._for(key).get(key, default)
+
+    def __setitem__(self, key, value) -> None:
+        self._for(key)[key] = value
+
+
+class RoadmapQuery:
+    """One query of the roadmap, advanced in slices of time (`run_for`) until `finished`.
+
+    `answer` is then the PlanResult of a roadmap path, or None when the roadmap cannot help.
+    """
+
+    def __init__(self, experience: "Experience", planner, start: np.ndarray, goal: np.ndarray,
+                 deadline: float | None):
+        self.experience = experience
+        self.planner = planner
+        self.checker: CollisionChecker = planner.checker
+        self.start, self.goal = start, goal
+        self.deadline = deadline
+        self.snapshot = experience.store.snapshot()
+        key = (self.snapshot.generation, scene_key(self.checker))
+        self.nodes_valid, scene_edges = experience.validity.get(key)
+        self.known = _Known(scene_edges)
+        self.finished = False
+        self.answer: PlanResult | None = None
+        self.time = 0.0
+        self.checks = {"state_checks": 0, "motion_checks": 0, "edges_checked": 0, "edges_refused": 0,
+                       "local_searches": 0, "local_expansions": 0, "graph_pops": 0}
+        self._pops = [0]
+        self._slice_end = math.inf
+        self._steps = self._run()
+
+    # -- driving ------------------------------------------------------------------------------------------------
+
+    def run_for(self, seconds: float) -> float:
+        """Work for about `seconds` (at least one step); return the time spent [s]."""
+        if self.finished:
+            return 0.0
+        t0 = time.perf_counter()
+        end = t0 + max(0.0, seconds)
+        self._slice_end = time.monotonic() + max(0.0, seconds)
+        c0 = (self.checker.state_checks, self.checker.motion_checks)
+        try:
+            while True:
+                next(self._steps)
+                if time.perf_counter() >= end or self._past_deadline():
+                    break
+        except StopIteration as stop:
+            self.finished = True
+            self.answer = stop.value
+        spent = time.perf_counter() - t0
+        self.time += spent
+        self.checks["state_checks"] += self.checker.state_checks - c0[0]
+        self.checks["motion_checks"] += self.checker.motion_checks - c0[1]
+        self.checks["graph_pops"] = self._pops[0]
+        if self.answer is not None:
+            self.answer = replace(self.answer, time=self.time, state_checks=self.checks["state_checks"],
+                                  motion_checks=self.checks["motion_checks"],
+                                  extra={**self.answer.extra, "roadmap": dict(self.checks)})
+        return spent
+
+    def _past_deadline(self) -> bool:
+        return self.deadline is not None and time.monotonic() > self.deadline
+
+    # -- checks -------------------------------------------------------------------------------------------------
+
+    def _node_valid(self, u: int) -> bool:
+        if u < 0:
+            return True   # start and goal were checked before the query
+        ok = self.nodes_valid.get(u)
+        if ok is None:
+            ok = self.nodes_valid[u] = bool(self.checker.is_state_valid(self.snapshot.position(u)))
+        return ok
+
+    def _edge_valid(self, graph: QueryGraph, u: int, v: int) -> bool:
+        self.checks["edges_checked"] += 1
+        ok = self._node_valid(u) and self._node_valid(v) and \
+            bool(self.checker.is_motion_valid(graph.position(u), graph.position(v)))
+        self.checks["edges_refused"] += not ok
+        return ok
+
+    # -- the query ----------------------------------------------------------------------------------------------
+
+    def _run(self):
+        """Yield after every unit of work; return the answer (PlanResult) or None."""
+        snapshot = self.snapshot
+        if snapshot.node_count == 0:
+            return None
+        opts = self.experience.options
+        graph = QueryGraph(snapshot, self.start, self.goal, opts.end_neighbors)
+        tried: set[tuple[int, int]] = set()
+        local_left = opts.local_attempts
+        while True:
+            search = lazy_shortest_path(graph, self.known, counter=self._pops)
+            try:
+                request = next(search)
+                while True:
+                    ok = self._edge_valid(graph, *request)
+                    yield
+                    request = search.send(ok)
+            except StopIteration as stop:
+                found = stop.value
+            if found is not None:
+                break
+            if local_left <= 0 or self._past_deadline():
+                return None
+            local_left -= 1
+            joined = yield from self._join_locally(graph, tried)
+            if not joined:
+                return None
+        nodes, _ = found
+        path = graph.expand(nodes)
+        yield
+        return self._result(path, nodes)
+
+    def _join_locally(self, graph: QueryGraph, tried: set):
+        """Join an end to the roadmap by a short AA* search; return True if a local edge was added.
+
+        The start first, when no edge leaves it; else the goal, to the part of the roadmap the start reaches.
+        """
+        reach = component(graph, START, self.known)
+        if reach == {START}:
+            end, targets = START, [i for _, i in self.snapshot.nearest(self.start, self.snapshot.node_count)]
+        else:
+            end, targets = GOAL, self._nearest_in(reach - {START}, self.goal)
+        q_end = self.start if end == START else self.goal
+        for target in targets:
+            if (end, target) in tried:
+                continue
+            tried.add((end, target))
+            if not self._node_valid(target):
+                continue
+            yield
+            path = self._local_search(q_end, self.snapshot.position(target))
+            if path is not None:
+                graph.add_local(end, target, path)
+                return True
+            return False
+        return False
+
+    def _nearest_in(self, nodes: set, q) -> list[int]:
+        ids = sorted(nodes)
+        if not ids:
+            return []
+        d = np.linalg.norm(self.snapshot.positions[[self.snapshot.row[i] for i in ids]] - q, axis=1)
+        return [ids[j] for j in np.argsort(d, kind="stable")]
+
+    def _local_search(self, q_from: np.ndarray, q_to: np.ndarray) -> np.ndarray | None:
+        """Return a path q_from -> q_to of the local planner (budgeted AA*), or None."""
+        opts = self.experience.options
+        # The local search cannot pause: it gets what is left of the current slice (and of the request).
+        end = self._slice_end if self.deadline is None else min(self._slice_end, self.deadline)
+        timeout = max(2e-3, end - time.monotonic())
+        self.checks["local_searches"] += 1
+        try:
+            result = self.planner.plan(q_from, q_to, max_expansions=opts.local_expansions, timeout=timeout,
+                                       anytime=False, guide=False, bidirectional=False)
+        except (BudgetExceededError, SearchExhaustedError) as exc:
+            self.checks["local_expansions"] += int(exc.stats.get("expansions", 0))
+            return None
+        except (InvalidStartError, InvalidGoalError):
+            return None
+        self.checks["local_expansions"] += int(result.expansions)
+        return result.final_path
+
+    def _result(self, path: np.ndarray, nodes: list) -> PlanResult:
+        """Return the PlanResult of a roadmap path, shortcut between its own points when the options say so."""
+        checker = self.checker
+        cut = None
+        extra_checks = 0
+        if self.experience.options.shortcut:
+            deadline = None if self.deadline is None else (lambda: time.monotonic() > self.deadline)
+            cut, extra_checks = shortcut(path, checker.is_motion_valid, deadline)
+        roadmap_nodes = [u for u in nodes if u >= 0]
+        roadmap_edges = [edge_key(u, v) for u, v in zip(nodes[:-1], nodes[1:]) if u >= 0 and v >= 0]
+        return PlanResult(path=path, rows=(CONNECT,) * (len(path) - 1), cost=path_length(path), epsilon=math.inf,
+                          path_points=len(path), reference_points=0,
+                          expansions=self.checks["local_expansions"], state_checks=0, motion_checks=0,
+                          time=0.0, termination="roadmap", matrix="roadmap", direction="forward",
+                          extra={"answered_by": "roadmap", "roadmap_nodes": roadmap_nodes,
+                                 "roadmap_edges": roadmap_edges, "shortcut_checks": extra_checks},
+                          shortcut_path=cut)
+
+
+class Experience:
+    """The roadmap of one robot (its store), the validity caches of the scenes seen, and the turns.
+
+    Args:
+        store: the RoadmapStore of the robot and joint set.
+        options: ExperienceOptions.
+    """
+
+    def __init__(self, store: RoadmapStore, options: ExperienceOptions = ExperienceOptions()):
+        self.store = store
+        self.options = options
+        self.validity = ValidityCache()
+        self._tool_cache: dict = {}
+
+    def query(self, planner, start, goal, deadline: float | None = None) -> RoadmapQuery:
+        """Return a roadmap query (start and goal must be valid states; deadline on time.monotonic())."""
+        return RoadmapQuery(self, planner, np.asarray(start, dtype=float), np.asarray(goal, dtype=float), deadline)
+
+    def plan(self, planner, start, goal, **overrides) -> PlanResult:
+        """Plan from start to goal with the roadmap in turns with `planner`'s plain search; the first path answers.
+
+        overrides replace PlannerOptions fields of the plain search (timeout: the budget of the whole request).
+        The result's extra["answered_by"] is "roadmap", "learned_matrix" or "initial_matrix". Raises what
+        JointSpacePlanner.plan raises.
+        """
+        began = time.monotonic()
+        robot = planner.robot
+        start = robot.as_vector(start, "start")
+        goal = robot.as_vector(goal, "goal")
+        why = planner.checker.explain(start)
+        if why:
+            raise InvalidStartError(f"start is not a valid state: {why}")
+        why = planner.checker.explain(goal)
+        if why:
+            raise InvalidGoalError(f"goal is not a valid state: {why}")
+        timeout = overrides.get("timeout", planner.options.timeout)
+        deadline = None if timeout is None else began + timeout
+        query = self.query(planner, start, goal, deadline)
+        opts = self.options
+        run_plain = getattr(planner, "start", None)
+        if callable(run_plain):
+            return self._turns(planner, query, start, goal, overrides, began)
+        # The plain search cannot pause. Its first expansion tries the straight motion to the goal: when that
+        # motion is valid it answers at once, without the roadmap. Otherwise the roadmap gets its head start, then
+        # the plain search the rest.
+        if not planner.checker.is_motion_valid(start, goal):
+            query.run_for(self._capped(opts.head_start, deadline))
+            if query.answer is not None:
+                return replace(query.answer, time=time.monotonic() - began)
+        left = None if deadline is None else max(1e-6, deadline - time.monotonic())
+        try:
+            result = planner.plan(start, goal, **{**overrides, "timeout": left})
+        except SearchExhaustedError:
+            if not self._finish(query, deadline):
+                raise
+            return replace(query.answer, time=time.monotonic() - began)
+        return self._annotate(planner, result, query, began)
+
+    def _turns(self, planner, query: RoadmapQuery, start, goal, overrides, began) -> PlanResult:
+        """Alternate a resumable plain search (planner.start) with the query; the first path answers."""
+        opts = self.options
+        deadline = query.deadline
+        run = planner.start(start, goal, **overrides)
+        plain_time = 0.0
+        t0 = time.perf_counter()
+        done = run.advance(1)
+        plain_time += time.perf_counter() - t0
+        road_budget = opts.head_start
+        while True:
+            if done:
+                try:
+                    result = run.result()
+                except SearchExhaustedError:
+                    if not self._finish(query, deadline):
+                        raise
+                    return query.answer
+                return self._annotate(planner, result, query, began)
+            if not query.finished:
+                allowance = self._capped(road_budget - query.time, deadline)
+                if allowance > 0:
+                    query.run_for(allowance)
+                    if query.answer is not None:
+                        return self._with_plain(query.answer, run)
+            t0 = time.perf_counter()
+            done = run.advance(opts.slice_expansions)
+            spent = time.perf_counter() - t0
+            plain_time += spent
+            road_budget += spent * opts.share / (1.0 - opts.share)
+
+    def _finish(self, query: RoadmapQuery, deadline) -> bool:
+        """Run the query to its end (the plain search has failed); return True if it answered."""
+        while not query.finished and not (deadline is not None and time.monotonic() > deadline):
+            query.run_for(0.05)
+        return query.answer is not None
+
+    @staticmethod
+    def _capped(seconds: float, deadline) -> float:
+        if deadline is None:
+            return seconds
+        return max(0.0, min(seconds, deadline - time.monotonic()))
+
+    @staticmethod
+    def _with_plain(answer: PlanResult, run) -> PlanResult:
+        stats = getattr(run, "stats", None)
+        plain = dict(stats() if callable(stats) else stats or {})
+        return replace(answer, expansions=answer.expansions + int(plain.get("expansions", 0)),
+                       extra={**answer.extra, "plain_search": plain})
+
+    @staticmethod
+    def _annotate(planner, result: PlanResult, query: RoadmapQuery, began: float) -> PlanResult:
+        matrix = planner.matrix
+        current, initial = (matrix.matrix, matrix.initial) if isinstance(matrix, LearnedMatrix) \
+            else (matrix, matrix.initial())
+        by = "initial_matrix" if result.matrix == "initial" or current == initial else "learned_matrix"
+        return replace(result, time=time.monotonic() - began,
+                       extra={**result.extra, "answered_by": by, "roadmap": dict(query.checks),
+                              "roadmap_time": query.time})
+
+    # -- learning -----------------------------------------------------------------------------------------------
+
+    def add(self, result: PlanResult) -> Added:
+        """Add the answered path (result.final_path) to the roadmap; count the roadmap parts it came through."""
+        return self.store.add_path(result.final_path, result.extra.get("roadmap_nodes", ()),
+                                   result.extra.get("roadmap_edges", ()))
+
+    def reset(self):
+        """Empty the roadmap (the store keeps a backup); return the backup's path or None."""
+        backup = self.store.reset()
+        self.validity.clear()
+        self._tool_cache.clear()
+        return backup
+
+    # -- display ------------------------------------------------------------------------------------------------
+
+    def tool_points(self, robot, snapshot=None, frame: str | None = None):
+        """Return (node ids, tool-point positions (n, 3) [m], edge segments (m, 2, 3) [m]) of the roadmap."""
+        import pinocchio as pin
+
+        snapshot = snapshot or self.store.cached
+        model = robot.model
+        frame_id = model.getFrameId(frame) if frame else len(model.frames) - 1
+        data = model.createData()
+        points = np.empty((snapshot.node_count, 3))
+        for r, node in enumerate(snapshot.ids.tolist()):
+            key = (snapshot.generation, node, frame_id)
+            p = self._tool_cache.get(key)
+            if p is None:
+                pin.framesForwardKinematics(model, data, snapshot.positions[r])
+                p = self._tool_cache[key] = np.array(data.oMf[frame_id].translation)
+            points[r] = p
+        if len(self._tool_cache) > 4 * max(1, snapshot.node_count):
+            live = {(snapshot.generation, i, frame_id) for i in snapshot.ids.tolist()}
+            self._tool_cache = {k: v for k, v in self._tool_cache.items() if k in live}
+        segments = np.array([[points[snapshot.row[a]], points[snapshot.row[b]]] for a, b in snapshot.edges]
+                            ).reshape(-1, 2, 3)
+        return snapshot.ids.copy(), points, segments
