@@ -26,6 +26,11 @@ aastar_planner:
     bidirectional_slice: 100      # expansions per turn
     bidirectional_after: 1000     # expansions of the forward search alone before the search from the goal starts
     shortcut: true                # straighten the found path between its own points (checked) before timing it
+    roadmap:
+      enabled: true               # answer from the roadmap of solved paths (in turns with the search); add every answer
+      file: ""                    # empty = beside the matrix file: <robot>_roadmap.sqlite
+      max_nodes: 5000             # size cap; the least used nodes are evicted above it
+      merge_radius: 0.05          # rad, points closer than this (largest joint difference) to a node become that node
     learning:
       enabled: true
       increment: 2.0              # the rule the benchmark chose: +2 on every used row, weights capped at 10

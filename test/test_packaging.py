@@ -33,6 +33,7 @@ PLAN_PATH_CODES = {
     "INVALID_REQUEST": -100,
     "NO_PATH_FOR_MATRIX": -101,
     "MATRIX_FILE_ERROR": -102,
+    "ROADMAP_FILE_ERROR": -103,
 }
 
 
@@ -113,6 +114,9 @@ def test_plan_path_fields():
         "epsilon": "double",
         "matrix_used": "string",
         "validity_checks": "uint32",
+        "answered_by": "string",
+        "roadmap_nodes": "uint32",
+        "roadmap_edges": "uint32",
     }
 
 

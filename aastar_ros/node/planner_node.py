@@ -9,6 +9,7 @@ from __future__ import annotations
 import math
 import signal
 import os
+import sqlite3
 import sys
 import threading
 import time
@@ -32,12 +33,14 @@ from .. import paths
 from ..core import (AAStarError, BudgetExceededError, InvalidGoalError, InvalidInputError, InvalidStartError,
                     LearningRule, SearchExhaustedError)
 from ..robot.checker import SAFE_MARGIN, CollisionChecker
+from ..experience import RoadmapOptions, RoadmapStore, RoadmapStoreError, roadmap_file_beside
 from ..robot.errors import RobotError, SceneError
+from ..robot.experience import Experience
 from ..robot.model import RobotModel
 from ..robot.guide import GuideOptions, WorkspaceGrid
 from ..robot.planner import JointSpacePlanner, PlannerOptions
 from ..robot.scene import Scene, load_scene
-from . import conversions
+from . import conversions, roadmap_markers
 from .matrix_store import MatrixStore, default_matrix_file
 from .trajectory import TrajectoryError, TrajectoryOptions, load_joint_limits, time_parameterize
 
@@ -84,6 +87,12 @@ PARAMETERS = {
                                   "starts (>= 0): tasks it solves within them cost nothing extra."),
     "shortcut": (True, "Straighten the found path between its own points where the motion check allows, before "
                        "timing it (deterministic; path_points and path_cost stay the search's)."),
+    "roadmap.enabled": (True, "Answer from the roadmap of solved paths, in turns with the search, and add every "
+                              "answered path to it."),
+    "roadmap.file": ("", "Roadmap store (SQLite); empty = beside the matrix file, <robot>_roadmap.sqlite."),
+    "roadmap.max_nodes": (5000, "Size cap of the roadmap [nodes]; above it the least used nodes are evicted."),
+    "roadmap.merge_radius": (0.05, "Points of a path closer than this to a roadmap node become that node "
+                                   "[rad, largest joint difference]."),
     "learning.enabled": (True, "Apply a learning step after plans requested with learn = true."),
     "learning.increment": (2.0, "Added to each weight of a rewarded row per learning step."),
     "learning.top_k": (0, "Rows rewarded per learning step (by contribution to the path); 0 = every used row."),
@@ -146,7 +155,8 @@ def _resolve(value: str, folder: Path, what: str) -> Path:
 
 
 class PlannerNode(Node):
-    """Serve ~/plan, ~/set_obstacles and ~/reset_matrix; publish ~/trajectory and ~/scene_markers."""
+    """Serve ~/plan, ~/set_obstacles, ~/reset_matrix and ~/reset_roadmap; publish ~/trajectory, ~/scene_markers
+    and ~/roadmap_markers."""
 
     def __init__(self, **kwargs):
         super().__init__(NODE_NAME, **kwargs)
@@ -215,6 +225,7 @@ class PlannerNode(Node):
             else default_matrix_file(self.robot.name)
         initial = JointSpacePlanner.unit_matrix(self.robot, p["resolution"])
         self.store = MatrixStore(self.matrix_file, initial, rule, log=self._log)
+        self.experience = self._open_roadmap(p)
 
         # Plans run side by side; obstacle and matrix changes get their own group so a long plan never blocks them.
         self._plan_group = ReentrantCallbackGroup()
@@ -230,6 +241,13 @@ class PlannerNode(Node):
                             callback_group=self._admin_group)
         self.create_service(Trigger, "~/reset_matrix", self._on_reset_matrix, callback_group=self._admin_group)
         self._publish_markers()
+        if self.experience is not None:
+            self.roadmap_pub = self.create_publisher(MarkerArray, "~/roadmap_markers", QoSProfile(
+                depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL))
+            self._roadmap_shown = None
+            self.create_service(Trigger, "~/reset_roadmap", self._on_reset_roadmap, callback_group=self._admin_group)
+            self._publish_roadmap()
+            self.create_timer(1.0, self._publish_roadmap, callback_group=self._admin_group)
         # Import and exercise toppra now, so the first request does not pay for it (about a second).
         try:
             time_parameterize(np_path_for_warmup(self.robot), self.limits, lambda q: True, lambda q: None,
@@ -252,6 +270,8 @@ class PlannerNode(Node):
 
     def destroy_node(self):
         self.store.close()
+        if self.experience is not None:
+            self.experience.store.close()
         return super().destroy_node()
 
     @property
@@ -274,6 +294,9 @@ class PlannerNode(Node):
         response.error_code = code
         response.message = message
         response.learning_step = self.store.learned.step
+        if self.experience is not None:
+            snapshot = self.experience.store.cached
+            response.roadmap_nodes, response.roadmap_edges = snapshot.node_count, snapshot.edge_count
         return response
 
     def _plan(self, request: PlanPath.Request, response: PlanPath.Response) -> None:
@@ -304,7 +327,10 @@ class PlannerNode(Node):
         learned = self.store.learned
         planner = JointSpacePlanner(self.robot, checker, learned, self.planner_options)
         try:
-            result = planner.plan(start, goal, timeout=timeout)
+            if self.experience is not None:
+                result = self.experience.plan(planner, start, goal, timeout=timeout)
+            else:
+                result = planner.plan(start, goal, timeout=timeout)
         except InvalidStartError as exc:
             return self._fail(response, R.START_STATE_IN_COLLISION, str(exc))
         except InvalidGoalError as exc:
@@ -343,7 +369,14 @@ class PlannerNode(Node):
 
         step = learned.step
         code, message = R.SUCCESS, f"planned {result.path_points} points, trajectory {traj.duration:.3f} s"
-        if request.learn and self.params["learning.enabled"]:
+        by = result.extra.get("answered_by", "")
+        if self.experience is not None:
+            code, message = self._add_to_roadmap(result, response, code, message)
+        if by == "roadmap":
+            message += ", answered by the roadmap"
+            if request.learn:
+                message += " (no search, so no learning step)"
+        elif request.learn and self.params["learning.enabled"]:
             try:
                 step = self.store.update(result).step
                 message += f", learning step {step} saved to {self.matrix_file}"
@@ -355,6 +388,7 @@ class PlannerNode(Node):
             message += " (learning is disabled: learning.enabled is false)"
         response.planning_time = time.perf_counter() - started
         response.learning_step = step
+        response.answered_by = by
         response.error_code = code
         response.message = message
         self.trajectory_pub.publish(response.trajectory)
@@ -368,6 +402,67 @@ class PlannerNode(Node):
         response.expansions = int(stats.get("expansions", 0))
         response.reference_points = int(stats.get("reference_points", 0))
         response.validity_checks = int(stats.get("state_checks", 0) + stats.get("motion_checks", 0))
+
+    # -- the roadmap -------------------------------------------------------------------------------------------------
+
+    def _open_roadmap(self, p) -> Experience | None:
+        """Open the roadmap store (beside the matrix file unless roadmap.file names one), or None when disabled."""
+        if not p["roadmap.enabled"]:
+            return None
+        if p["roadmap.max_nodes"] < 2:
+            raise ConfigError(f"roadmap.max_nodes must be >= 2 nodes, got {p['roadmap.max_nodes']}")
+        if not (p["roadmap.merge_radius"] > 0 and math.isfinite(p["roadmap.merge_radius"])):
+            raise ConfigError(f"roadmap.merge_radius must be a finite angle > 0 rad, got {p['roadmap.merge_radius']}")
+        self.roadmap_file = Path(os.path.expanduser(p["roadmap.file"])) if p["roadmap.file"] \
+            else roadmap_file_beside(self.matrix_file)
+        options = RoadmapOptions(merge_radius=p["roadmap.merge_radius"], max_nodes=p["roadmap.max_nodes"])
+        try:
+            store = RoadmapStore(self.roadmap_file, self.robot.name, self.names, options, log=self._log)
+        except (RoadmapStoreError, sqlite3.Error) as exc:
+            raise ConfigError(f"roadmap.file: cannot open {self.roadmap_file}: {exc}") from exc
+        return Experience(store)
+
+    def _add_to_roadmap(self, result, response, code: int, message: str) -> tuple[int, str]:
+        """Add the answered path to the roadmap before the answer leaves; fill the roadmap's size."""
+        try:
+            added = self.experience.add(result)
+            response.roadmap_nodes, response.roadmap_edges = added.nodes, added.edges
+            message += f", roadmap {added.nodes} nodes, {added.edges} edges"
+        except Exception as exc:  # noqa: BLE001 - sqlite3 and OS errors: the path itself is fine and is sent
+            self.get_logger().error(f"roadmap write failed: {type(exc).__name__}: {exc}")
+            snapshot = self.experience.store.cached
+            response.roadmap_nodes, response.roadmap_edges = snapshot.node_count, snapshot.edge_count
+            code = R.ROADMAP_FILE_ERROR
+            message += f", but the path could not be added to the roadmap {self.roadmap_file}: {exc}"
+        return code, message
+
+    def _publish_roadmap(self) -> None:
+        """Publish the roadmap's markers when it changed (here or in another process sharing the file)."""
+        try:
+            snapshot = self.experience.store.snapshot()
+            shown = (snapshot.generation, snapshot.tick, snapshot.node_count, snapshot.edge_count)
+            if shown == self._roadmap_shown:
+                return
+            _, points, segments = self.experience.tool_points(self.robot, snapshot)
+            self.roadmap_pub.publish(roadmap_markers.roadmap_markers(
+                points, segments, self.params["frame_id"], self.get_clock().now().to_msg()))
+            self._roadmap_shown = shown
+        except Exception as exc:  # noqa: BLE001 - a timer callback: an escaping exception would stop the executor
+            self.get_logger().error(f"roadmap markers failed: {type(exc).__name__}: {exc}")
+
+    def _on_reset_roadmap(self, request: Trigger.Request, response: Trigger.Response):
+        try:
+            backup = self.experience.reset()
+            response.success = True
+            response.message = (f"roadmap {self.roadmap_file} emptied"
+                                + (f"; the old content is kept as {backup}" if backup else ""))
+            self.get_logger().info(response.message)
+            self._publish_roadmap()
+        except Exception as exc:  # noqa: BLE001 - the service edge
+            self.get_logger().error(f"reset_roadmap failed: {traceback.format_exc()}")
+            response.success = False
+            response.message = f"cannot reset the roadmap {self.roadmap_file}: {type(exc).__name__}: {exc}"
+        return response
 
     # -- ~/set_obstacles ---------------------------------------------------------------------------------------------
 
