@@ -35,7 +35,7 @@ from ..core import (AAStarError, BudgetExceededError, InvalidGoalError, InvalidI
 from ..robot.checker import SAFE_MARGIN, CollisionChecker
 from ..experience import RoadmapOptions, RoadmapStore, RoadmapStoreError, roadmap_file_beside
 from ..robot.errors import RobotError, SceneError
-from ..robot.experience import Experience
+from ..robot.experience import Experience, matrix_answer
 from ..robot.model import RobotModel
 from ..robot.guide import GuideOptions, WorkspaceGrid
 from ..robot.planner import JointSpacePlanner, PlannerOptions
@@ -369,7 +369,7 @@ class PlannerNode(Node):
 
         step = learned.step
         code, message = R.SUCCESS, f"planned {result.path_points} points, trajectory {traj.duration:.3f} s"
-        by = result.extra.get("answered_by", "")
+        by = result.extra.get("answered_by") or matrix_answer(learned, result)
         if self.experience is not None:
             code, message = self._add_to_roadmap(result, response, code, message)
         if by == "roadmap":

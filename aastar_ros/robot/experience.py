@@ -27,8 +27,8 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from ..core import (BudgetExceededError, CONNECT, InvalidGoalError, InvalidStartError, LearnedMatrix, PlanResult,
-                    SearchExhaustedError, path_length, shortcut)
+from ..core import (CONNECT, AdaptiveMatrix, BudgetExceededError, InvalidGoalError, InvalidStartError,
+                    LearnedMatrix, PlanResult, SearchExhaustedError, path_length, shortcut)
 from ..experience import GOAL, START, QueryGraph, RoadmapStore, component, edge_key, lazy_shortest_path
 from ..experience.store import Added
 from .checker import CollisionChecker
@@ -66,6 +66,13 @@ class ExperienceOptions:
                 raise ValueError(f"{name} must be an integer >= 1, got {getattr(self, name)!r}")
         if not isinstance(self.local_attempts, int) or self.local_attempts < 0:
             raise ValueError(f"local_attempts must be an integer >= 0, got {self.local_attempts!r}")
+
+
+def matrix_answer(matrix: AdaptiveMatrix | LearnedMatrix, result: PlanResult) -> str:
+    """Return which matrix found a search's path: "initial_matrix", or "learned_matrix" when it differs."""
+    current, initial = (matrix.matrix, matrix.initial) if isinstance(matrix, LearnedMatrix) \
+        else (matrix, matrix.initial())
+    return "initial_matrix" if result.matrix == "initial" or current == initial else "learned_matrix"
 
 
 def scene_key(checker: CollisionChecker) -> tuple:
@@ -404,13 +411,9 @@ class Experience:
 
     @staticmethod
     def _annotate(planner, result: PlanResult, query: RoadmapQuery, began: float) -> PlanResult:
-        matrix = planner.matrix
-        current, initial = (matrix.matrix, matrix.initial) if isinstance(matrix, LearnedMatrix) \
-            else (matrix, matrix.initial())
-        by = "initial_matrix" if result.matrix == "initial" or current == initial else "learned_matrix"
         return replace(result, time=time.monotonic() - began,
-                       extra={**result.extra, "answered_by": by, "roadmap": dict(query.checks),
-                              "roadmap_time": query.time})
+                       extra={**result.extra, "answered_by": matrix_answer(planner.matrix, result),
+                              "roadmap": dict(query.checks), "roadmap_time": query.time})
 
     # -- learning -----------------------------------------------------------------------------------------------
 
