@@ -192,19 +192,32 @@ class Lattice:
         return y
 
     # -- queries ------------------------------------------------------------------------------------
+    # Dot products are summed dimension by dimension, in order, with separate multiplies and adds: the compiled
+    # search does the same, so both compute bit-identical keys and break every tie of the open list alike.
     def heuristic(self, goal_key: np.ndarray, keys: np.ndarray) -> np.ndarray:
         """Return the lower bound of the cost from each key (rows of `keys`) to the goal key (float)."""
         d = goal_key - keys                      # (n, k) in quanta
-        h = (d @ self.duals_q.T).max(axis=1)
-        return np.maximum(h, 0.0)
+        y = self.duals_q
+        acc = d[:, :1] * y[:, 0]
+        for j in range(1, self.k):
+            acc = acc + d[:, j:j + 1] * y[:, j]
+        return np.maximum(acc.max(axis=1), 0.0)
 
     def successor_heuristic(self, goal_key: np.ndarray, key: np.ndarray) -> np.ndarray:
         """Return the lower bound from each successor key + step_i of `key` (one per row) to the goal."""
-        h = ((self.duals_q @ (goal_key - key))[:, None] - self.dual_steps).max(axis=0)
+        h = (ordered_dot(self.duals_q, goal_key - key)[:, None] - self.dual_steps).max(axis=0)
         return np.maximum(h, 0.0)
 
     def connect_cost(self, offset: np.ndarray) -> float:
         """Return the cost of the straight connection over an offset (dimension units): LP(offset)."""
         if self.exact:
-            return max(float((self.duals @ offset).max()), 0.0)
+            return max(float(ordered_dot(self.duals, np.asarray(offset, dtype=float)).max()), 0.0)
         return self._lp(offset)
+
+
+def ordered_dot(rows: np.ndarray, d: np.ndarray) -> np.ndarray:
+    """Return rows @ d summed column by column in order (no BLAS: its summation order depends on the machine)."""
+    acc = rows[:, 0] * d[0]
+    for j in range(1, rows.shape[1]):
+        acc = acc + rows[:, j] * d[j]
+    return acc
