@@ -40,6 +40,18 @@ class BudgetExceededError(AAStarError):
         self.reason = reason  # "timeout" or "max_expansions"
 
 
+class PlanCanceledError(AAStarError):
+    """The caller's monitor asked the plan to stop (a cancel or a shutdown) before it ended.
+
+    `partial` holds the best PlanResult found before the stop (anytime plans), or None.
+    """
+
+    def __init__(self, message: str, stats: dict | None = None, partial=None):
+        super().__init__(message)
+        self.stats = dict(stats or {})
+        self.partial = partial
+
+
 class MatrixFileError(AAStarError):
     """A learned-matrix file is unreadable, corrupt, or belongs to other dimensions."""
 

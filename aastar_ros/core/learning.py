@@ -29,7 +29,8 @@ import numpy as np
 from .errors import BudgetExceededError, InvalidInputError, MatrixError, SearchExhaustedError
 from .lattice import Lattice
 from .matrix import AdaptiveMatrix
-from .search import CONNECT, PlanResult, SearchOptions, plan
+from .run import PlanRun, Portfolio
+from .search import CONNECT, PlanResult, SearchOptions
 
 SCORES = ("path_points", "expansions", "cost", "time")
 
@@ -164,8 +165,9 @@ class LearnedMatrix:
             results: the solved tasks of this step.
             failures: tasks of this step that were not solved at all (they count against the matrix).
 
-        Results solved by the initial matrix (the fallback) carry no information on the current rows: they
-        are recorded and count as failed for the choice of the best matrix.
+        Results the initial matrix answered (`plan_learned`'s portfolio) carry no information on the current
+        rows: they are recorded, and count as failed when the learned matrix exhausted its search on the task (a
+        path it cannot find); when the initial matrix was only faster they change nothing.
         """
         if isinstance(results, PlanResult):
             results = [results]
@@ -177,7 +179,7 @@ class LearnedMatrix:
         used = [r for r in results if r.matrix == "adaptive"]
         rule, matrix = self.rule, self.matrix
         score = float(sum(getattr(r, rule.keep_best_by) for r in results))
-        failed = failures + len(results) - len(used)
+        failed = failures + sum(1 for r in results if adaptive_failed(r))
         entry = {"step": self.step + 1, "tasks": len(results) + failures, "failed": failed, "score": score,
                  "path_points": [int(r.path_points) for r in results],
                  "expansions": [int(r.expansions) for r in results],
@@ -268,46 +270,52 @@ def _random_row(matrix: AdaptiveMatrix, moves, costs, weights, i: int, rng, quan
     return None
 
 
-def plan_with_fallback(learned: LearnedMatrix | AdaptiveMatrix, start, goal, is_state_valid: Callable,
-                       is_motion_valid: Callable, options: SearchOptions = SearchOptions(),
-                       guide: Callable | None = None, adaptive_share: float = 0.5,
-                       reverse_guide: Callable | None = None) -> PlanResult:
-    """Plan with the current matrix; if it fails, retry with the initial matrix.
+#: Expansions per turn of the learned matrix and its initial matrix in `plan_learned`'s portfolio.
+PORTFOLIO_SLICE = 50
 
-    Learning must never make a solvable task unsolvable: long learned rows can skip over the only narrow
-    passage, or make a search that never runs dry but never gets there either. So the current matrix gets
-    `adaptive_share` of the budgets (timeout, max_expansions) when it differs from the initial one; if it
-    exhausts its search or its share, the initial matrix plans with what is left. The result's `matrix`
-    field says which matrix solved the task ("adaptive" or "initial").
+
+def portfolio_run(learned: LearnedMatrix | AdaptiveMatrix, start, goal, is_state_valid: Callable,
+                  is_motion_valid: Callable, options: SearchOptions = SearchOptions(),
+                  guide: Callable | None = None, reverse_guide: Callable | None = None, monitor=None,
+                  backend: str = "auto", slice_expansions: int = PORTFOLIO_SLICE):
+    """Return the run (PlanRun or Portfolio, see `run`) of a plan with a learned matrix and its initial matrix.
+
+    Learning must never make a solvable task unsolvable, nor much slower: long learned rows can skip over the
+    only narrow passage, or make a search that never runs dry but never gets there either. So when the current
+    matrix differs from the initial one, both search in turns of `slice_expansions` under one budget; the first
+    path answers, and its result's `matrix` says which matrix found it ("adaptive" or "initial"), and
+    `extra["portfolio"]` what each spent and how it ended. An unchanged matrix plans alone.
     """
-    if not 0.0 < adaptive_share <= 1.0:
-        raise InvalidInputError(f"adaptive_share must be in (0, 1], got {adaptive_share!r}")
     if isinstance(learned, LearnedMatrix):
         current, initial = learned.matrix, learned.initial
     else:
         current, initial = learned, learned.initial()
     if current == initial:
-        return plan(current, start, goal, is_state_valid, is_motion_valid, options, guide, reverse_guide)
+        return PlanRun(current, start, goal, is_state_valid, is_motion_valid, options, guide, reverse_guide,
+                       monitor, backend)
     started = time.perf_counter()
-    share = options
-    if options.timeout is not None:
-        share = replace(share, timeout=options.timeout * adaptive_share)
-    if options.max_expansions is not None:
-        share = replace(share, max_expansions=max(1, int(options.max_expansions * adaptive_share)))
-    try:
-        return plan(current, start, goal, is_state_valid, is_motion_valid, share, guide, reverse_guide)
-    except (SearchExhaustedError, BudgetExceededError) as failed:
-        if isinstance(failed, BudgetExceededError) and share is options:
-            raise  # the adaptive attempt had the whole budget: nothing is left for a retry
-        first = failed.stats
-    if options.timeout is not None:
-        options = replace(options, timeout=max(0.0, options.timeout - (time.perf_counter() - started)))
-    if options.max_expansions is not None:
-        left = options.max_expansions - first.get("expansions", 0)
-        options = replace(options, max_expansions=max(1, left))
-    result = plan(initial, start, goal, is_state_valid, is_motion_valid, options, guide, reverse_guide)
-    return replace(result, matrix="initial",
-                   expansions=result.expansions + first.get("expansions", 0),
-                   state_checks=result.state_checks + first.get("state_checks", 0),
-                   motion_checks=result.motion_checks + first.get("motion_checks", 0),
-                   extra={**result.extra, "adaptive_attempt": first})
+    probe = PlanRun(current, start, goal, is_state_valid, is_motion_valid, options, guide, reverse_guide,
+                    None, backend, started=started)
+    runs = [probe, PlanRun(initial, start, goal, is_state_valid, is_motion_valid, options, guide, reverse_guide,
+                           None, backend, label="initial", clock=probe.clock, started=started)]
+    folio = Portfolio(runs, slice_expansions, started=started)
+    if monitor is not None:
+        probe.clock.poll = lambda: monitor(folio.progress()) is not False
+    return folio
+
+
+def plan_learned(learned: LearnedMatrix | AdaptiveMatrix, start, goal, is_state_valid: Callable,
+                 is_motion_valid: Callable, options: SearchOptions = SearchOptions(),
+                 guide: Callable | None = None, reverse_guide: Callable | None = None, monitor=None,
+                 backend: str = "auto", slice_expansions: int = PORTFOLIO_SLICE) -> PlanResult:
+    """Plan with the learned matrix and its initial matrix as a portfolio (see `portfolio_run`)."""
+    return portfolio_run(learned, start, goal, is_state_valid, is_motion_valid, options, guide, reverse_guide,
+                         monitor, backend, slice_expansions).finish()
+
+
+def adaptive_failed(result: PlanResult) -> bool:
+    """Return whether the learned matrix of a portfolio exhausted its search on the task of `result`."""
+    if result.matrix == "adaptive":
+        return False
+    record = result.extra.get("portfolio", {}).get("adaptive")
+    return record is None or record["outcome"] == "exhausted"

@@ -19,13 +19,18 @@ negative and the most positive row component, 0 included; by default one step). 
 ``connect_steps``, and paths stay optimal in the graph of rows plus connect steps. A row that lands exactly on
 the goal reaches it too.
 
-Both directions. With ``bidirectional`` a second search runs from the goal towards the start on the lattice of
-the negated rows (anchored at the goal; its edge from a to b is the forward motion b -> a). Once the forward
-search has made ``bidirectional_after`` expansions alone, the two take turns of ``bidirectional_slice``
+Several goals. A search may be given several goals (for example the inverse-kinematics solutions of one pose);
+it ends at whichever it reaches first. The heuristic is the smallest of the goals' heuristics (still consistent),
+every goal has its own goal region and CONNECT step, and the bound of an answer refers to the nearest goal.
+
+Both directions. With ``bidirectional`` a search from each goal runs towards the start on the lattice of the
+negated rows (anchored at that goal; its edge from a to b is the forward motion b -> a). Once the forward
+search has made ``bidirectional_after`` expansions alone, the searches take turns of ``bidirectional_slice``
 expansions; the first to find a path answers, reversed into a path from the start made of the same rows, and alone
 goes on improving it. A narrow way out of the goal's surroundings is often easy to find
 from the goal and hard to hit from the start (and the other way round); a search that runs out of reference
-points leaves the turns to the other. The bounds of an answer refer to the lattice of the search that found it.
+points leaves the turns to the others. The bounds of an answer refer to the lattice of the search that found it.
+`run.PlanRun` schedules the turns; this module holds one search.
 
 Anytime mode follows ARA* (Likhachev, Gordon, Thrun 2003): the first pass runs with f = g + epsilon * h;
 each later pass lowers epsilon by ``epsilon_step`` and reuses every cost found, re-opening only points whose
@@ -56,8 +61,6 @@ StateCheck = Callable[[np.ndarray], bool]
 MotionCheck = Callable[[np.ndarray, np.ndarray], bool]
 Guide = Callable[[np.ndarray], np.ndarray]
 
-_GOAL = ("goal",)  # key of the goal node; no lattice key is a 1-tuple of str
-
 
 @dataclass(frozen=True)
 class SearchOptions:
@@ -68,7 +71,7 @@ class SearchOptions:
         final_epsilon: anytime target (>= 1, <= epsilon).
         epsilon_step: amount epsilon is lowered by between anytime passes (> 0).
         anytime: keep improving after the first solution until final_epsilon is proved or a budget ends.
-        max_expansions: expansion budget over all passes (None = unlimited).
+        max_expansions: expansion budget over all passes and searches (None = unlimited).
         timeout: wall-clock budget of the whole call in seconds (None = unlimited).
         quantum: lattice quantum in dimension units; rows are rounded to multiples of it.
         guide_after: expansions made before a guide given to `plan` is consulted (easy tasks are solved
@@ -79,7 +82,7 @@ class SearchOptions:
             (integer >= 1; 1 = strict alternation). The bound is proved from the anchor list either way.
         bidirectional: also search from the goal (rows reversed), in turns with the forward search; the first
             to find a path answers (see the module's docstring).
-        bidirectional_slice: expansions per turn of the two searches (integer >= 1).
+        bidirectional_slice: expansions per turn of the searches (integer >= 1).
         bidirectional_after: expansions the forward search makes alone before the search from the goal takes its
             first turn (integer >= 0): tasks the forward search solves within them cost nothing extra.
     """
@@ -140,21 +143,23 @@ class PlanResult:
     """A path and the statistics of the search that found it.
 
     Attributes:
-        path: (n, k) configurations, exactly the start first and exactly the goal last.
+        path: (n, k) configurations, exactly the start first and exactly the goal reached last.
         rows: row index of the matrix used by each of the n - 1 steps; CONNECT for the connect step.
         cost: path cost with the effective costs of the matrix used.
         epsilon: proved bound, cost <= epsilon * optimal cost (for this matrix and quantum).
         path_points: #P_opt, reference points on the path (n).
         reference_points: #r_C, distinct reference points generated.
-        expansions: points expanded (over all passes).
+        expansions: points expanded (over all passes and searches).
         state_checks: calls of is_state_valid.
         motion_checks: calls of is_motion_valid.
         time: wall-clock seconds of the search.
         solutions: (time_s, cost, epsilon) of every solution found, in order.
         termination: why the search stopped: "optimal", "final_epsilon", "single_pass", "timeout",
             "max_expansions".
-        direction: "forward", or "reverse" when the search from the goal found the path (bidirectional).
-        matrix: "adaptive" (the matrix given) or "initial" (the fallback of plan_with_fallback).
+        direction: "forward", or "reverse" when a search from the goal found the path (bidirectional).
+        matrix: which matrix answered: "adaptive" (the matrix given) or "initial" (its unweighted rows, the other
+            half of a learned matrix's portfolio, `learning.plan_learned`).
+        goal_index: index of the goal reached among the goals given (0 for a single goal).
         shortcut_path: the path after `core.shortcut` (straight checked segments between points of `path`), or
             None when it was not shortcut; `path`, `rows`, `cost` and `path_points` stay the lattice path's.
     """
@@ -173,6 +178,7 @@ class PlanResult:
     termination: str = "single_pass"
     matrix: str = "adaptive"
     direction: str = "forward"
+    goal_index: int = 0
     extra: dict = field(default_factory=dict, compare=False)
     shortcut_path: np.ndarray | None = field(default=None, compare=False)
 
@@ -187,10 +193,32 @@ class PlanResult:
                 "expansions": self.expansions, "state_checks": self.state_checks,
                 "motion_checks": self.motion_checks, "cost": self.cost, "epsilon": self.epsilon,
                 "time": self.time, "termination": self.termination, "matrix": self.matrix,
-                "direction": self.direction}
+                "direction": self.direction, "goal_index": self.goal_index}
 
 
-def _vector(value, k: int, name: str) -> np.ndarray:
+@dataclass(frozen=True)
+class Progress:
+    """A plan's state, as handed to a monitor while it runs.
+
+    Attributes:
+        elapsed: seconds since the plan started.
+        expansions: points expanded so far (all searches).
+        bound: proved bound of the best solution so far (math.inf before the first).
+        direction: "forward" or "reverse": the search that found the best solution, else the one running.
+        matrix: "adaptive" or "initial": the same for the matrix.
+        phase: "search", or "shortcut" while the found path is straightened.
+    """
+
+    elapsed: float
+    expansions: int
+    bound: float = math.inf
+    direction: str = "forward"
+    matrix: str = "adaptive"
+    phase: str = "search"
+
+
+def vector(value, k: int, name: str) -> np.ndarray:
+    """Return `value` as a finite float vector of length k, or raise InvalidInputError naming `name`."""
     try:
         q = np.array(value, dtype=float).reshape(-1)
     except (TypeError, ValueError):
@@ -201,6 +229,31 @@ def _vector(value, k: int, name: str) -> np.ndarray:
     if bad.size:
         raise InvalidInputError(f"{name}[{bad[0]}] is {float(q[bad[0]])}; values must be finite")
     return q
+
+
+def goal_array(value, k: int) -> np.ndarray:
+    """Return one goal (k,) or several (n, k) as an (n, k) float array, or raise InvalidInputError."""
+    try:
+        arr = np.array(value, dtype=float)
+    except (TypeError, ValueError):
+        raise InvalidInputError(f"goal must be a sequence of {k} numbers or of such sequences") from None
+    if arr.ndim == 2:
+        if arr.shape[0] == 0:
+            raise InvalidInputError("goal: no goals given")
+        return np.array([vector(row, k, f"goal {i}") for i, row in enumerate(arr)])
+    return vector(arr, k, "goal")[None, :]
+
+
+class _GoalNode:
+    """The node of one goal in a search's graph (lattice points are integer tuples)."""
+
+    __slots__ = ("index",)
+
+    def __init__(self, index: int):
+        self.index = index
+
+    def __repr__(self):
+        return f"goal{self.index}"
 
 
 class _Counters:
@@ -214,28 +267,65 @@ class _Counters:
                 "motion_checks": self.motion_checks, "reference_points": self.generated}
 
 
-class _Search:
-    """State of one call of `plan`: lattice, costs, lists, caches and counters."""
+class Clock:
+    """The wall-clock side of a plan's budget, shared by its searches: a deadline and a monitor polled on a period.
 
-    def __init__(self, matrix, start, goal, is_state_valid, is_motion_valid, options, started,
-                 guide=None, reverse=False):
+    poll: called about every `period` seconds while a search runs; returning False stops it ("canceled").
+    """
+
+    __slots__ = ("deadline", "poll", "period", "next_poll")
+
+    def __init__(self, deadline: float | None = None, poll: Callable[[], bool] | None = None,
+                 period: float = 0.02):
+        self.deadline, self.poll, self.period = deadline, poll, float(period)
+        self.next_poll = time.perf_counter() + self.period
+
+    @property
+    def active(self) -> bool:
+        return self.deadline is not None or self.poll is not None
+
+
+class Search:
+    """One direction of one plan: lattice, costs, open lists, caches and counters (the Python reference).
+
+    The compiled backend (`native.NativeSearch`) has the same methods and gives the same answers; `run.PlanRun`
+    drives either.
+
+    Args:
+        lattice: the lattice to walk (reversed for a search from a goal).
+        start: the origin of the search [dimension units].
+        goals: (n, k) targets; the search ends at whichever it reaches first.
+        is_state_valid, is_motion_valid: the validity checks, motions in the search's own direction.
+        options: the search options; clock: the shared wall-clock budget.
+        guide: optional estimate of the cost to go (see `run.plan`).
+        reverse: this is a search from a goal towards the start.
+    """
+
+    def __init__(self, lattice: Lattice, start: np.ndarray, goals: np.ndarray, is_state_valid, is_motion_valid,
+                 options: SearchOptions, clock: Clock | None = None, guide=None, reverse: bool = False):
         self.options = options
         self.guide = guide
-        self.reverse = reverse     # a search from the goal: `start` is the task's goal, rows negated
-        self.lattice = Lattice.of(matrix, float(options.quantum))
+        self.reverse = reverse
+        self.lattice = lattice
+        self.start = start
+        self.goals = np.atleast_2d(goals)
         if reverse:
-            self.lattice = self.lattice.reversed()
-        self.start, self.goal = start, goal
+            forward_motion = is_motion_valid
+            is_motion_valid = lambda a, b: forward_motion(b, a)   # noqa: E731 - its edge a -> b is the motion b -> a
         self.state_ok, self.motion_ok = is_state_valid, is_motion_valid
-        self.goal_off = (goal - start) / options.quantum           # goal offset in quanta (float)
-        goal_key = np.rint(self.goal_off)
-        self.goal_lattice_key = (tuple(int(v) for v in goal_key)
-                                 if np.all(np.abs(goal_key - self.goal_off) < 1e-6) else None)
+        self.clock = clock if clock is not None else Clock()
+        quantum = options.quantum
+        self.goal_offs = [(goal - start) / quantum for goal in self.goals]     # goal offsets in quanta (float)
+        self.goal_nodes = [_GoalNode(i) for i in range(len(self.goals))]
+        self.goal_lattice_keys: dict = {}
+        for node, off in zip(self.goal_nodes, self.goal_offs):
+            key = np.rint(off)
+            if np.all(np.abs(key - off) < 1e-6):
+                self.goal_lattice_keys.setdefault(tuple(int(v) for v in key), node)
         steps = float(options.connect_steps)
         self.connect_everywhere = math.isinf(steps)
-        self.connect_lo, self.connect_hi = self.lattice.reach_lo * steps, self.lattice.reach_hi * steps
+        self.connect_lo, self.connect_hi = lattice.reach_lo * steps, lattice.reach_hi * steps
         self.count = _Counters()
-        self.deadline = None if options.timeout is None else started + options.timeout
         self.g: dict = {}          # verified cost of each point
         self.parent: dict = {}     # point -> (parent point, row)
         self.state_cache: dict = {}
@@ -248,26 +338,30 @@ class _Search:
         self.incons: list = []         # entries of points closed in this pass whose cost improved
         self.closed: set = set()       # points expanded in the current pass
         self.turn = 0                  # position in the guided / anchor cycle of the current pass
-        self.pause_at: int | None = None   # expansions at which improve returns "pause" (turns of two searches)
+        self.pause_at: int | None = None   # own expansions at which improve returns "pause" (turns)
+        self.limit_at: int | None = None   # own expansions at which the plan's expansion budget ends
+        self.goal_g = math.inf         # cost of the best goal reached
+        self.goal_node = None          # the goal node of that cost
+
+    # -- results ------------------------------------------------------------------------------------
+    @property
+    def solved(self) -> bool:
+        return self.goal_node is not None
+
+    @property
+    def goal_index(self) -> int:
+        return self.goal_node.index
 
     # -- geometry -----------------------------------------------------------------------------------
     def config(self, key) -> np.ndarray:
-        if key is _GOAL:
-            return self.goal
+        if key.__class__ is _GoalNode:
+            return self.goals[key.index]
         q = self.configs.get(key)
         if q is None:
             q = self.start + np.array(key, dtype=float) * self.options.quantum
             q.flags.writeable = False   # shared with the checks and the path: nobody may change it
             self.configs[key] = q
         return q
-
-    def check_ends(self) -> None:
-        """Check the start and the goal states; raise InvalidStartError / InvalidGoalError."""
-        self.count.state_checks += 2
-        if not self.state_ok(self.start):
-            raise InvalidStartError(f"start {self.start.tolist()} is not a valid state")
-        if not self.state_ok(self.goal):
-            raise InvalidGoalError(f"goal {self.goal.tolist()} is not a valid state")
 
     def state_valid(self, key) -> bool:
         ok = self.state_cache.get(key)
@@ -278,9 +372,10 @@ class _Search:
         return ok
 
     def edge_valid(self, parent, row, key) -> bool:
-        if key is not _GOAL and not self.state_valid(key):
+        is_goal = key.__class__ is _GoalNode
+        if not is_goal and not self.state_valid(key):
             return False
-        edge = (parent, row)
+        edge = (parent, key) if row == CONNECT else (parent, row)
         ok = self.edge_cache.get(edge)
         if ok is None:
             self.count.motion_checks += 1
@@ -288,40 +383,61 @@ class _Search:
             self.edge_cache[edge] = ok
         return ok
 
-    def near_goal(self, base: np.ndarray) -> bool:
-        """Return whether the point with lattice key `base` lies in the goal region (it tries a CONNECT step)."""
+    def goals_near(self, base: np.ndarray) -> list:
+        """Return the indices of the goals whose goal region holds the point with lattice key `base`."""
         if self.connect_everywhere:
-            return True
-        offset = self.goal_off - base
-        return bool(((offset >= self.connect_lo) & (offset <= self.connect_hi)).all())
+            return range(len(self.goal_offs))
+        lo, hi = self.connect_lo, self.connect_hi
+        out = []
+        for i, off in enumerate(self.goal_offs):
+            offset = off - base
+            if ((offset >= lo) & (offset <= hi)).all():
+                out.append(i)
+        return out
+
+    def heuristic_at(self, base: np.ndarray) -> np.ndarray:
+        """Return the lower bound from each successor of the point `base` to the nearest goal."""
+        lat = self.lattice
+        h = lat.successor_heuristic(self.goal_offs[0], base)
+        for off in self.goal_offs[1:]:
+            h = np.minimum(h, lat.successor_heuristic(off, base))
+        return h
 
     # -- budget -------------------------------------------------------------------------------------
     def budget_hit(self) -> str | None:
-        opts = self.options
-        if self.pause_at is not None and self.count.expansions >= self.pause_at:
+        n = self.count.expansions
+        if self.pause_at is not None and n >= self.pause_at:
             return "pause"
-        if opts.max_expansions is not None and self.count.expansions >= opts.max_expansions:
+        if self.limit_at is not None and n >= self.limit_at:
             return "max_expansions"
-        if self.deadline is not None and time.perf_counter() >= self.deadline:
-            return "timeout"
+        clock = self.clock
+        if clock.deadline is not None or clock.poll is not None:
+            now = time.perf_counter()
+            if clock.deadline is not None and now >= clock.deadline:
+                return "timeout"
+            if clock.poll is not None and now >= clock.next_poll:
+                clock.next_poll = now + clock.period
+                if not clock.poll():
+                    return "canceled"
         return None
 
     # -- one ARA* pass ------------------------------------------------------------------------------
     def begin(self, eps: float) -> None:
-        """Open the first pass at `eps` with the start point alone (a valid state: `check_ends` checked it)."""
+        """Open the first pass at `eps` with the start point alone (a valid state: the run checked it)."""
         origin = (0,) * len(self.start)
         self.state_cache[origin] = True
         self.seen.add(origin)
         self.count.generated = 1
-        h0 = float(self.lattice.heuristic(self.goal_off, np.zeros((1, len(self.start))))[0])
+        zero = np.zeros((1, len(self.start)))
+        h0 = min(float(self.lattice.heuristic(off, zero)[0]) for off in self.goal_offs)
         self.lists = [[(eps * h0, 0.0, 0, 0.0, h0, h0, origin, None, None)]]
         self.incons = []
 
     def improve(self, eps: float) -> str | None:
-        """Expand until the goal's cost is <= the smallest key; return a budget reason if one ran out.
+        """Expand until the best goal's cost is <= the smallest key; return a budget reason if one ran out.
 
-        A budget (or a "pause" at `pause_at` expansions) leaves the pass resumable: calling improve again goes
-        on where it stopped.
+        A budget, a cancel or a "pause" at `pause_at` expansions leaves the pass resumable: calling improve again
+        goes on exactly where it stopped (a pause changes nothing in what the search does).
 
         `lists` is [anchor] or [anchor, guided]: heaps of the same entries keyed by g + eps * h and by
         g + eps * max(h, guide); the guided heap is added once `guide_after` expansions are made. With a
@@ -334,8 +450,8 @@ class _Search:
         g, parent, count = self.g, self.parent, self.count
         lists, incons, closed = self.lists, self.incons, self.closed
         steps, costs = lat.steps, lat.costs
-        goal_off = self.goal_off
-        goal_lattice_key = self.goal_lattice_key
+        goal_lattice_keys = self.goal_lattice_keys
+        goal_offs, goal_nodes = self.goal_offs, self.goal_nodes
         heappush, heappop = heapq.heappush, heapq.heappop
         state_cache, seen = self.state_cache, self.seen
         inf = math.inf
@@ -348,9 +464,10 @@ class _Search:
         turn, cycle = self.turn, self.options.guide_turns + 1
         tie = self.tie
         while anchor:
-            goal_g = g.get(_GOAL, inf)
+            goal_g = self.goal_g
             if anchor[0][0] >= goal_g or (guided and guided[0][0] >= goal_g):
                 break
+            before = turn
             turn = (turn + 1) % cycle
             source = guided if (turn and guided) else anchor
             entry = heappop(source)
@@ -360,13 +477,15 @@ class _Search:
             reason = self.budget_hit()
             if reason:
                 heappush(source, entry)  # not evaluated: it stays open for the bound and later passes
-                self.tie, self.turn = tie, turn
+                self.tie, self.turn = tie, before
                 return reason
             if from_key is not None and not self.edge_valid(from_key, row, key):
                 continue
             g[key] = g_new
             parent[key] = (from_key, row)
-            if key is _GOAL:
+            if key.__class__ is _GoalNode:
+                if g_new < self.goal_g:
+                    self.goal_g, self.goal_node = g_new, key
                 continue  # the loop test ends the pass: key(goal) = g(goal) <= every key left
             if wants_guide and count.expansions >= self.options.guide_after:
                 # Only now that one more expansion is needed does the guide pay for itself.
@@ -378,8 +497,7 @@ class _Search:
             base = np.array(key, dtype=np.int64)
             succ = base + steps
             g_list = (g_new + costs).tolist()
-            h = lat.successor_heuristic(goal_off, base)
-            h_list = h.tolist()
+            h_list = self.heuristic_at(base).tolist()
             skeys = list(map(tuple, succ.tolist()))
             if guide is None:
                 hp_list = h_list
@@ -391,9 +509,9 @@ class _Search:
                     for i, v in zip(missing, guide(start + succ[missing] * quantum).tolist()):
                         values[i] = guide_values[skeys[i]] = v
                 hp_list = [hi if hi > v else v for hi, v in zip(h_list, values)]
+            goal_g = self.goal_g
             for i, skey in enumerate(skeys):
-                if skey == goal_lattice_key:
-                    skey = _GOAL
+                skey = goal_lattice_keys.get(skey, skey)
                 gi, hi = g_list[i], h_list[i]
                 # Drop what cannot help: a known cost as good, a known invalid point, or a lower bound
                 # (g + h, uninflated) no better than the solution in hand, for this pass and every later one.
@@ -410,30 +528,31 @@ class _Search:
                 heappush(anchor, item)
                 if guided is not None:
                     heappush(guided, (gi + eps * hp_list[i],) + item[1:])
-            if self.near_goal(base):
-                gi = g_new + lat.connect_cost(self.goal - self.config(key))
-                if gi < goal_g:
+            for j in self.goals_near(base):
+                node = goal_nodes[j]
+                gi = g_new + lat.connect_cost(self.goals[j] - self.config(key))
+                if gi < goal_g and gi < g.get(node, inf):
                     tie += 1
-                    item = (gi, -gi, tie, gi, 0.0, 0.0, _GOAL, key, CONNECT)
+                    item = (gi, -gi, tie, gi, 0.0, 0.0, node, key, CONNECT)
                     heappush(anchor, item)
                     if guided is not None:
                         heappush(guided, item)
         self.tie, self.turn = tie, turn
         return None
 
-    def frontier_bound(self, entries) -> float:
-        """Return min(g + h) over the non-stale entries: a lower bound of the optimal cost."""
+    def frontier_bound(self) -> float:
+        """Return min(g + h) over the non-stale open and inconsistent entries: a lower bound of the optimal cost."""
         g, inf = self.g, math.inf
-        return min((e[3] + e[4] for e in entries if e[3] < g.get(e[6], inf)), default=inf)
+        return min((e[3] + e[4] for e in self.lists[0] + self.incons if e[3] < g.get(e[6], inf)), default=inf)
 
     def add_guided(self, lists: list, incons: list, eps: float) -> None:
         """Give every entry its guided key and add the guided heap to `lists` (in place)."""
         entries = lists[0] + incons
         cache = self.guide_values
-        keys = list(dict.fromkeys(e[6] for e in entries if e[6] is not _GOAL and e[6] not in cache))
+        keys = list(dict.fromkeys(e[6] for e in entries if e[6].__class__ is not _GoalNode and e[6] not in cache))
         if keys:
             cache.update(zip(keys, self.guide(np.array([self.config(k) for k in keys])).tolist()))
-        rekeyed = [e if e[6] is _GOAL else e[:5] + (max(e[4], cache[e[6]]),) + e[6:] for e in entries]
+        rekeyed = [e if e[6].__class__ is _GoalNode else e[:5] + (max(e[4], cache[e[6]]),) + e[6:] for e in entries]
         anchor = rekeyed[:len(lists[0])]
         incons[:] = rekeyed[len(lists[0]):]
         heapq.heapify(anchor)
@@ -466,8 +585,9 @@ class _Search:
                          for i, r in enumerate(rows)))
 
     def extract(self):
-        keys, rows = [_GOAL], []
-        key = _GOAL
+        """Return (path, rows) from the origin to the best goal reached."""
+        key = self.goal_node
+        keys, rows = [key], []
         while True:
             from_key, row = self.parent[key]
             if from_key is None:
@@ -478,155 +598,24 @@ class _Search:
         keys.reverse()
         rows.reverse()
         path = np.array([self.config(k) for k in keys])
-        path[0], path[-1] = self.start, self.goal
+        path[0], path[-1] = self.start, self.goals[self.goal_node.index]
         return path, tuple(int(r) for r in rows)
 
 
-def plan(matrix: AdaptiveMatrix, start, goal, is_state_valid: StateCheck, is_motion_valid: MotionCheck,
-         options: SearchOptions = SearchOptions(), guide: Guide | None = None,
-         reverse_guide: Guide | None = None) -> PlanResult:
-    """Plan a path from start to goal with the effective rows of `matrix`.
+def check_ends(count: _Counters, start: np.ndarray, goals: np.ndarray, is_state_valid) -> list[int]:
+    """Check the start and every goal; return the indices of the valid goals.
 
-    guide: optional informed estimate of the cost to go, (n, k) configurations -> (n,) costs, that need
-    not be admissible (for example a workspace distance around obstacles). Passes with epsilon > 1 order
-    the open list by g + epsilon * max(h, guide); the pass at epsilon 1 uses h alone, so the anytime
-    search still ends optimal. The bound of a guided pass is the frontier bound alone.
-    reverse_guide: the same towards the start, for the search from the goal (options.bidirectional); None
-    leaves that search unguided.
-
-    Raises:
-        InvalidInputError: start or goal malformed.
-        InvalidStartError, InvalidGoalError: the state check refuses the start or the goal.
-        SearchExhaustedError: no path exists with this matrix (every reachable point expanded; with
-            bidirectional, in both directions).
-        BudgetExceededError: max_expansions or timeout reached before a first solution.
+    Raises InvalidStartError for an invalid start, InvalidGoalError when no goal is valid.
     """
-    started = time.perf_counter()
-    if not isinstance(matrix, AdaptiveMatrix):
-        raise InvalidInputError(f"matrix must be an AdaptiveMatrix, got {type(matrix).__name__}")
-    if not isinstance(options, SearchOptions):
-        raise InvalidInputError(f"options must be SearchOptions, got {type(options).__name__}")
-    start = _vector(start, matrix.k, "start")
-    goal = _vector(goal, matrix.k, "goal")
-    search = _Search(matrix, start, goal, is_state_valid, is_motion_valid, options, started, guide)
-    count = search.count
-    search.check_ends()
-
-    if np.all(np.abs(search.goal_off) < 0.5):
-        # Start and goal share a reference point: the path is the direct segment (or nothing).
-        count.motion_checks += 1
-        if np.array_equal(start, goal) or is_motion_valid(start, goal):
-            elapsed = time.perf_counter() - started
-            path = np.array([start, goal]) if not np.array_equal(start, goal) else start[None, :]
-            rows = (CONNECT,) if len(path) == 2 else ()
-            cost = search.lattice.connect_cost(goal - start) if len(path) == 2 else 0.0
-            return PlanResult(path, rows, cost, 1.0, len(path), 1, 0, count.state_checks,
-                              count.motion_checks, elapsed, ((elapsed, cost, 1.0),), "optimal")
-
-    searches = [search]
-    if options.bidirectional:
-        # Its edge a -> b is the forward motion b -> a; the start and the goal are checked already.
-        searches.append(_Search(matrix, goal, start, is_state_valid, lambda a, b: is_motion_valid(b, a), options,
-                                started, reverse_guide, reverse=True))
-    eps = float(options.epsilon)
-    for each in searches:
-        each.begin(eps)
-    search, reason = _first_pass(searches, eps, options)
-    solutions = []
-    best = None
-    eps_proved = math.inf  # epsilon of the last pass that ran to its end
-    while True:
-        if not reason and (search.guide is None or eps <= 1.0):
-            eps_proved = min(eps_proved, eps)
-        if _GOAL not in search.g:
-            stats = _total(searches)
-            expanded = stats["expansions"]
-            if reason:
-                raise BudgetExceededError(
-                    f"{reason.replace('_', ' ')} reached after {expanded} expansions "
-                    f"({time.perf_counter() - started:.3f} s) before a first solution", stats, reason)
-            where = " in either direction" if len(searches) > 1 else ""
-            raise SearchExhaustedError(
-                f"no path with this matrix{where}: all {expanded} reachable reference points expanded", stats)
-        path, rows = search.extract()
-        cost = search.path_cost(path, rows)
-        if best is None or cost < best[2]:
-            best = (path, rows, cost)
-        # With epsilon 1 a finished pass is optimal (consistent heuristic); else bound by the frontier.
-        lower = math.inf if eps_proved == 1.0 else search.frontier_bound(search.lists[0] + search.incons)
-        bound = 1.0 if lower == math.inf else max(1.0, min(eps_proved, best[2] / lower))
-        if bound <= 1.0 + 1e-12:
-            bound = 1.0  # rounding noise of the connect cost, not a gap
-        solutions.append((time.perf_counter() - started, best[2], bound))
-        if reason:
-            termination = reason
-            break
-        if bound <= 1.0 + 1e-12:
-            termination = "optimal"
-            break
-        if not options.anytime:
-            termination = "single_pass"
-            break
-        if bound <= options.final_epsilon + 1e-12:
-            termination = "final_epsilon"
-            break
-        eps = max(options.final_epsilon, min(eps - options.epsilon_step, bound))
-        search.reopen(eps)
-        reason = search.improve(eps)
-    path, rows, cost = best
-    if search.reverse:
-        path, rows = path[::-1].copy(), rows[::-1]
-    stats = _total(searches)
-    return PlanResult(path=path, rows=rows, cost=float(cost), epsilon=float(bound), path_points=len(path),
-                      reference_points=stats["reference_points"], expansions=stats["expansions"],
-                      state_checks=stats["state_checks"], motion_checks=stats["motion_checks"],
-                      time=time.perf_counter() - started, solutions=tuple(solutions),
-                      termination=termination, direction="reverse" if search.reverse else "forward",
-                      extra={"expansions_by_direction": [s.count.expansions for s in searches]}
-                      if len(searches) > 1 else {})
-
-
-def _total(searches: list) -> dict:
-    """Return the counters of the searches summed (a search from the goal that never had a turn counts nothing,
-    not even its own origin)."""
-    total: dict = {}
-    for each in searches[:1] + [s for s in searches[1:] if s.count.expansions]:
-        for name, value in each.count.as_dict().items():
-            total[name] = total.get(name, 0) + value
-    return total
-
-
-def _first_pass(searches: list, eps: float, options: SearchOptions):
-    """Run the first pass; return (search, budget reason or None).
-
-    One search: its pass. Two: the forward search makes options.bidirectional_after expansions alone, then
-    they take turns of options.bidirectional_slice expansions, sharing the expansion budget, until one finds a
-    path (returned), a budget ends (returned with its reason) or both run out of reference points (the last one
-    returned, without a path).
-    """
-    if len(searches) == 1:
-        return searches[0], searches[0].improve(eps)
-    live = list(searches)
-    while True:
-        for each in list(live):
-            turn = options.bidirectional_slice
-            if each is searches[0] and each.count.expansions == 0 and options.bidirectional_after > 0:
-                turn = options.bidirectional_after
-            if options.max_expansions is not None:
-                left = options.max_expansions - sum(s.count.expansions for s in searches)
-                if left <= 0:
-                    return each, "max_expansions"
-                turn = min(turn, left)
-            each.pause_at = each.count.expansions + turn
-            reason = each.improve(eps)
-            each.pause_at = None
-            if reason == "pause":
-                continue
-            if reason or _GOAL in each.g:
-                return each, reason
-            live.remove(each)   # no path on its lattice: the other goes on alone
-            if not live:
-                return each, None
+    count.state_checks += 1 + len(goals)
+    if not is_state_valid(start):
+        raise InvalidStartError(f"start {start.tolist()} is not a valid state")
+    valid = [i for i, goal in enumerate(goals) if is_state_valid(goal)]
+    if not valid:
+        if len(goals) == 1:
+            raise InvalidGoalError(f"goal {goals[0].tolist()} is not a valid state")
+        raise InvalidGoalError(f"none of the {len(goals)} goals is a valid state")
+    return valid
 
 
 def breadth_first_search(matrix: AdaptiveMatrix, start, goal, is_state_valid: StateCheck,
@@ -641,11 +630,15 @@ def breadth_first_search(matrix: AdaptiveMatrix, start, goal, is_state_valid: St
     started = time.perf_counter()
     options = SearchOptions(max_expansions=max_expansions, timeout=timeout, quantum=quantum,
                             connect_steps=connect_steps)
-    start = _vector(start, matrix.k, "start")
-    goal = _vector(goal, matrix.k, "goal")
-    search = _Search(matrix, start, goal, is_state_valid, is_motion_valid, options, started)
+    start = vector(start, matrix.k, "start")
+    goal = vector(goal, matrix.k, "goal")
+    clock = Clock(None if timeout is None else started + timeout)
+    search = Search(Lattice.of(matrix, float(quantum)), start, goal[None, :], is_state_valid, is_motion_valid,
+                    options, clock)
+    search.limit_at = max_expansions
     lat, count = search.lattice, search.count
-    search.check_ends()
+    check_ends(search.count, start, goal[None, :], is_state_valid)
+    target = search.goal_nodes[0]
     start_key = (0,) * matrix.k
     search.parent[start_key] = (None, None)
     queue = deque([start_key])
@@ -659,24 +652,24 @@ def breadth_first_search(matrix: AdaptiveMatrix, start, goal, is_state_valid: St
         key = queue.popleft()
         count.expansions += 1
         base = np.array(key, dtype=np.int64)
-        if search.near_goal(base) and search.edge_valid(key, CONNECT, _GOAL):
-            search.parent[_GOAL] = (key, CONNECT)
+        if search.goals_near(base) and search.edge_valid(key, CONNECT, target):
+            search.parent[target] = (key, CONNECT)
             break
         for i, skey in enumerate(map(tuple, (base + lat.steps).tolist())):
-            if skey == search.goal_lattice_key:
-                skey = _GOAL
+            skey = search.goal_lattice_keys.get(skey, skey)
             if skey in search.parent:
                 continue
             if search.edge_valid(key, i, skey):
                 search.parent[skey] = (key, i)
                 count.generated += 1
-                if skey is _GOAL:
+                if skey is target:
                     found = True
                     break
                 queue.append(skey)
-    if _GOAL not in search.parent:
+    if target not in search.parent:
         raise SearchExhaustedError(f"no path with this matrix: BFS expanded all {count.expansions} points",
                                    count.as_dict())
+    search.goal_node = target
     path, rows = search.extract()
     return PlanResult(path=path, rows=rows, cost=search.path_cost(path, rows), epsilon=math.nan, path_points=len(path),
                       reference_points=count.generated, expansions=count.expansions,

@@ -30,13 +30,13 @@ import os
 import platform
 import sys
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
 import numpy as np
 
-from aastar_ros.core import (AdaptiveMatrix, LearnedMatrix, LearningRule, PlanResult, SearchOptions,
-                             breadth_first_search, plan, plan_with_fallback)
+from aastar_ros.core import (AdaptiveMatrix, LearnedMatrix, LearningRule, PlanResult, SearchExhaustedError,
+                             SearchOptions, breadth_first_search, plan)
 
 from .world3d import WORLDS, World3D, WorldSpec
 
@@ -154,6 +154,15 @@ def _record(result: PlanResult, world: World3D, before: int, name: str) -> dict:
             "rows": list(result.rows), "path": np.asarray(result.path).tolist()}
 
 
+def _plan_learned(learned: LearnedMatrix, start, goal, world: World3D, options: SearchOptions) -> PlanResult:
+    """Plan with the learned matrix as the paper does; only if it exhausts its search, with the initial matrix."""
+    try:
+        return plan(learned.matrix, start, goal, world.is_state_valid, world.is_motion_valid, options)
+    except SearchExhaustedError:
+        result = plan(learned.initial, start, goal, world.is_state_valid, world.is_motion_valid, options)
+        return replace(result, matrix="initial")
+
+
 def run_experiment(opts: ExperimentOptions) -> dict:
     """Run BFS, standard A* and Adaptive AA*; return every figure as a JSON-ready dict."""
     try:
@@ -197,8 +206,7 @@ def run_experiment(opts: ExperimentOptions) -> dict:
         for n in range(1, opts.steps + 1):
             learned = learned.update(last)
             matrix = learned.matrix
-            last, rec = one(lambda s, g, w: plan_with_fallback(learned, s, g, w.is_state_valid,
-                                                              w.is_motion_valid, exact), f"{label} step {n}")
+            last, rec = one(lambda s, g, w: _plan_learned(learned, s, g, w, exact), f"{label} step {n}")
             rec.pop("algorithm")
             steps.append({"step": n, **rec, "A": matrix.table().tolist(),
                           "rewarded": learned.history[-1]["rewarded"],

@@ -132,7 +132,7 @@ class WorkspaceGuide:
 
     Args:
         grid: the scene's workspace grid.
-        goal: goal configuration [rad], robot.joint_names order.
+        goal: goal configuration [rad], robot.joint_names order; or several (n, dof): the route to the nearest.
         cost_per_radian: cost rate of the matrix (cost per radian of joint motion).
     """
 
@@ -142,8 +142,7 @@ class WorkspaceGuide:
         self.data = self.model.createData()
         self.frame_id = grid.frame_id
         self.scale = cost_per_radian / grid.options.lever
-        goal_point = self.tool_points(np.asarray(goal, dtype=float)[None, :])[0]
-        self.distance = self._wavefront(goal_point)
+        self.distance = self._wavefront(self.tool_points(np.atleast_2d(np.asarray(goal, dtype=float))))
 
     def tool_point(self, q: np.ndarray) -> np.ndarray:
         """Return the tool point [m] of the configuration `q`."""
@@ -154,27 +153,28 @@ class WorkspaceGuide:
         """Return the tool point [m] of each configuration (rows of `configs`)."""
         return np.array([self.tool_point(q).tolist() for q in configs]).reshape(-1, 3)
 
-    def _wavefront(self, goal_point: np.ndarray) -> np.ndarray:
-        """Return the route length [m] from every voxel to the goal's voxel (6-connected, through free voxels)."""
+    def _wavefront(self, goal_points: np.ndarray) -> np.ndarray:
+        """Return the route length [m] from every voxel to the nearest goal's voxel (6-connected, through free
+        voxels); goal_points (n, 3) [m]."""
         grid = self.grid
         voxel, shape = grid.options.voxel, tuple(grid.shape)
-        # The goal may sit close to a surface: free its neighbourhood so the wave can leave it.
         free = np.pad(grid.free, 1)   # a blocked border: neighbours never leave the grid
         radius = grid.options.clearance + 1.5 * voxel
-        source = grid.index(goal_point[None, :])[0]
+        sources = grid.index(goal_points)
         reach = int(math.ceil(radius / voxel)) + 1
-        box = tuple(slice(max(c - reach, 0), min(c + reach + 1, n)) for c, n in zip(source, shape))
-        centres = grid.centres.reshape(shape + (3,))[box]
-        near = np.linalg.norm(centres - goal_point, axis=-1) <= radius
         inner = free[1:-1, 1:-1, 1:-1]   # a view: writes go to `free`
-        inner[box] |= near
+        for goal_point, source in zip(goal_points, sources):
+            # A goal may sit close to a surface: free its neighbourhood so the wave can leave it.
+            box = tuple(slice(max(c - reach, 0), min(c + reach + 1, n)) for c, n in zip(source, shape))
+            centres = grid.centres.reshape(shape + (3,))[box]
+            inner[box] |= np.linalg.norm(centres - goal_point, axis=-1) <= radius
         # Breadth-first over the frontier's flat indices: each voxel is touched once per neighbour.
         padded = free.shape
         free = free.ravel()
         offsets = np.array([1, -1, padded[2], -padded[2], padded[1] * padded[2], -padded[1] * padded[2]])
         steps = np.full(free.size, -1, dtype=np.int32)
         owner = np.empty(free.size, dtype=np.int64)   # which copy of a voxel reached twice in a layer is kept
-        frontier = np.array([np.ravel_multi_index(tuple(source + 1), padded)])
+        frontier = np.unique(np.ravel_multi_index(tuple((sources + 1).T), padded))
         steps[frontier] = 0
         n = 0
         while frontier.size:

@@ -9,7 +9,9 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from ..core import (AdaptiveMatrix, InvalidGoalError, InvalidInputError, InvalidStartError, LearnedMatrix,
-                    PlanResult, SearchOptions, plan_with_fallback, shortcut)
+                    PlanCanceledError, PlanResult, Progress, SearchOptions, portfolio_run, shortcut)
+from ..core.learning import PORTFOLIO_SLICE
+from ..core.run import BACKENDS, MONITOR_PERIOD
 from .checker import CollisionChecker
 from .guide import GuideOptions, WorkspaceGrid
 from .model import RobotModel
@@ -59,6 +61,8 @@ class PlannerOptions:
         the dense re-check's sampling), since its points hug the obstacles.
     shortcut_reserve: share of the timeout an anytime search leaves for the shortcut of its last path (an
         anytime search otherwise uses the whole budget).
+    backend: search backend, "auto" (the compiled one when installed), "python" or "native" (core.run).
+    portfolio_slice: expansions per turn of a learned matrix and its initial matrix (core.learning.portfolio_run).
     """
 
     joint_step: float = 0.1
@@ -80,6 +84,8 @@ class PlannerOptions:
     shortcut_rounds: int = 0
     anytime_shortcut_rounds: int = 2
     shortcut_reserve: float = 0.1
+    backend: str = "auto"
+    portfolio_slice: int = PORTFOLIO_SLICE
 
     def search_options(self) -> SearchOptions:
         """Return the core search options (and check the planner's own fields)."""
@@ -89,6 +95,10 @@ class PlannerOptions:
                 raise InvalidInputError(f"{name} must be an integer >= 0, got {value!r}")
         if not 0.0 <= self.shortcut_reserve < 1.0:
             raise InvalidInputError(f"shortcut_reserve must be in [0, 1), got {self.shortcut_reserve!r}")
+        if self.backend not in BACKENDS:
+            raise InvalidInputError(f"backend must be one of {BACKENDS}, got {self.backend!r}")
+        if not isinstance(self.portfolio_slice, int) or self.portfolio_slice < 1:
+            raise InvalidInputError(f"portfolio_slice must be an integer >= 1, got {self.portfolio_slice!r}")
         return SearchOptions(epsilon=self.epsilon, final_epsilon=min(self.final_epsilon, self.epsilon),
                              epsilon_step=self.epsilon_step, anytime=self.anytime,
                              max_expansions=self.max_expansions, timeout=self.timeout,
@@ -123,46 +133,57 @@ class JointSpacePlanner:
         """Return a planner with the same matrix and options and another checker (e.g. another scene)."""
         return JointSpacePlanner(self.robot, checker, self.matrix, self.options)
 
-    def plan(self, start, goal, **overrides) -> PlanResult:
-        """Plan from start to goal (joint vectors in robot.joint_names order); overrides replace PlannerOptions fields.
+    def start(self, start, goal, monitor=None, **overrides) -> "PlannerRun":
+        """Return a plan in progress (see PlannerRun); arguments as for `plan`.
 
-        Raises InvalidStartError / InvalidGoalError with the reason (joint limit or colliding bodies), and the core's
-        SearchExhaustedError / BudgetExceededError.
+        Raises (at once) InvalidStartError / InvalidGoalError and malformed-input errors, as `plan` does.
         """
         began = time.monotonic()
         opts = replace(self.options, **overrides) if overrides else self.options
         start = self.robot.as_vector(start, "start")
-        goal = self.robot.as_vector(goal, "goal")
+        goals = self._goals(goal)
         why = self.checker.explain(start)
         if why:
             raise InvalidStartError(f"start is not a valid state: {why}")
-        why = self.checker.explain(goal)
-        if why:
-            raise InvalidGoalError(f"goal is not a valid state: {why}")
+        reasons = {i: self.checker.explain(q) for i, q in enumerate(goals)}
+        valid = [i for i, why in reasons.items() if not why]
+        if not valid:
+            if len(goals) == 1:
+                raise InvalidGoalError(f"goal is not a valid state: {reasons[0]}")
+            raise InvalidGoalError("no goal is a valid state: " + "; ".join(f"goal {i}: {why}"
+                                                                          for i, why in reasons.items()))
         guided = opts.guide and opts.epsilon > 1.0
-        guide = _LazyGuide(self, goal, opts) if guided else None
+        guide = _LazyGuide(self, goals[valid], opts) if guided else None
         reverse_guide = _LazyGuide(self, start, opts) if guided and opts.bidirectional else None
         search = opts.search_options()
         if opts.shortcut and opts.anytime and opts.timeout is not None:
             search = replace(search, timeout=opts.timeout * (1.0 - opts.shortcut_reserve))
-        result = plan_with_fallback(self.matrix, start, goal, self.checker.is_state_valid,
-                                    self.checker.is_motion_valid, search, guide, reverse_guide=reverse_guide)
-        if not opts.shortcut:
-            return result
-        t0 = time.perf_counter()
-        end = None if opts.timeout is None else began + opts.timeout
-        rounds = opts.anytime_shortcut_rounds if opts.anytime else opts.shortcut_rounds
-        fine = self.checker.resolution / 4
-        path, checks = shortcut(result.path, self.checker.is_motion_valid,
-                                None if end is None else (lambda: time.monotonic() > end), rounds,
-                                lambda a, b: self.checker.is_segment_valid(a, b, fine))
-        spent = time.perf_counter() - t0
-        # A shortcut the deadline stopped depends on the machine's speed: such an answer is not reproducible.
-        cut = end is not None and time.monotonic() > end
-        return replace(result, shortcut_path=path, time=result.time + spent,
-                       motion_checks=result.motion_checks + checks,
-                       extra={**result.extra, "shortcut_time": spent, "shortcut_checks": checks,
-                              "shortcut_cut": cut})
+        run = portfolio_run(self.matrix, start, goals[valid], self.checker.is_state_valid,
+                            self.checker.is_motion_valid, search, guide, reverse_guide, monitor, opts.backend,
+                            opts.portfolio_slice)
+        invalid = {i: why for i, why in reasons.items() if why}
+        return PlannerRun(self, run, opts, began, monitor, valid, invalid)
+
+    def plan(self, start, goal, monitor=None, **overrides) -> PlanResult:
+        """Plan from start to goal (joint vectors in robot.joint_names order); overrides replace PlannerOptions fields.
+
+        goal: one joint vector, or several as an (n, dof) array: the search ends at whichever it reaches first
+        (result.goal_index); invalid goals among several are dropped (result.extra["invalid_goals"]: index ->
+        reason). monitor: called with a core.Progress about every 20 ms; returning False stops the plan
+        (PlanCanceledError).
+
+        Raises InvalidStartError / InvalidGoalError with the reason (joint limit or colliding bodies), and the core's
+        SearchExhaustedError / BudgetExceededError / PlanCanceledError.
+        """
+        return self.start(start, goal, monitor, **overrides).finish()
+
+    def _goals(self, goal) -> np.ndarray:
+        arr = np.asarray(goal, dtype=float)
+        if arr.ndim == 2:
+            if arr.shape[0] == 0:
+                raise InvalidInputError("goal: no goals given")
+            return np.array([self.robot.as_vector(q, f"goal {i}") for i, q in enumerate(arr)])
+        return self.robot.as_vector(arr, "goal")[None, :]
 
     def guide(self, goal, opts: PlannerOptions | None = None):
         """Return the workspace guide towards `goal` (the scene's voxel grid is built once and kept)."""
@@ -174,6 +195,82 @@ class JointSpacePlanner:
         # Cost per radian of the cheapest row: the rate that converts route metres into cost.
         rate = float(np.min(mat.costs / np.abs(mat.moves).sum(axis=1)))
         return self._grid.guide(goal, rate)
+
+
+class PlannerRun:
+    """A plan in progress: the search (advanced in slices, like core.PlanRun), then the shortcut of its path."""
+
+    def __init__(self, planner: JointSpacePlanner, run, opts: PlannerOptions, began: float, monitor, valid, invalid):
+        self.planner, self.run, self.opts, self.began, self.monitor = planner, run, opts, began, monitor
+        self._valid, self._invalid = valid, invalid
+        self._result = None
+
+    @property
+    def done(self) -> bool:
+        return self._result is not None or (self.run.done and not self.run.has_solution)
+
+    @property
+    def expansions(self) -> int:
+        return self.run.expansions
+
+    def progress(self) -> Progress:
+        return self.run.progress()
+
+    def advance(self, max_expansions: int | None = None) -> bool:
+        """Run the search at most `max_expansions` more expansions; on its end, shortcut; return whether done."""
+        if self.done:
+            return True
+        if not self.run.advance(max_expansions):
+            return False
+        if self.run.has_solution:
+            self._result = self._finish(self.run.result())
+        return True
+
+    def result(self) -> PlanResult:
+        if self._result is not None:
+            return self._result
+        return self.run.result()   # raises the search's error (or that it has not ended)
+
+    def finish(self) -> PlanResult:
+        self.advance(None)
+        return self.result()
+
+    def _finish(self, result: PlanResult) -> PlanResult:
+        goal_index = self._valid[result.goal_index]
+        extra = dict(result.extra)
+        if self._invalid:
+            extra["invalid_goals"] = dict(self._invalid)
+        result = replace(result, goal_index=goal_index, extra=extra)
+        opts, checker = self.opts, self.planner.checker
+        if not opts.shortcut:
+            return result
+        t0 = time.perf_counter()
+        end = None if opts.timeout is None else self.began + opts.timeout
+        stopped = []
+        polled = [time.perf_counter()]
+
+        def stop() -> bool:
+            if end is not None and time.monotonic() > end:
+                return True
+            if self.monitor is not None and time.perf_counter() - polled[0] >= MONITOR_PERIOD:
+                polled[0] = time.perf_counter()
+                if self.monitor(replace(self.run.progress(), phase="shortcut")) is False:
+                    stopped.append(True)
+            return bool(stopped)
+
+        rounds = opts.anytime_shortcut_rounds if opts.anytime else opts.shortcut_rounds
+        fine = checker.resolution / 4
+        path, checks = shortcut(result.path, checker.is_motion_valid, stop, rounds,
+                                lambda a, b: checker.is_segment_valid(a, b, fine))
+        spent = time.perf_counter() - t0
+        if stopped:
+            raise PlanCanceledError("canceled while shortcutting the path", result.stats(), partial=result)
+        # A shortcut the deadline stopped depends on the machine's speed: such an answer is not reproducible.
+        cut = end is not None and time.monotonic() > end
+        return replace(result, shortcut_path=path, time=result.time + spent,
+                       motion_checks=result.motion_checks + checks,
+                       extra={**result.extra, "shortcut_time": spent, "shortcut_checks": checks,
+                              "shortcut_cut": cut})
 
 
 class _LazyGuide:

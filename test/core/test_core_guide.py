@@ -14,8 +14,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from aastar_ros.core import (AdaptiveMatrix, SearchExhaustedError, SearchOptions, plan,
-                             plan_with_fallback)
+from aastar_ros.core import AdaptiveMatrix, SearchExhaustedError, SearchOptions, plan, plan_learned
 from core_support import Graph, GridWorld, check_path
 from test_core_oracle_property import build, problems
 
@@ -298,8 +297,8 @@ def test_the_epsilon_one_search_never_calls_the_guide():
     assert res.cost == 9.0 and res.epsilon == 1.0
 
 
-def test_plan_with_fallback_passes_the_guide_to_the_initial_matrix():
-    """+x rows 3 long overshoot the 3x3 box; the fallback to unit rows is guided too.
+def test_plan_learned_passes_the_guide_to_the_initial_matrix():
+    """+x rows 3 long overshoot the 3x3 box; the initial matrix of the portfolio is guided too.
 
         y=2   . . .
         y=1   . # .
@@ -310,11 +309,11 @@ def test_plan_with_fallback_passes_the_guide_to_the_initial_matrix():
     long_x = UNIT.with_weights(weights)
     world = GridWorld((0, 0), (2, 2), blocked=[(1, 0), (1, 1)])
     guide = CountingGuide(2, hashed(3, 2.0))
-    res = plan_with_fallback(long_x, (0, 0), (2, 0), world.is_state_valid, world.is_motion_valid,
-                             SearchOptions(epsilon=2.0, guide_after=0), guide=guide)
+    res = plan_learned(long_x, (0, 0), (2, 0), world.is_state_valid, world.is_motion_valid,
+                       SearchOptions(epsilon=2.0, guide_after=0), guide=guide)
     assert res.matrix == "initial" and res.cost == 6.0
     check_path(res, UNIT, (0, 0), (2, 0), world.cell_free, world.is_motion_valid)
-    # (1, 2) is reachable with unit rows only: the retry consulted the guide.
+    # (1, 2) is reachable with unit rows only: the initial matrix consulted the guide.
     assert (1.0, 2.0) in guide.points
 
 

@@ -9,7 +9,7 @@ import pytest
 
 from aastar_ros.core import (CONNECT, AdaptiveMatrix, BudgetExceededError, LearnedMatrix, LearningRule, MatrixError,
                              PlanResult, SearchExhaustedError, SearchOptions, contributions, plan,
-                             plan_with_fallback)
+                             plan_learned)
 from aastar_ros.core.lattice import Lattice
 from core_support import GridWorld, check_path, positively_spans
 
@@ -172,7 +172,7 @@ def learn_long_plus_x():
     return lm
 
 
-def test_plan_with_fallback_uses_the_initial_matrix_through_a_one_cell_passage():
+def test_plan_learned_answers_with_the_initial_matrix_through_a_one_cell_passage():
     """+x steps of 3 overshoot the box; the connects from (0, 0) and (0, 1) cross the wall:
 
         y=2   . . .
@@ -185,36 +185,40 @@ def test_plan_with_fallback_uses_the_initial_matrix_through_a_one_cell_passage()
     with pytest.raises(SearchExhaustedError) as info:
         plan(lm.matrix, (0, 0), (2, 0), w.is_state_valid, w.is_motion_valid)
     attempt = info.value.stats
-    res = plan_with_fallback(lm, (0, 0), (2, 0), w.is_state_valid, w.is_motion_valid)
+    res = plan_learned(lm, (0, 0), (2, 0), w.is_state_valid, w.is_motion_valid)
     assert res.matrix == "initial"
     assert res.rows == (PY, PY, PX, PX, MY, MY) and res.cost == 6.0
     check_path(res, UNIT, (0, 0), (2, 0), w.cell_free, w.is_motion_valid)
-    assert res.extra["adaptive_attempt"]["expansions"] == attempt["expansions"]
+    assert res.extra["portfolio"]["adaptive"] == {"expansions": attempt["expansions"], "outcome": "exhausted"}
     alone = plan(UNIT, (0, 0), (2, 0), w.is_state_valid, w.is_motion_valid)
+    assert res.extra["portfolio"]["initial"] == {"expansions": alone.expansions, "outcome": "answered"}
     assert res.expansions == alone.expansions + attempt["expansions"]
-    # The next update records the fallback and rewards nothing.
+    # The next update records that the learned matrix could not find a path, rewards nothing and rolls back.
     after = lm.update(res)
     assert after.history[-1]["matrix_used"] == ["initial"] and after.history[-1]["rewarded"] == []
+    assert after.history[-1]["failed"] == 1
     assert after.matrix == lm.best  # the default rule rolls back to the best matrix
-    # A plain AdaptiveMatrix falls back to its own rows with weights 1.
-    res2 = plan_with_fallback(lm.matrix, (0, 0), (2, 0), w.is_state_valid, w.is_motion_valid)
+    # A plain AdaptiveMatrix takes turns with its own rows at weights 1.
+    res2 = plan_learned(lm.matrix, (0, 0), (2, 0), w.is_state_valid, w.is_motion_valid)
     assert res2.matrix == "initial" and res2.cost == 6.0
 
 
-def test_plan_with_fallback_keeps_the_adaptive_result_when_it_solves():
+def test_plan_learned_keeps_the_adaptive_result_when_it_is_first():
     lm = learn_long_plus_x()
     w = corridor_world()
-    res = plan_with_fallback(lm, (0, 0), (9, 0), w.is_state_valid, w.is_motion_valid)
+    res = plan_learned(lm, (0, 0), (9, 0), w.is_state_valid, w.is_motion_valid)
     assert res.matrix == "adaptive" and res.rows == (PX, PX, PX) and res.cost == 9.0
+    assert res.extra["portfolio"]["adaptive"]["outcome"] == "answered"
 
 
-def test_plan_with_fallback_raises_when_the_initial_matrix_fails_too():
+def test_plan_learned_raises_when_the_initial_matrix_fails_too():
     lm = learn_long_plus_x()
     w = GridWorld((0, 0), (2, 2), blocked=[(1, 0), (1, 1), (1, 2)])
+    with pytest.raises(SearchExhaustedError) as info:
+        plan_learned(lm, (0, 0), (2, 0), w.is_state_valid, w.is_motion_valid)
+    assert info.value.portfolio["adaptive"]["outcome"] == info.value.portfolio["initial"]["outcome"] == "exhausted"
     with pytest.raises(SearchExhaustedError):
-        plan_with_fallback(lm, (0, 0), (2, 0), w.is_state_valid, w.is_motion_valid)
-    with pytest.raises(SearchExhaustedError):
-        plan_with_fallback(LearnedMatrix.fresh(UNIT), (0, 0), (2, 0), w.is_state_valid, w.is_motion_valid)
+        plan_learned(LearnedMatrix.fresh(UNIT), (0, 0), (2, 0), w.is_state_valid, w.is_motion_valid)
 
 
 PRUNE = dict(decay=0.3, prune_threshold=0.5, top_k=1)
@@ -284,10 +288,10 @@ def test_pruning_keeps_a_positive_span_with_per_entry_weights():
     assert not failures
 
 
-def test_fallback_after_the_adaptive_share_of_the_budget():
+def test_the_portfolio_answers_with_the_initial_matrix_while_the_learned_one_still_runs():
     """Motions longer than 1 are refused, so a learned +x row 7 long is useless and the goal (3, 0) is out of
-    reach in an unbounded world: that search never runs dry. It gets half of a 20-expansion budget; the unit
-    matrix then plans with the rest."""
+    reach in an unbounded world: that search never runs dry. In turns of 5 expansions the unit matrix answers
+    after its first turn; an update with that result is neutral (no reward, no rollback)."""
     free = lambda q: True  # noqa: E731
     short = lambda a, b: float(np.linalg.norm(np.asarray(b) - a)) <= 1.0 + 1e-9  # noqa: E731
     weights = np.ones((4, 3))
@@ -295,11 +299,17 @@ def test_fallback_after_the_adaptive_share_of_the_budget():
     learned = UNIT.with_weights(weights)
     with pytest.raises(BudgetExceededError):
         plan(learned, (0, 0), (3, 0), free, short, SearchOptions(max_expansions=10))
-    res = plan_with_fallback(learned, (0, 0), (3, 0), free, short, SearchOptions(max_expansions=20))
-    assert res.matrix == "initial" and res.extra["adaptive_attempt"]["expansions"] == 10
     alone = plan(UNIT, (0, 0), (3, 0), free, short)
-    assert res.cost == alone.cost == 3.0
-    # With the whole budget for the learned matrix there is nothing left for a retry.
-    with pytest.raises(BudgetExceededError):
-        plan_with_fallback(learned, (0, 0), (3, 0), free, short, SearchOptions(max_expansions=20),
-                           adaptive_share=1.0)
+    res = plan_learned(learned, (0, 0), (3, 0), free, short, SearchOptions(max_expansions=20), slice_expansions=5)
+    assert res.matrix == "initial" and res.cost == alone.cost == 3.0
+    assert res.extra["portfolio"] == {"adaptive": {"expansions": 5, "outcome": "running"},
+                                      "initial": {"expansions": alone.expansions, "outcome": "answered"}}
+    assert res.expansions == 5 + alone.expansions
+    lm = LearnedMatrix(initial=UNIT, matrix=learned, best=learned)
+    after = lm.update(res)
+    assert after.history[-1]["failed"] == 0 and after.history[-1]["rewarded"] == []
+    assert after.matrix == learned
+    # One budget for both: 4 expansions are not enough for either.
+    with pytest.raises(BudgetExceededError) as info:
+        plan_learned(learned, (0, 0), (3, 0), free, short, SearchOptions(max_expansions=4), slice_expansions=2)
+    assert info.value.stats["expansions"] == 4

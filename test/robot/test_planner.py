@@ -149,3 +149,49 @@ def test_the_search_from_the_goal_answers_with_a_path_from_the_start(r2, tasks_d
     default = _plan_and_verify(r2, ts.scene(), start, goal)
     np.testing.assert_array_equal(default.path, forward.path)
     assert default.direction == "forward" and default.extra["expansions_by_direction"] == [forward.expansions, 0]
+
+
+def test_several_goals_drop_the_invalid_ones_and_end_at_one_reached(r2, tasks_dir):
+    ts = load_tasks(tasks_dir / "table.yaml", r2)
+    scene = ts.scene()
+    checker = CollisionChecker(r2, scene, margin=PLAN_MARGIN)
+    task = next(t for t in ts if t.name == "over_the_box")
+    colliding = np.array(task.goal)
+    colliding[1] = 1.6      # the shoulder pitched down through the table
+    assert checker.explain(colliding) is not None
+    planner = JointSpacePlanner(r2, checker, options=PlannerOptions(timeout=20.0))
+    result = planner.plan(task.start, np.array([colliding, task.goal]))
+    assert result.goal_index == 1 and list(result.extra["invalid_goals"]) == [0]
+    assert "table" in result.extra["invalid_goals"][0] or "collides" in result.extra["invalid_goals"][0]
+    np.testing.assert_array_equal(result.final_path[-1], task.goal)
+    assert verify_path(CollisionChecker(r2, scene), result.final_path).ok
+    with pytest.raises(InvalidGoalError, match="no goal is a valid state: goal 0: .* goal 1: "):
+        planner.plan(task.start, np.array([colliding, colliding]))
+
+
+def test_a_planner_run_in_slices_answers_as_one_plan_and_a_monitor_can_stop_it(r2, tasks_dir):
+    from aastar_ros.core import PlanCanceledError
+
+    ts = load_tasks(tasks_dir / "table.yaml", r2)
+    scene = ts.scene()
+    task = next(t for t in ts if t.name == "around_box_high")
+    planner = JointSpacePlanner(r2, CollisionChecker(r2, scene, margin=PLAN_MARGIN),
+                                options=PlannerOptions(timeout=20.0))
+    whole = planner.plan(task.start, task.goal)
+    run = planner.start(task.start, task.goal)
+    while not run.advance(7):
+        pass
+    sliced = run.result()
+    np.testing.assert_array_equal(sliced.final_path, whole.final_path)
+    assert (sliced.expansions, sliced.state_checks) == (whole.expansions, whole.state_checks)
+    phases = []
+
+    def stop_at_once(progress):
+        phases.append(progress.phase)
+        return False
+
+    slow = JointSpacePlanner(r2, CollisionChecker(r2, scene, margin=PLAN_MARGIN),
+                             options=PlannerOptions(timeout=20.0, epsilon=1.0, guide=False, bidirectional=False))
+    with pytest.raises(PlanCanceledError):
+        slow.plan(task.start, task.goal, monitor=stop_at_once)
+    assert phases == ["search"]
