@@ -480,7 +480,8 @@ def run_load(work: Path, domain_id: int, mix: RequestMix, scene: Path, requests:
                 report.latency_s["valid" if case.valid else "invalid"].append(latency)
                 if response.error_code not in case.allowed:
                     report.unexpected.append((case.kind, response.error_code, response.message[:200]))
-                if case.request.learn and response.error_code == mix.r.SUCCESS:
+                # A roadmap answer made no search, so no learning step.
+                if case.request.learn and response.error_code == mix.r.SUCCESS and response.answered_by != "roadmap":
                     report.learn_acks.append(int(response.learning_step))
                 if report.answered % 25 == 0:
                     report.rss_kib.append((report.answered, rss_kib(node.pid)))
@@ -573,8 +574,9 @@ def run_kills(work: Path, domain_id: int, mix: RequestMix, scene: Path, kills: i
                                     mix.timeout_s + mix.margin_s, abort=stop)
                     if response is None:
                         return
-                    # An answer that arrived before the kill counts: its step was saved before it was sent.
-                    if response.error_code == mix.r.SUCCESS:
+                    # An answer that arrived before the kill counts: its step was saved before it was sent. A roadmap
+                    # answer made no search, so no learning step.
+                    if response.error_code == mix.r.SUCCESS and response.answered_by != "roadmap":
                         if first_ack is None:
                             first_ack = int(response.learning_step)
                         acked = int(response.learning_step)

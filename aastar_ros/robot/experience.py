@@ -28,18 +28,25 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from ..core import (CONNECT, AdaptiveMatrix, BudgetExceededError, InvalidGoalError, InvalidStartError,
-                    LearnedMatrix, PlanResult, SearchExhaustedError, path_length, shortcut)
+                    LearnedMatrix, PlanCanceledError, PlanResult, SearchExhaustedError, path_length, shortcut)
 from ..experience import GOAL, START, QueryGraph, RoadmapStore, component, edge_key, lazy_shortest_path
 from ..experience.store import Added
 from .checker import CollisionChecker
+
+
+#: Expansions of the local planner between two pauses of the query.
+LOCAL_SLICE = 10
+#: Expansions of the plain search before the roadmap's first turn: the start's expansion tries the straight motion
+#: to the goal, and a run paused at one expansion has not yet popped the goal that motion reached.
+FIRST_TURN = 2
 
 
 @dataclass(frozen=True)
 class ExperienceOptions:
     """How the roadmap query takes turns with the plain search, and how it joins the roadmap (times in s).
 
-    head_start: roadmap work [s] before the plain search gets its turn (with a resumable plain search: right
-        after the search's first expansion, which tries the straight motion to the goal).
+    head_start: roadmap work [s] right after the plain search's first expansion (which tries the straight motion
+        to the goal), before the turns.
     share: share of the wall-clock time the roadmap gets in the turns that follow (0 < share < 1).
     slice_expansions: expansions of the plain search per turn.
     local_expansions: expansion budget of one local AA* search that joins an end to the roadmap.
@@ -146,7 +153,6 @@ class RoadmapQuery:
         self.checks = {"state_checks": 0, "motion_checks": 0, "edges_checked": 0, "edges_refused": 0,
                        "local_searches": 0, "local_expansions": 0, "graph_pops": 0}
         self._pops = [0]
-        self._slice_end = math.inf
         self._steps = self._run()
 
     # -- driving ------------------------------------------------------------------------------------------------
@@ -157,7 +163,6 @@ class RoadmapQuery:
             return 0.0
         t0 = time.perf_counter()
         end = t0 + max(0.0, seconds)
-        self._slice_end = time.monotonic() + max(0.0, seconds)
         c0 = (self.checker.state_checks, self.checker.motion_checks)
         try:
             while True:
@@ -249,8 +254,7 @@ class RoadmapQuery:
             tried.add((end, target))
             if not self._node_valid(target):
                 continue
-            yield
-            path = self._local_search(q_end, self.snapshot.position(target))
+            path = yield from self._local_search(q_end, self.snapshot.position(target))
             if path is not None:
                 graph.add_local(end, target, path)
                 return True
@@ -264,23 +268,23 @@ class RoadmapQuery:
         d = np.linalg.norm(self.snapshot.positions[[self.snapshot.row[i] for i in ids]] - q, axis=1)
         return [ids[j] for j in np.argsort(d, kind="stable")]
 
-    def _local_search(self, q_from: np.ndarray, q_to: np.ndarray) -> np.ndarray | None:
-        """Return a path q_from -> q_to of the local planner (budgeted AA*), or None."""
+    def _local_search(self, q_from: np.ndarray, q_to: np.ndarray):
+        """Return a path q_from -> q_to of the local planner (budgeted AA*, advanced in slices), or None."""
         opts = self.experience.options
-        # The local search cannot pause: it gets what is left of the current slice (and of the request).
-        end = self._slice_end if self.deadline is None else min(self._slice_end, self.deadline)
-        timeout = max(2e-3, end - time.monotonic())
+        timeout = None if self.deadline is None else max(1e-3, self.deadline - time.monotonic())
         self.checks["local_searches"] += 1
         try:
-            result = self.planner.plan(q_from, q_to, max_expansions=opts.local_expansions, timeout=timeout,
-                                       anytime=False, guide=False, bidirectional=False)
-        except (BudgetExceededError, SearchExhaustedError) as exc:
-            self.checks["local_expansions"] += int(exc.stats.get("expansions", 0))
-            return None
+            run = self.planner.start(q_from, q_to, max_expansions=opts.local_expansions, timeout=timeout,
+                                     anytime=False, guide=False, bidirectional=False)
         except (InvalidStartError, InvalidGoalError):
             return None
-        self.checks["local_expansions"] += int(result.expansions)
-        return result.final_path
+        while not run.advance(LOCAL_SLICE):
+            yield
+        self.checks["local_expansions"] += int(run.expansions)
+        try:
+            return run.result().final_path
+        except (BudgetExceededError, SearchExhaustedError):
+            return None
 
     def _result(self, path: np.ndarray, nodes: list) -> PlanResult:
         """Return the PlanResult of a roadmap path, shortcut between its own points when the options say so."""
@@ -319,76 +323,53 @@ class Experience:
         """Return a roadmap query (start and goal must be valid states; deadline on time.monotonic())."""
         return RoadmapQuery(self, planner, np.asarray(start, dtype=float), np.asarray(goal, dtype=float), deadline)
 
-    def plan(self, planner, start, goal, **overrides) -> PlanResult:
+    def plan(self, planner, start, goal, monitor=None, **overrides) -> PlanResult:
         """Plan from start to goal with the roadmap in turns with `planner`'s plain search; the first path answers.
 
-        overrides replace PlannerOptions fields of the plain search (timeout: the budget of the whole request).
+        The plain search makes its first expansions alone (the first tries the straight motion to the goal); then the
+        roadmap query works for `head_start` seconds; then the two take turns: `slice_expansions` of the search,
+        then the query until it has had `share` of the time. overrides replace PlannerOptions fields of the
+        plain search (timeout: the budget of the whole request); monitor as for JointSpacePlanner.plan (also
+        asked between the query's turns). Several goals (an (n, dof) array) go to the plain search alone.
+
         The result's extra["answered_by"] is "roadmap", "learned_matrix" or "initial_matrix". Raises what
         JointSpacePlanner.plan raises.
         """
         began = time.monotonic()
-        robot = planner.robot
-        start = robot.as_vector(start, "start")
-        goal = robot.as_vector(goal, "goal")
-        why = planner.checker.explain(start)
-        if why:
-            raise InvalidStartError(f"start is not a valid state: {why}")
-        why = planner.checker.explain(goal)
-        if why:
-            raise InvalidGoalError(f"goal is not a valid state: {why}")
+        run = planner.start(start, goal, monitor, **overrides)
         timeout = overrides.get("timeout", planner.options.timeout)
         deadline = None if timeout is None else began + timeout
-        query = self.query(planner, start, goal, deadline)
+        done = run.advance(FIRST_TURN)
+        query = None
+        if not done and np.ndim(goal) == 1:
+            query = self.query(planner, planner.robot.as_vector(start, "start"),
+                               planner.robot.as_vector(goal, "goal"), deadline)
         opts = self.options
-        run_plain = getattr(planner, "start", None)
-        if callable(run_plain):
-            return self._turns(planner, query, start, goal, overrides, began)
-        # The plain search cannot pause. Its first expansion tries the straight motion to the goal: when that
-        # motion is valid it answers at once, without the roadmap. Otherwise the roadmap gets its head start, then
-        # the plain search the rest.
-        if not planner.checker.is_motion_valid(start, goal):
-            query.run_for(self._capped(opts.head_start, deadline))
-            if query.answer is not None:
-                return replace(query.answer, time=time.monotonic() - began)
-        left = None if deadline is None else max(1e-6, deadline - time.monotonic())
-        try:
-            result = planner.plan(start, goal, **{**overrides, "timeout": left})
-        except SearchExhaustedError:
-            if not self._finish(query, deadline):
-                raise
-            return replace(query.answer, time=time.monotonic() - began)
-        return self._annotate(planner, result, query, began)
-
-    def _turns(self, planner, query: RoadmapQuery, start, goal, overrides, began) -> PlanResult:
-        """Alternate a resumable plain search (planner.start) with the query; the first path answers."""
-        opts = self.options
-        deadline = query.deadline
-        run = planner.start(start, goal, **overrides)
-        plain_time = 0.0
-        t0 = time.perf_counter()
-        done = run.advance(1)
-        plain_time += time.perf_counter() - t0
         road_budget = opts.head_start
         while True:
             if done:
                 try:
                     result = run.result()
-                except SearchExhaustedError:
-                    if not self._finish(query, deadline):
+                except (SearchExhaustedError, BudgetExceededError):
+                    if query is None or not self._finish(query, deadline):
                         raise
-                    return query.answer
+                    return self._answered(query, run, began)
                 return self._annotate(planner, result, query, began)
-            if not query.finished:
+            if query is not None and not query.finished:
                 allowance = self._capped(road_budget - query.time, deadline)
                 if allowance > 0:
                     query.run_for(allowance)
                     if query.answer is not None:
-                        return self._with_plain(query.answer, run)
+                        return self._answered(query, run, began)
+                    if monitor is not None and monitor(replace(run.progress(), phase="roadmap")) is False:
+                        raise PlanCanceledError(f"canceled in the roadmap query after {query.time:.3f} s",
+                                                run.run.stats())
+            if query is None or query.finished:
+                done = run.advance(None)
+                continue
             t0 = time.perf_counter()
             done = run.advance(opts.slice_expansions)
-            spent = time.perf_counter() - t0
-            plain_time += spent
-            road_budget += spent * opts.share / (1.0 - opts.share)
+            road_budget += (time.perf_counter() - t0) * opts.share / (1.0 - opts.share)
 
     def _finish(self, query: RoadmapQuery, deadline) -> bool:
         """Run the query to its end (the plain search has failed); return True if it answered."""
@@ -403,17 +384,18 @@ class Experience:
         return max(0.0, min(seconds, deadline - time.monotonic()))
 
     @staticmethod
-    def _with_plain(answer: PlanResult, run) -> PlanResult:
-        stats = getattr(run, "stats", None)
-        plain = dict(stats() if callable(stats) else stats or {})
-        return replace(answer, expansions=answer.expansions + int(plain.get("expansions", 0)),
-                       extra={**answer.extra, "plain_search": plain})
+    def _answered(query: RoadmapQuery, run, began: float) -> PlanResult:
+        """Return the roadmap's answer with the plain search's expansions so far added."""
+        answer = query.answer
+        return replace(answer, expansions=answer.expansions + int(run.expansions), time=time.monotonic() - began,
+                       extra={**answer.extra, "plain_expansions": int(run.expansions)})
 
     @staticmethod
-    def _annotate(planner, result: PlanResult, query: RoadmapQuery, began: float) -> PlanResult:
+    def _annotate(planner, result: PlanResult, query: RoadmapQuery | None, began: float) -> PlanResult:
+        checks = dict(query.checks) if query is not None else {}
         return replace(result, time=time.monotonic() - began,
                        extra={**result.extra, "answered_by": matrix_answer(planner.matrix, result),
-                              "roadmap": dict(query.checks), "roadmap_time": query.time})
+                              "roadmap": checks, "roadmap_time": query.time if query is not None else 0.0})
 
     # -- learning -----------------------------------------------------------------------------------------------
 

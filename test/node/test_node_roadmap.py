@@ -86,7 +86,7 @@ def test_a_task_asked_again_is_answered_by_the_roadmap_shown_and_reset(ros, tmp_
     assert list(tmp_path.glob("m_roadmap.sqlite.backup-*"))
     assert wait_for(lambda: markers.points("roadmap_nodes") == 0, 5.0)
     after = ros.call(client, plan_request(TASK.start, TASK.goal, timeout=10.0))
-    assert after.error_code == R.SUCCESS and after.answered_by == "learned_matrix" and after.expansions > 0
+    assert after.error_code == R.SUCCESS and after.answered_by.endswith("_matrix") and after.expansions > 0
     ros.stop_planner(node)
 
 

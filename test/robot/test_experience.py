@@ -131,7 +131,7 @@ def test_the_local_planner_joins_an_end_no_straight_motion_reaches(r2, table, tm
     stats = answer.extra["roadmap"]
     assert answer.extra["answered_by"] == "roadmap", answer.extra
     assert stats["local_searches"] >= 1 and stats["local_expansions"] >= 1 and stats["edges_refused"] >= 2
-    assert answer.expansions == stats["local_expansions"]
+    assert answer.expansions == stats["local_expansions"] + answer.extra["plain_expansions"]
     assert_sound(r2, scene, answer, start, np.asarray(task.goal))
     store.close()
 
