@@ -235,9 +235,25 @@ class Roadmap:
         node_usage.update(change.node_usage)
         edge_usage = {k: u for k, u in self.edge_usage.items() if k in edges}
         edge_usage.update({k: u for k, u in change.edge_usage.items() if k in edges})
-        return Roadmap(self.dof, nodes, edges, node_usage, edge_usage,
-                       self.tick if change.tick is None else change.tick, self.generation,
-                       self.paths_added + change.paths_added, self.options)
+        out = Roadmap(self.dof, nodes, edges, node_usage, edge_usage,
+                      self.tick if change.tick is None else change.tick, self.generation,
+                      self.paths_added + change.paths_added, self.options)
+        out._candidates = self._carried_candidates(change, out)
+        return out
+
+    def _carried_candidates(self, change: Change, new: "Roadmap") -> dict:
+        """Return the candidate lists still true after `change`: a list goes stale when one of its nodes is
+        removed, or when a node is added within connect_radius of its owner (it may be among the nearest)."""
+        if not self._candidates or self._tree is None:
+            return {}
+        stale = set(change.removed_nodes)
+        if change.added_nodes:
+            added = np.array([np.asarray(q, dtype=float) for q in change.added_nodes.values()])
+            for rows in self._tree.query_ball_point(added, self.options.connect_radius):
+                stale.update(int(self.ids[r]) for r in rows)
+        removed = change.removed_nodes
+        return {u: c for u, c in self._candidates.items()
+                if u in new.row and u not in stale and not any(v in removed for v, _ in c)}
 
     def with_options(self, options: RoadmapOptions) -> "Roadmap":
         """Return the same graph under other options (candidate edges depend on them)."""

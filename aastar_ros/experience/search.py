@@ -45,6 +45,7 @@ class QueryGraph:
                         GOAL: {i: d for i, d in self.end_candidates[GOAL]}}
         self.local: dict[tuple[int, int], np.ndarray] = {}   # key -> polyline from key[0] to key[1]
         self._local_adj: dict[int, dict[int, float]] = {}
+        self._to_goal = None   # distance of every roadmap node to the goal, by row, computed on first use
 
     def position(self, u: int) -> np.ndarray:
         if u == START:
@@ -52,6 +53,14 @@ class QueryGraph:
         if u == GOAL:
             return self.goal
         return self.roadmap.position(u)
+
+    def heuristic(self, u: int, target: int) -> float:
+        """Return the straight distance [rad] from u to `target` (a lower bound on any path's weight)."""
+        if target == GOAL and u >= 0:
+            if self._to_goal is None:
+                self._to_goal = np.linalg.norm(self.roadmap.positions - self.goal, axis=1).tolist()
+            return self._to_goal[self.roadmap.row[u]]
+        return math.dist(self.position(u).tolist(), self.position(target).tolist())
 
     def add_local(self, u: int, v: int, polyline) -> None:
         """Add a local edge u -> v along `polyline` (first point at u, last at v), valid in the current scene.
@@ -106,16 +115,15 @@ class QueryGraph:
 
 
 def shortest_path(graph: QueryGraph, source: int, target: int, blocked=None,
-                  counter: list | None = None) -> tuple[list[int], float] | None:
+                  counter: list | None = None, epsilon: float = 1.0) -> tuple[list[int], float] | None:
     """Return (node path, weight) of a shortest path by A* (Euclidean heuristic), or None.
 
     blocked: callable(u, v) -> bool, true for an edge to leave out. counter: a one-element list that gets
-    the number of expanded nodes added (the search's work).
+    the number of expanded nodes added (the search's work). epsilon: inflation of the heuristic (>= 1); the
+    path's weight is then at most epsilon times the shortest (weighted A*), for far fewer expanded nodes.
     """
-    goal = graph.position(target)
-
     def h(u):
-        return float(np.linalg.norm(graph.position(u) - goal))
+        return epsilon * graph.heuristic(u, target)
 
     tie = itertools.count()
     best = {source: 0.0}
@@ -162,17 +170,19 @@ def check_order(edges: list) -> list:
 
 
 def lazy_shortest_path(graph: QueryGraph, known: MutableMapping, source: int = START, target: int = GOAL,
-                       counter: list | None = None) -> Generator[tuple[int, int], bool, tuple | None]:
+                       counter: list | None = None, epsilon: float = 1.0
+                       ) -> Generator[tuple[int, int], bool, tuple | None]:
     """Search lazily: yield (u, v) for each edge whose validity is needed, receive True or False by send().
 
     known: edge key -> bool, the validities known so far (read, and written with every answer). Local edges
-    are valid. Return (node path, weight) of the shortest valid path, or None when no path is left.
+    are valid. Return (node path, weight) of the shortest valid path (at most epsilon times the shortest with
+    epsilon > 1), or None when no path is left.
     """
     def blocked(u, v):
         return known.get(edge_key(u, v)) is False and graph.kind(u, v) != "local"
 
     while True:
-        found = shortest_path(graph, source, target, blocked, counter)
+        found = shortest_path(graph, source, target, blocked, counter, epsilon)
         if found is None:
             return None
         path, weight = found

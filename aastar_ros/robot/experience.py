@@ -36,31 +36,34 @@ from .checker import CollisionChecker
 
 #: Expansions of the local planner between two pauses of the query.
 LOCAL_SLICE = 10
-#: Expansions of the plain search before the roadmap's first turn: the start's expansion tries the straight motion
-#: to the goal, and a run paused at one expansion has not yet popped the goal that motion reached.
-FIRST_TURN = 2
 
 
 @dataclass(frozen=True)
 class ExperienceOptions:
     """How the roadmap query takes turns with the plain search, and how it joins the roadmap (times in s).
 
-    head_start: roadmap work [s] right after the plain search's first expansion (which tries the straight motion
-        to the goal), before the turns.
+    plain_first: expansions of the plain search before the roadmap's first turn (2 or more: the start's expansion
+        tries the straight motion to the goal, and a run paused at one expansion has not yet popped the goal it
+        reached; 0: the roadmap first, after a check of the straight motion, see Experience.plan).
+    head_start: roadmap work [s] after those, before the turns.
     share: share of the wall-clock time the roadmap gets in the turns that follow (0 < share < 1).
     slice_expansions: expansions of the plain search per turn.
     local_expansions: expansion budget of one local AA* search that joins an end to the roadmap.
     local_attempts: local searches per query at most.
     end_neighbors: candidate edges from the start and from the goal to their nearest roadmap nodes.
+    graph_epsilon: inflation of the graph search's heuristic (>= 1): a roadmap path at most this many times
+        longer than the shortest, for far fewer graph nodes expanded (the shortcut straightens it anyway).
     shortcut: straighten the roadmap path between its own points (checked motions), as the plain search does.
     """
 
+    plain_first: int = 0
     head_start: float = 0.03
     share: float = 0.25
     slice_expansions: int = 50
     local_expansions: int = 150
     local_attempts: int = 2
     end_neighbors: int = 8
+    graph_epsilon: float = 1.5
     shortcut: bool = True
 
     def __post_init__(self):
@@ -68,9 +71,13 @@ class ExperienceOptions:
             raise ValueError(f"head_start must be a finite time >= 0 s, got {self.head_start!r}")
         if not 0.0 < self.share < 1.0:
             raise ValueError(f"share must be in (0, 1), got {self.share!r}")
+        if not isinstance(self.plain_first, int) or self.plain_first < 0:
+            raise ValueError(f"plain_first must be an integer >= 0, got {self.plain_first!r}")
         for name in ("slice_expansions", "local_expansions", "end_neighbors"):
             if not isinstance(getattr(self, name), int) or getattr(self, name) < 1:
                 raise ValueError(f"{name} must be an integer >= 1, got {getattr(self, name)!r}")
+        if not (self.graph_epsilon >= 1.0 and math.isfinite(self.graph_epsilon)):
+            raise ValueError(f"graph_epsilon must be a finite factor >= 1, got {self.graph_epsilon!r}")
         if not isinstance(self.local_attempts, int) or self.local_attempts < 0:
             raise ValueError(f"local_attempts must be an integer >= 0, got {self.local_attempts!r}")
 
@@ -86,6 +93,26 @@ def scene_key(checker: CollisionChecker) -> tuple:
     """Return what a validity answer depends on: the obstacles, the margins and the checker's resolutions."""
     return (checker.scene.obstacles, checker.margin, checker.self_margin, checker.resolution,
             checker.max_displacement)
+
+
+def straight_runs(path: np.ndarray, tolerance: float = 1e-9) -> np.ndarray:
+    """Return `path` without the points that lie on the straight segment between their neighbours.
+
+    The segment that replaces two is the same motion as the two together, so it is valid when they are: the
+    nodes that split a long stored motion cost no motion checks to skip.
+    """
+    path = np.asarray(path, dtype=float)
+    if len(path) <= 2:
+        return path
+    keep = [0]
+    for i in range(1, len(path) - 1):
+        a, b, c = path[keep[-1]], path[i], path[i + 1]
+        ab, ac = b - a, c - a
+        t = float(ab @ ac) / max(float(ac @ ac), 1e-300)
+        if not (0.0 <= t <= 1.0 and np.max(np.abs(ab - t * ac)) <= tolerance):
+            keep.append(i)
+    keep.append(len(path) - 1)
+    return path[keep]
 
 
 class ValidityCache:
@@ -180,7 +207,8 @@ class RoadmapQuery:
         if self.answer is not None:
             self.answer = replace(self.answer, time=self.time, state_checks=self.checks["state_checks"],
                                   motion_checks=self.checks["motion_checks"],
-                                  extra={**self.answer.extra, "roadmap": dict(self.checks)})
+                                  extra={**self.answer.extra, "roadmap": dict(self.checks),
+                                         "roadmap_time": self.time})
         return spent
 
     def _past_deadline(self) -> bool:
@@ -215,7 +243,7 @@ class RoadmapQuery:
         tried: set[tuple[int, int]] = set()
         local_left = opts.local_attempts
         while True:
-            search = lazy_shortest_path(graph, self.known, counter=self._pops)
+            search = lazy_shortest_path(graph, self.known, counter=self._pops, epsilon=opts.graph_epsilon)
             try:
                 request = next(search)
                 while True:
@@ -293,7 +321,7 @@ class RoadmapQuery:
         extra_checks = 0
         if self.experience.options.shortcut:
             deadline = None if self.deadline is None else (lambda: time.monotonic() > self.deadline)
-            cut, extra_checks = shortcut(path, checker.is_motion_valid, deadline)
+            cut, extra_checks = shortcut(straight_runs(path), checker.is_motion_valid, deadline)
         roadmap_nodes = [u for u in nodes if u >= 0]
         roadmap_edges = [edge_key(u, v) for u, v in zip(nodes[:-1], nodes[1:]) if u >= 0 and v >= 0]
         return PlanResult(path=path, rows=(CONNECT,) * (len(path) - 1), cost=path_length(path), epsilon=math.inf,
@@ -326,25 +354,35 @@ class Experience:
     def plan(self, planner, start, goal, monitor=None, **overrides) -> PlanResult:
         """Plan from start to goal with the roadmap in turns with `planner`'s plain search; the first path answers.
 
-        The plain search makes its first expansions alone (the first tries the straight motion to the goal); then the
-        roadmap query works for `head_start` seconds; then the two take turns: `slice_expansions` of the search,
-        then the query until it has had `share` of the time. overrides replace PlannerOptions fields of the
-        plain search (timeout: the budget of the whole request); monitor as for JointSpacePlanner.plan (also
-        asked between the query's turns). Several goals (an (n, dof) array) go to the plain search alone.
+        The plain search makes its first `plain_first` expansions alone (the first tries the straight motion to the
+        goal); then the roadmap query works for `head_start` seconds; then the two take turns: `slice_expansions`
+        of the search, then the query until it has had `share` of the time. With plain_first 0 the query comes
+        first, unless the straight motion is valid (a task the search answers at its first expansion).
+        overrides replace PlannerOptions fields of the plain search (timeout: the budget of the whole request);
+        monitor as for JointSpacePlanner.plan (also asked between the query's turns). Several goals (an (n, dof)
+        array) go to the plain search alone.
 
         The result's extra["answered_by"] is "roadmap", "learned_matrix" or "initial_matrix". Raises what
         JointSpacePlanner.plan raises.
         """
         began = time.monotonic()
-        run = planner.start(start, goal, monitor, **overrides)
+        opts = self.options
         timeout = overrides.get("timeout", planner.options.timeout)
         deadline = None if timeout is None else began + timeout
-        done = run.advance(FIRST_TURN)
+        wanted = np.ndim(goal) == 1   # several goals go to the plain search alone
         query = None
-        if not done and np.ndim(goal) == 1:
+        if wanted and opts.plain_first == 0:
+            query = self._roadmap_first(planner, start, goal, deadline)
+            wanted = query is not None
+            if wanted and query.answer is not None:
+                return self._answered(query, None, began)
+        if timeout is not None:
+            overrides = {**overrides, "timeout": max(1e-6, deadline - time.monotonic())}
+        run = planner.start(start, goal, monitor, **overrides)
+        done = run.advance(opts.plain_first) if opts.plain_first > 0 else False
+        if query is None and not done and wanted:
             query = self.query(planner, planner.robot.as_vector(start, "start"),
                                planner.robot.as_vector(goal, "goal"), deadline)
-        opts = self.options
         road_budget = opts.head_start
         while True:
             if done:
@@ -371,6 +409,26 @@ class Experience:
             done = run.advance(opts.slice_expansions)
             road_budget += (time.perf_counter() - t0) * opts.share / (1.0 - opts.share)
 
+    def _roadmap_first(self, planner, start, goal, deadline) -> RoadmapQuery | None:
+        """Run the query's head start before the plain search exists; None when the query has nothing to do.
+
+        Ends that are not valid states, and a valid straight motion, are left to the plain search (its errors
+        explain the ends; its first expansion takes the straight motion).
+        """
+        robot, checker = planner.robot, planner.checker
+        try:
+            start, goal = robot.as_vector(start, "start"), robot.as_vector(goal, "goal")
+        except Exception:  # noqa: BLE001 - the plain search raises the proper error for malformed ends
+            return None
+        if not (checker.is_state_valid(start) and checker.is_state_valid(goal)) or \
+                checker.is_motion_valid(start, goal):
+            return None
+        query = self.query(planner, start, goal, deadline)
+        if query.snapshot.node_count == 0:
+            return None
+        query.run_for(self._capped(self.options.head_start, deadline))
+        return query
+
     def _finish(self, query: RoadmapQuery, deadline) -> bool:
         """Run the query to its end (the plain search has failed); return True if it answered."""
         while not query.finished and not (deadline is not None and time.monotonic() > deadline):
@@ -387,8 +445,9 @@ class Experience:
     def _answered(query: RoadmapQuery, run, began: float) -> PlanResult:
         """Return the roadmap's answer with the plain search's expansions so far added."""
         answer = query.answer
-        return replace(answer, expansions=answer.expansions + int(run.expansions), time=time.monotonic() - began,
-                       extra={**answer.extra, "plain_expansions": int(run.expansions)})
+        plain = int(run.expansions) if run is not None else 0
+        return replace(answer, expansions=answer.expansions + plain, time=time.monotonic() - began,
+                       extra={**answer.extra, "plain_expansions": plain})
 
     @staticmethod
     def _annotate(planner, result: PlanResult, query: RoadmapQuery | None, began: float) -> PlanResult:

@@ -254,8 +254,8 @@ def oracle_distance(graph: QueryGraph, valid) -> float:
 
 @PROPERTY
 @given(points=st.lists(point, min_size=1, max_size=14, unique=True), data=st.data(),
-       neighbors=st.integers(0, 4), penalty=st.sampled_from([1.0, 1.5, 3.0]))
-def test_the_lazy_search_finds_the_shortest_valid_path_of_the_oracle(points, data, neighbors, penalty):
+       neighbors=st.integers(0, 4), penalty=st.sampled_from([1.0, 1.5, 3.0]), epsilon=st.sampled_from([1.0, 1.5]))
+def test_the_lazy_search_finds_the_shortest_valid_path_of_the_oracle(points, data, neighbors, penalty, epsilon):
     opts = RoadmapOptions(neighbors=neighbors, connect_radius=1.0, candidate_penalty=penalty)
     nodes = {i + 1: q for i, q in enumerate(points)}
     pairs = list(itertools.combinations(sorted(nodes), 2))
@@ -268,15 +268,35 @@ def test_the_lazy_search_finds_the_shortest_valid_path_of_the_oracle(points, dat
     def valid(u, v):
         return edge_key(u, v) not in bad
 
-    result, asked = drive(lazy_shortest_path(graph, {}), valid)
+    result, asked = drive(lazy_shortest_path(graph, {}, epsilon=epsilon), valid)
     best = oracle_distance(graph, valid)
     if math.isinf(best):
         assert result is None
     else:
         path, weight = result
-        assert weight == pytest.approx(best, rel=1e-9, abs=1e-12)
+        if epsilon == 1.0:
+            assert weight == pytest.approx(best, rel=1e-9, abs=1e-12)
+        else:   # weighted A*: within epsilon of the shortest
+            assert best - 1e-9 <= weight <= epsilon * best + 1e-9
         assert path[0] == START and path[-1] == GOAL
         assert all(valid(u, v) for u, v in zip(path[:-1], path[1:]))
         total = sum(dict(graph.neighbors(u))[v] for u, v in zip(path[:-1], path[1:]))
         assert total == pytest.approx(weight)
     assert len({edge_key(*e) for e in asked}) == len(asked), "an edge was asked twice"
+
+
+@PROPERTY
+@given(points=st.lists(point, min_size=2, max_size=16, unique=True), more=st.lists(point, max_size=4),
+       data=st.data())
+def test_candidate_lists_carried_over_a_change_equal_fresh_ones(points, more, data):
+    opts = RoadmapOptions(neighbors=3, connect_radius=0.8)
+    nodes = {i + 1: q for i, q in enumerate(points)}
+    old = roadmap(nodes, [], opts)
+    for u in nodes:
+        old.candidates(u)
+    removed = frozenset(data.draw(st.lists(st.sampled_from(sorted(nodes)), max_size=3)))
+    added = {100 + j: np.array(q, dtype=float) for j, q in enumerate(more)}
+    new = old.apply(Change(added_nodes=added, removed_nodes=removed))
+    fresh = new.with_options(opts)
+    for u in new.row:
+        assert sorted(new.candidates(u)) == sorted(fresh.candidates(u)), u

@@ -140,7 +140,7 @@ def test_which_search_answered_and_what_an_empty_roadmap_leaves_to_it(r2, table,
     tasks, scene = table
     task = tasks.tasks[1]
     plain = experience.plan(planner_in(r2, scene), task.start, task.goal, timeout=10.0)
-    assert plain.extra["answered_by"] == "initial_matrix" and plain.extra["roadmap"]["edges_checked"] == 0
+    assert plain.extra["answered_by"] == "initial_matrix" and not plain.extra["roadmap"].get("edges_checked")
     unit = JointSpacePlanner.unit_matrix(r2, 0.1)
     heavier = AdaptiveMatrix(unit.base_moves, unit.base_costs, np.where(np.arange(12)[:, None] == 0, 2.0, 1.0)
                              * np.ones((12, 7)), names=unit.names)
