@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Create or reuse the project venv, install the pinned dependencies, install
-# aastar_ros editable and build aastar_interfaces into the venv prefix.
+# aastar_ros editable and build aastar_interfaces and aastar_native into the venv prefix.
 # Idempotent: each step is skipped while the hash of its inputs is unchanged.
 # Usage: scripts/setup_env.sh            (venv at .venv, or $AASTAR_VENV)
 set -euo pipefail
@@ -103,5 +103,44 @@ else
     log "aastar_interfaces up to date"
 fi
 
-"$PY" -c "import aastar_ros, aastar_interfaces.srv" || die "aastar_ros or aastar_interfaces does not import from $VENV"
+# 4. aastar_native, the compiled search and checks, built with plain CMake into the venv prefix (about 1.5 min).
+NATIVE_STAMP="$VENV/.aastar_native.sha256"
+mapfile -t native_files < <(find "$REPO/native" -type f | LC_ALL=C sort)
+native_hash="$(hash_files "${native_files[@]}")-$req_hash-$VENV"
+native_import='from aastar_native import _search, _robot'
+if [[ "$(cat "$NATIVE_STAMP" 2>/dev/null)" != "$native_hash" ]] || ! "$PY" -c "$native_import" >/dev/null 2>&1; then
+    log "building aastar_native"
+    BUILD="$REPO/build/native"
+    MANIFEST="$VENV/.aastar_native.manifest"
+    if [[ -f "$MANIFEST" ]]; then
+        while IFS= read -r installed; do
+            [[ "$installed" == "$VENV"/* ]] && rm -f "$installed"
+        done <"$MANIFEST"
+        rm -f "$MANIFEST"
+    fi
+    rm -rf "$BUILD"
+    mkdir -p "$BUILD"
+    start=$SECONDS
+    AMENT_PREFIX_PATH="$VENV" "$VENV/bin/cmake" -S "$REPO/native" -B "$BUILD" \
+        -DCMAKE_BUILD_TYPE=Release \
+        -DCMAKE_INSTALL_PREFIX="$VENV" \
+        -DCMAKE_PREFIX_PATH="$VENV" \
+        -DPython_EXECUTABLE="$PY" \
+        -Wno-dev \
+        >"$BUILD/configure.log" 2>&1 \
+        || { tail -n 40 "$BUILD/configure.log" >&2; die "cmake configure of native/ failed (log: $BUILD/configure.log)"; }
+    "$VENV/bin/cmake" --build "$BUILD" -j "$(nproc)" >"$BUILD/build.log" 2>&1 \
+        || { tail -n 40 "$BUILD/build.log" >&2; die "build of native/ failed (log: $BUILD/build.log)"; }
+    "$VENV/bin/cmake" --install "$BUILD" >"$BUILD/install.log" 2>&1 \
+        || { tail -n 40 "$BUILD/install.log" >&2; die "install of native/ failed (log: $BUILD/install.log)"; }
+    cp "$BUILD/install_manifest.txt" "$MANIFEST"
+    "$PY" -c "$native_import" || die "aastar_native was installed but does not import"
+    printf '%s\n' "$native_hash" >"$NATIVE_STAMP"
+    log "aastar_native built in $((SECONDS - start)) s"
+else
+    log "aastar_native up to date"
+fi
+
+"$PY" -c "import aastar_ros, aastar_interfaces.srv, aastar_native._search" \
+    || die "aastar_ros, aastar_interfaces or aastar_native does not import from $VENV"
 log "ready: $VENV"

@@ -1,0 +1,308 @@
+// The compiled checks of aastar_ros: state and motion validity (Pinocchio + Coal) and the workspace guide.
+//
+// Transcriptions of aastar_ros/robot/checker.py (CollisionChecker.is_state_valid, is_motion_valid) and
+// aastar_ros/robot/guide.py (WorkspaceGuide.__call__), operation for operation. The Python side builds the model
+// and the collision geometry (URDF, SRDF, obstacles, pairs) and hands them over serialised, so both check the very
+// same geometry; test/robot checks that both answer alike.
+
+#include <nanobind/nanobind.h>
+#include <nanobind/ndarray.h>
+#include <nanobind/stl/string.h>
+#include <nanobind/stl/vector.h>
+#include <time.h>
+
+#include <algorithm>
+#include <cmath>
+#include <map>
+#include <memory>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+#include <coal/broadphase/broadphase_bruteforce.h>
+
+#include <pinocchio/algorithm/frames.hpp>
+#include <pinocchio/algorithm/geometry.hpp>
+#include <pinocchio/algorithm/kinematics.hpp>
+#include <pinocchio/collision/broadphase.hpp>
+#include <pinocchio/collision/broadphase-manager.hpp>
+#include <pinocchio/multibody/data.hpp>
+#include <pinocchio/multibody/geometry.hpp>
+#include <pinocchio/multibody/model.hpp>
+#include <pinocchio/serialization.hpp>
+
+#include "interfaces.hpp"
+
+namespace nb = nanobind;
+using namespace nb::literals;
+
+namespace aastar {
+namespace {
+
+using Vec = nb::ndarray<const double, nb::ndim<1>, nb::c_contig, nb::device::cpu>;
+using Mat = nb::ndarray<const double, nb::ndim<2>, nb::c_contig, nb::device::cpu>;
+using Manager = pinocchio::BroadPhaseManagerTpl<coal::NaiveCollisionManager>;
+
+double monotonic_now() {
+  timespec ts;
+  clock_gettime(CLOCK_MONOTONIC, &ts);
+  return double(ts.tv_sec) + double(ts.tv_nsec) * 1e-9;
+}
+
+// Interior sample indices 1 .. n-1 ordered coarse to fine (midpoint first), as checker._bisection_order.
+std::vector<int> bisection_order(int n) {
+  std::vector<int> order;
+  std::vector<char> seen(size_t(n) + 1, 0);
+  std::vector<std::pair<int, int>> queue{{0, n}};
+  while (!queue.empty()) {
+    std::vector<std::pair<int, int>> next;
+    for (auto [lo, hi] : queue) {
+      if (hi - lo < 2) continue;
+      int mid = (lo + hi) / 2;
+      if (!seen[mid]) {
+        seen[mid] = 1;
+        order.push_back(mid);
+      }
+      next.push_back({lo, mid});
+      next.push_back({mid, hi});
+    }
+    queue = std::move(next);
+  }
+  return order;
+}
+
+class Checker final : public Validity {
+ public:
+  Checker(const std::string& model_text, const std::string& geometry_text, const std::vector<double>& margins,
+          const std::vector<double>& upper_bounds, std::vector<double> lower, std::vector<double> upper,
+          std::vector<double> levers, double resolution, double max_displacement)
+      : lower_(std::move(lower)), upper_(std::move(upper)), levers_(std::move(levers)), resolution_(resolution),
+        max_displacement_(max_displacement) {
+    model_.loadFromString(model_text);
+    geometry_.loadFromString(geometry_text);
+    dof_ = int(model_.nq);
+    if (model_.nq != model_.nv || int(lower_.size()) != dof_ || int(upper_.size()) != dof_ ||
+        int(levers_.size()) != dof_)
+      throw std::invalid_argument("Checker: limits and levers need one value per joint of the model");
+    if (margins.size() != geometry_.collisionPairs.size() || upper_bounds.size() != margins.size())
+      throw std::invalid_argument("Checker: one margin and one bound per collision pair");
+    data_ = std::make_unique<pinocchio::Data>(model_);
+    gdata_ = std::make_unique<pinocchio::GeometryData>(geometry_);
+    for (size_t k = 0; k < margins.size(); ++k) {
+      gdata_->collisionRequests[k].security_margin = margins[k];
+      gdata_->collisionRequests[k].distance_upper_bound = upper_bounds[k];
+    }
+    manager_ = std::make_unique<Manager>(&model_, &geometry_, gdata_.get());
+    q_.resize(dof_);
+  }
+
+  int dof() const override { return dof_; }
+
+  bool state(const double* q) override {
+    ++state_checks;
+    for (int j = 0; j < dof_; ++j)
+      if (q[j] < lower_[j] || q[j] > upper_[j]) return false;
+    return !collides(q);
+  }
+
+  bool motion(const double* a, const double* b) override {
+    ++motion_checks;
+    std::vector<double> delta(dof_);
+    for (int j = 0; j < dof_; ++j) delta[j] = b[j] - a[j];
+    const std::vector<double>* fractions = sample_fractions(delta.data(), resolution_);
+    if (fractions == nullptr) return true;
+    std::vector<double> sample(dof_);
+    int64_t checked = 0;
+    bool hit = false;
+    for (double f : *fractions) {
+      for (int j = 0; j < dof_; ++j) sample[j] = a[j] + f * delta[j];
+      ++checked;
+      if (collides(sample.data())) {
+        hit = true;
+        break;
+      }
+    }
+    state_checks += checked;
+    return !hit;
+  }
+
+  // Index of the first state of qs (n x dof) that fails `state`, or -1 (each one counted as a state check).
+  int64_t first_invalid(const double* qs, size_t n) {
+    for (size_t i = 0; i < n; ++i)
+      if (!state(qs + i * dof_)) return int64_t(i);
+    return -1;
+  }
+
+  int64_t state_checks = 0, motion_checks = 0;
+  double collision_time = 0.0;
+
+ private:
+  bool collides(const double* q) {
+    for (int j = 0; j < dof_; ++j) q_[j] = q[j];
+    double t0 = monotonic_now();
+    bool hit = pinocchio::computeCollisions(model_, *data_, *manager_, q_, true);
+    collision_time += monotonic_now() - t0;
+    return hit;
+  }
+
+  // Fractions of the interior samples of a segment, coarse to fine, or nullptr (none), as checker._fractions.
+  const std::vector<double>* sample_fractions(const double* delta, double res) {
+    double largest = 0.0;
+    double weighted = 0.0;
+    for (int j = 0; j < dof_; ++j) {
+      double size = std::fabs(delta[j]);
+      if (j == 0 || size > largest) largest = size;
+      weighted += size * levers_[j];
+    }
+    double steps = largest / res;
+    if (max_displacement_ > 0.0) {
+      double by_travel = weighted / max_displacement_;
+      if (by_travel > steps) steps = by_travel;
+    }
+    int n = int(std::ceil(steps - 1e-9));
+    if (n < 2) return nullptr;
+    auto it = fractions_.find(n);
+    if (it == fractions_.end()) {
+      std::vector<double> fr;
+      for (int i : bisection_order(n)) fr.push_back(double(i) / double(n));
+      it = fractions_.emplace(n, std::move(fr)).first;
+    }
+    return &it->second;
+  }
+
+  pinocchio::Model model_;
+  pinocchio::GeometryModel geometry_;
+  std::unique_ptr<pinocchio::Data> data_;
+  std::unique_ptr<pinocchio::GeometryData> gdata_;
+  std::unique_ptr<Manager> manager_;
+  std::vector<double> lower_, upper_, levers_;
+  double resolution_, max_displacement_;
+  int dof_ = 0;
+  Eigen::VectorXd q_;
+  std::map<int, std::vector<double>> fractions_;
+};
+
+// The tool point's route length to the goal around the obstacles, in cost units (robot/guide.py WorkspaceGuide).
+class Guide final : public GuideEval {
+ public:
+  Guide(const std::string& model_text, int frame_id, std::vector<double> origin, double voxel, std::vector<int> shape,
+        Vec distance, double scale)
+      : frame_(frame_id), origin_(std::move(origin)), voxel_(voxel), shape_(std::move(shape)),
+        distance_(distance.data(), distance.data() + distance.shape(0)), scale_(scale) {
+    model_.loadFromString(model_text);
+    if (frame_ < 0 || frame_ >= int(model_.nframes)) throw std::invalid_argument("Guide: no such frame");
+    if (origin_.size() != 3 || shape_.size() != 3 ||
+        distance_.size() != size_t(shape_[0]) * size_t(shape_[1]) * size_t(shape_[2]))
+      throw std::invalid_argument("Guide: origin, shape and distance grid do not agree");
+    data_ = std::make_unique<pinocchio::Data>(model_);
+    q_.resize(model_.nq);
+  }
+
+  int dof() const override { return int(model_.nq); }
+
+  void eval(const double* configs, std::size_t n, double* out) override {
+    const int k = int(model_.nq);
+    for (std::size_t i = 0; i < n; ++i) {
+      for (int j = 0; j < k; ++j) q_[j] = configs[i * k + j];
+      pinocchio::forwardKinematics(model_, *data_, q_);
+      const auto& p = pinocchio::updateFramePlacement(model_, *data_, pinocchio::FrameIndex(frame_)).translation();
+      long idx[3];
+      for (int a = 0; a < 3; ++a) {
+        double offset = (p[a] - origin_[a]) / voxel_;
+        long v = long(std::floor(offset + 0.5));
+        if (v < 0) v = 0;
+        if (v > shape_[a] - 1) v = shape_[a] - 1;
+        idx[a] = v;
+      }
+      out[i] = scale_ * distance_[(size_t(idx[0]) * shape_[1] + size_t(idx[1])) * shape_[2] + size_t(idx[2])];
+    }
+  }
+
+  nb::ndarray<nb::numpy, double, nb::ndim<1>> call(Mat configs) {
+    if (int(configs.shape(1)) != dof()) throw std::invalid_argument("Guide: configurations of another dimension");
+    size_t n = configs.shape(0);
+    double* out = new double[n];
+    nb::capsule owner(out, [](void* p) noexcept { delete[] static_cast<double*>(p); });
+    eval(configs.data(), n, out);
+    return nb::ndarray<nb::numpy, double, nb::ndim<1>>(out, {n}, owner);
+  }
+
+ private:
+  pinocchio::Model model_;
+  std::unique_ptr<pinocchio::Data> data_;
+  int frame_;
+  std::vector<double> origin_;
+  double voxel_;
+  std::vector<int> shape_;
+  std::vector<double> distance_;
+  double scale_;
+  Eigen::VectorXd q_;
+};
+
+void need_dof(const Checker& c, size_t n) {
+  if (int(n) != c.dof()) throw std::invalid_argument("Checker: configuration of another dimension");
+}
+
+}  // namespace
+}  // namespace aastar
+
+NB_MODULE(_robot, mod) {
+  using aastar::Checker;
+  using aastar::Guide;
+  mod.doc() = "The compiled checks of aastar_ros (see aastar_ros/robot/native_checker.py).";
+  nb::class_<Checker>(mod, "Checker")
+      .def(nb::init<const std::string&, const std::string&, const std::vector<double>&, const std::vector<double>&,
+                    std::vector<double>, std::vector<double>, std::vector<double>, double, double>(),
+           "model"_a, "geometry"_a, "margins"_a, "upper_bounds"_a, "lower"_a, "upper"_a, "levers"_a, "resolution"_a,
+           "max_displacement"_a)
+      .def(
+          "is_state_valid",
+          [](Checker& c, aastar::Vec q) {
+            aastar::need_dof(c, q.shape(0));
+            nb::gil_scoped_release release;
+            return c.state(q.data());
+          },
+          "q"_a)
+      .def(
+          "is_motion_valid",
+          [](Checker& c, aastar::Vec a, aastar::Vec b) {
+            aastar::need_dof(c, a.shape(0));
+            aastar::need_dof(c, b.shape(0));
+            nb::gil_scoped_release release;
+            return c.motion(a.data(), b.data());
+          },
+          "q0"_a, "q1"_a)
+      .def(
+          "first_invalid",
+          [](Checker& c, aastar::Mat qs) {
+            aastar::need_dof(c, qs.shape(1));
+            nb::gil_scoped_release release;
+            return c.first_invalid(qs.data(), qs.shape(0));
+          },
+          "qs"_a)
+      .def(
+          "states_valid",
+          [](Checker& c, aastar::Mat qs) {
+            aastar::need_dof(c, qs.shape(1));
+            size_t n = qs.shape(0);
+            bool* out = new bool[n];
+            nb::capsule owner(out, [](void* p) noexcept { delete[] static_cast<bool*>(p); });
+            {
+              nb::gil_scoped_release release;
+              for (size_t i = 0; i < n; ++i) out[i] = c.state(qs.data() + i * c.dof());
+            }
+            return nb::ndarray<nb::numpy, bool, nb::ndim<1>>(out, {n}, owner);
+          },
+          "qs"_a)
+      .def("validity_capsule",
+           [](Checker& c) { return nb::capsule(static_cast<aastar::Validity*>(&c), aastar::kValidityCapsule); })
+      .def_rw("state_checks", &Checker::state_checks)
+      .def_rw("motion_checks", &Checker::motion_checks)
+      .def_rw("collision_time", &Checker::collision_time)
+      .def_prop_ro("dof", &Checker::dof);
+  nb::class_<Guide>(mod, "Guide")
+      .def(nb::init<const std::string&, int, std::vector<double>, double, std::vector<int>, aastar::Vec, double>(),
+           "model"_a, "frame_id"_a, "origin"_a, "voxel"_a, "shape"_a, "distance"_a, "scale"_a)
+      .def("__call__", &Guide::call, "configs"_a)
+      .def("capsule", [](Guide& g) { return nb::capsule(static_cast<aastar::GuideEval*>(&g), aastar::kGuideCapsule); });
+}
