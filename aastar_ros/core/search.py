@@ -531,7 +531,7 @@ class Search:
             for j in self.goals_near(base):
                 node = goal_nodes[j]
                 gi = g_new + lat.connect_cost(self.goals[j] - self.config(key))
-                if gi < goal_g and gi < g.get(node, inf):
+                if gi < goal_g:
                     tie += 1
                     item = (gi, -gi, tie, gi, 0.0, 0.0, node, key, CONNECT)
                     heappush(anchor, item)

@@ -40,6 +40,22 @@ def _bisection_order(n: int) -> np.ndarray:
     return np.array(order, dtype=int)
 
 
+#: Backends of the checks (see CollisionChecker).
+BACKENDS = ("auto", "python", "native")
+
+
+def _model_text(model: pin.Model) -> str:
+    """Return the model serialised for the compiled checks (kept per model: it never changes)."""
+    key = id(model)
+    cached = _MODEL_TEXT.get(key)
+    if cached is None or cached[0] is not model:
+        cached = _MODEL_TEXT[key] = (model, model.saveToString())
+    return cached[1]
+
+
+_MODEL_TEXT: dict = {}
+
+
 def geometry_data_like(geom: pin.GeometryModel, gdata: pin.GeometryData) -> pin.GeometryData:
     """Return new geometry data of `geom` with the collision requests (margins, bounds) of `gdata`."""
     out = pin.GeometryData(geom)
@@ -58,11 +74,14 @@ class CollisionChecker:
     max_displacement: largest distance [m] any point of the robot may travel between checked samples of a motion,
         from a per-joint lever-arm bound (None = joint-space resolution only). With margin > max_displacement / 2
         (and self_margin > max_displacement) a motion whose samples are valid is collision-free throughout.
+    backend: "auto" (the compiled checks of aastar_native when installed, else Python), "python" or "native".
+        Both give the same answers; the compiled ones cost no Python per state and release the GIL.
     Joint limits count as obstacles: a state outside them is invalid.
     """
 
     def __init__(self, robot: RobotModel, scene: Scene | None = None, margin: float = 0.0,
-                 resolution: float = 0.05, self_margin: float = 0.0, max_displacement: float | None = 0.02):
+                 resolution: float = 0.05, self_margin: float = 0.0, max_displacement: float | None = 0.02,
+                 backend: str = "auto"):
         if not (margin >= 0 and math.isfinite(margin)):
             raise ValueError(f"margin must be a finite distance >= 0 m, got {margin}")
         if not (self_margin >= 0 and math.isfinite(self_margin)):
@@ -94,6 +113,10 @@ class CollisionChecker:
         self._order_cache: dict[int, np.ndarray] = {}   # n -> bisection order / n, shape (n - 1, 1)
         self._lever_list = [float(v) for v in self.levers]
         self._no_samples = np.empty((0, self.robot.dof))
+        if backend not in BACKENDS:
+            raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
+        self._native = self._compiled(backend)
+        self.backend = "native" if self._native is not None else "python"
         self.reset_counters()
 
     # -- construction -----------------------------------------------------------------------------------------------
@@ -127,6 +150,26 @@ class CollisionChecker:
         """
         self._bp_gdata = geometry_data_like(self._geom, self._gdata)   # kept alive beside the manager
         return pin.BroadPhaseManager_NaiveCollisionManager(self._model, self._geom, self._bp_gdata)
+
+    def _compiled(self, backend: str):
+        """Return the compiled twin of this checker (same model, geometry, margins and sampling), or None."""
+        if backend == "python":
+            return None
+        try:
+            from aastar_native import _robot
+        except ImportError as exc:
+            if backend == "native":
+                raise ValueError(f"backend 'native': the compiled checks are not installed ({exc})") from exc
+            return None
+        requests = self._gdata.collisionRequests
+        return _robot.Checker(_model_text(self._model), self._geom.saveToString(),
+                              [r.security_margin for r in requests], [r.distance_upper_bound for r in requests],
+                              self._lower_list, self._upper_list, self._lever_list, self.resolution,
+                              -1.0 if self.max_displacement is None else self.max_displacement)
+
+    def validity_capsule(self):
+        """Return the compiled checks for the compiled search (a capsule), or None for the Python checks."""
+        return None if self._native is None else self._native.validity_capsule()
 
     def _lever_arms(self) -> np.ndarray:
         """Return per joint an upper bound [m per rad, or 1 for prismatic] of how fast any robot point moves."""
@@ -165,16 +208,35 @@ class CollisionChecker:
     def with_scene(self, scene: Scene) -> "CollisionChecker":
         """Return a new checker with the same robot and settings in `scene`."""
         return CollisionChecker(self.robot, scene, margin=self.margin, resolution=self.resolution,
-                                self_margin=self.self_margin, max_displacement=self.max_displacement)
+                                self_margin=self.self_margin, max_displacement=self.max_displacement,
+                                backend=self.backend)
 
 
     # -- counters ---------------------------------------------------------------------------------------------------
 
     def reset_counters(self) -> None:
         """Zero the check counters and the collision time."""
-        self.state_checks = 0
-        self.motion_checks = 0
-        self.collision_time = 0.0   # s spent inside Pinocchio/Coal collision calls
+        self._state_checks = 0
+        self._motion_checks = 0
+        self._collision_time = 0.0   # s spent inside Pinocchio/Coal collision calls
+        if self._native is not None:
+            self._native.state_checks = self._native.motion_checks = 0
+            self._native.collision_time = 0.0
+
+    @property
+    def state_checks(self) -> int:
+        """States checked (alone or as samples of motions) since the last reset."""
+        return self._state_checks + (self._native.state_checks if self._native is not None else 0)
+
+    @property
+    def motion_checks(self) -> int:
+        """Motions checked since the last reset."""
+        return self._motion_checks + (self._native.motion_checks if self._native is not None else 0)
+
+    @property
+    def collision_time(self) -> float:
+        """Seconds spent inside Pinocchio/Coal collision calls since the last reset."""
+        return self._collision_time + (self._native.collision_time if self._native is not None else 0.0)
 
     @property
     def pair_count(self) -> int:
@@ -185,19 +247,34 @@ class CollisionChecker:
 
     def is_state_valid(self, q: np.ndarray) -> bool:
         """Return True if `q` is inside the joint limits and collision-free (with the margins)."""
-        self.state_checks += 1
+        if self._native is not None:
+            return self._native.is_state_valid(q)
+        self._state_checks += 1
         # Plain floats: two numpy comparisons cost as much as a Coal call on primitive shapes.
         for value, lower, upper in zip(q.tolist(), self._lower_list, self._upper_list):
             if value < lower or value > upper:
                 return False
         t0 = time.perf_counter()
         hit = pin.computeCollisions(self._model, self._data, self._manager, q, True)
-        self.collision_time += time.perf_counter() - t0
+        self._collision_time += time.perf_counter() - t0
         return not hit
 
     def states_valid(self, qs: np.ndarray) -> np.ndarray:
-        """Return a boolean per row of `qs` (n, dof)."""
-        return np.array([self.is_state_valid(q) for q in np.asarray(qs, dtype=float)], dtype=bool)
+        """Return a boolean per row of `qs` (n, dof), each counted as a state check."""
+        qs = np.ascontiguousarray(qs, dtype=float).reshape(-1, self.robot.dof)
+        if self._native is not None:
+            return self._native.states_valid(qs)
+        return np.array([self.is_state_valid(q) for q in qs], dtype=bool)
+
+    def first_invalid(self, qs: np.ndarray) -> int:
+        """Return the index of the first row of `qs` (n, dof) that is not a valid state, or -1 (checks stop there)."""
+        qs = np.ascontiguousarray(qs, dtype=float).reshape(-1, self.robot.dof)
+        if self._native is not None:
+            return int(self._native.first_invalid(qs))
+        for i, q in enumerate(qs):
+            if not self.is_state_valid(q):
+                return i
+        return -1
 
     def interior_samples(self, q0: np.ndarray, q1: np.ndarray, resolution: float | None = None) -> np.ndarray:
         """Return the interior samples (coarse to fine) of the segment q0 -> q1.
@@ -212,11 +289,15 @@ class CollisionChecker:
     def _fractions(self, delta: np.ndarray, resolution: float | None = None) -> np.ndarray | None:
         """Return the fractions (n - 1, 1) of the interior samples of a segment, coarse to fine, or None."""
         res = self.resolution if resolution is None else resolution
-        # Plain floats: for six joints this is several times faster than numpy reductions.
+        # Plain floats: for six joints this is several times faster than numpy reductions. The travel bound is
+        # summed in order, as the compiled checks do (builtin sum() rounds differently from Python 3.12 on).
         size = [abs(v) for v in delta.tolist()]
         steps = max(size) / res
         if self.max_displacement is not None:
-            steps = max(steps, sum(s * lever for s, lever in zip(size, self._lever_list)) / self.max_displacement)
+            travel = 0.0
+            for s, lever in zip(size, self._lever_list):
+                travel += s * lever
+            steps = max(steps, travel / self.max_displacement)
         n = math.ceil(steps - 1e-9)
         if n < 2:
             return None
@@ -230,7 +311,9 @@ class CollisionChecker:
 
         q0, q1: numpy arrays (dof,), as for is_state_valid (the search's hot path takes no conversions).
         """
-        self.motion_checks += 1
+        if self._native is not None:
+            return self._native.is_motion_valid(q0, q1)
+        self._motion_checks += 1
         delta = q1 - q0
         fractions = self._fractions(delta)
         if fractions is None:
@@ -252,8 +335,8 @@ class CollisionChecker:
                 spent += clock() - t0
                 if hit:
                     break
-        self.state_checks += checked
-        self.collision_time += spent
+        self._state_checks += checked
+        self._collision_time += spent
         return not hit
 
     def is_segment_valid(self, q0: np.ndarray, q1: np.ndarray, step: float) -> bool:
@@ -261,8 +344,9 @@ class CollisionChecker:
 
         For segments that must pass the dense re-check: `step` [rad, inf-norm], q1 included (dense_samples).
         """
-        self.motion_checks += 1
-        return all(self.is_state_valid(q) for _, q in dense_samples(q0, q1, step))
+        self._motion_checks += 1
+        samples = np.array([q for _, q in dense_samples(q0, q1, step)]).reshape(-1, self.robot.dof)
+        return self.first_invalid(samples) < 0
 
     # -- explanations -----------------------------------------------------------------------------------------------
 

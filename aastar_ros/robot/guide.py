@@ -192,6 +192,19 @@ class WorkspaceGuide:
         distance[steps < 0] = (n + 1) * voxel
         return distance
 
+    def compiled(self):
+        """Return this guide as the compiled aastar_native Guide (same values, no Python per call), or None."""
+        try:
+            from aastar_native import _robot
+        except ImportError:
+            return None
+        from .checker import _model_text
+
+        grid = self.grid
+        return _robot.Guide(_model_text(self.model), int(self.frame_id), [float(v) for v in grid.origin],
+                            float(grid.options.voxel), [int(v) for v in grid.shape],
+                            np.ascontiguousarray(self.distance, dtype=float).ravel(), float(self.scale))
+
     def __call__(self, configs: np.ndarray) -> np.ndarray:
         """Return the guide value [cost units] of each configuration (rows of `configs`)."""
         idx = self.grid.index(self.tool_points(configs))

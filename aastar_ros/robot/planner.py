@@ -279,9 +279,22 @@ class _LazyGuide:
     def __init__(self, planner: JointSpacePlanner, goal, opts: PlannerOptions):
         self._args = (planner, goal, opts)
         self._guide = None
+        self._native = None
 
-    def __call__(self, configs: np.ndarray) -> np.ndarray:
+    def _build(self):
         if self._guide is None:
             planner, goal, opts = self._args
             self._guide = planner.guide(goal, opts)
-        return self._guide(configs)
+        return self._guide
+
+    def __call__(self, configs: np.ndarray) -> np.ndarray:
+        return self._build()(configs)
+
+    def native_guide(self):
+        """Return the compiled guide's capsule for the compiled search when the checks are compiled too, else None."""
+        planner = self._args[0]
+        if planner.checker.backend != "native":
+            return None
+        if self._native is None:
+            self._native = self._build().compiled()
+        return None if self._native is None else self._native.capsule()

@@ -1,0 +1,89 @@
+"""The compiled checks and search on the manutec r2 against the Python reference: the same answers everywhere.
+
+Every bundled task is planned twice, all Python (search, checks, guide) and all compiled, with the node's
+settings; path, expansions and checks must be identical. The checks and the guide are compared state by state.
+"""
+
+import numpy as np
+import pytest
+
+from aastar_ros.core import native
+from aastar_ros.paths import config_dir
+from aastar_ros.robot.checker import SAFE_MARGIN, CollisionChecker
+from aastar_ros.robot.guide import GuideOptions, WorkspaceGrid
+from aastar_ros.robot.planner import JointSpacePlanner, PlannerOptions
+from aastar_ros.robot.scene import load_scene
+from aastar_ros.robot.tasks import load_tasks
+
+pytestmark = pytest.mark.skipif(not native.available(), reason=f"compiled backend missing: {native.import_error()}")
+
+SCENES = ["free.yaml", "table.yaml", "window.yaml", "shelf.yaml"]
+TASK_FILES = sorted(p.name for p in (config_dir() / "tasks").glob("*.yaml"))
+
+
+def _pair(robot, scene, **kwargs):
+    return (CollisionChecker(robot, scene, backend="python", **kwargs),
+            CollisionChecker(robot, scene, backend="native", **kwargs))
+
+
+@pytest.mark.parametrize("scene_file", SCENES)
+def test_states_and_motions_are_judged_alike(r2, scene_file):
+    scene = load_scene(config_dir() / "scenes" / scene_file)
+    py, nat = _pair(r2, scene, margin=SAFE_MARGIN)
+    assert py.backend == "python" and nat.backend == "native"
+    rng = np.random.default_rng(7)
+    span = r2.upper - r2.lower
+    qs = rng.uniform(r2.lower - 0.05 * span, r2.upper + 0.05 * span, (3000, r2.dof))   # some outside the limits
+    expected = np.array([py.is_state_valid(q) for q in qs])
+    assert 0 < expected.sum() < len(qs)
+    np.testing.assert_array_equal(nat.states_valid(qs), expected)
+    np.testing.assert_array_equal([nat.is_state_valid(q) for q in qs], expected)
+    first = int(np.argmin(expected)) if not expected.all() else -1
+    assert nat.first_invalid(qs) == py.first_invalid(qs) == first
+    inside = np.clip(qs[:800], r2.lower, r2.upper)
+    ends = np.clip(inside + rng.uniform(-0.6, 0.6, inside.shape), r2.lower, r2.upper)
+    py.reset_counters()
+    nat.reset_counters()
+    motions = [(py.is_motion_valid(a, b), nat.is_motion_valid(a, b)) for a, b in zip(inside, ends)]
+    assert all(x == y for x, y in motions) and 0 < sum(x for x, _ in motions) < len(motions)
+    assert (py.state_checks, py.motion_checks) == (nat.state_checks, nat.motion_checks)
+    assert nat.collision_time > 0.0
+    seg = [(py.is_segment_valid(a, b, 0.0125), nat.is_segment_valid(a, b, 0.0125)) for a, b in zip(inside[:100], ends)]
+    assert all(x == y for x, y in seg)
+
+
+def test_a_changed_scene_keeps_the_backend_and_the_answers(r2):
+    table = load_scene(config_dir() / "scenes" / "table.yaml")
+    shelf = load_scene(config_dir() / "scenes" / "shelf.yaml")
+    py, nat = _pair(r2, table, margin=SAFE_MARGIN)
+    py, nat = py.with_scene(shelf), nat.with_scene(shelf)
+    assert nat.backend == "native" and py.backend == "python"
+    qs = np.random.default_rng(3).uniform(r2.lower, r2.upper, (1000, r2.dof))
+    np.testing.assert_array_equal(nat.states_valid(qs), py.states_valid(qs))
+
+
+def test_the_compiled_guide_gives_the_python_values(r2):
+    scene = load_scene(config_dir() / "scenes" / "shelf.yaml")
+    grid = WorkspaceGrid.for_scene(r2, scene, GuideOptions())
+    goal = np.array([0.4, 0.5, 1.0, 0.0, 0.6, 0.0])
+    guide = grid.guide(goal, 10.0)
+    compiled = guide.compiled()
+    qs = np.random.default_rng(5).uniform(r2.lower, r2.upper, (2000, r2.dof))
+    np.testing.assert_array_equal(compiled(qs), guide(qs))
+
+
+@pytest.mark.parametrize("task_file", TASK_FILES)
+def test_every_bundled_task_plans_identically_with_both_backends(r2, task_file):
+    ts = load_tasks(config_dir() / "tasks" / task_file, r2)
+    scene = ts.scene()
+    answers = {}
+    for backend in ("python", "native"):
+        checker = CollisionChecker(r2, scene, margin=SAFE_MARGIN, backend=backend)
+        planner = JointSpacePlanner(r2, checker, options=PlannerOptions(backend=backend, timeout=None))
+        answers[backend] = []
+        for task in ts:
+            r = planner.plan(task.start, task.goal)
+            answers[backend].append((task.name, r.path.tobytes(), r.final_path.tobytes(), r.rows, r.cost, r.epsilon,
+                                     r.expansions, r.state_checks, r.motion_checks, r.reference_points,
+                                     r.direction, r.termination))
+    assert answers["python"] == answers["native"]
