@@ -1,7 +1,7 @@
 """``aastar learn``: learning steps of the adaptive matrix over a task set, with the matrix file and a learning curve.
 
-One step plans every task of the set with the current matrix (bench.learn.plan_task_set, with fallback to the
-initial matrix) and applies one LearnedMatrix.update with all results. The matrix file is written after every step,
+One step plans every task of the set with the current matrix (core.task_set_learning.plan_task_set, with fallback to
+the initial matrix) and applies one LearnedMatrix.update with all results. The matrix file is written after every step,
 so an interrupted run loses at most one step and a later run with the same --out continues the step count.
 
 The best matrix is the one of the step with the fewest failed tasks (unsolved, or solved only by the fallback to
@@ -41,7 +41,7 @@ RULE_OPTIONS = {
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Add the options of ``aastar learn``."""
-    from ..bench.learn import DEFAULT_RULES, rule_label
+    from ..core.task_set_learning import DEFAULT_RULES, rule_label
 
     parser.description = (
         "Learn the adaptive matrix over a task set: each step plans every task with the current matrix and applies "
@@ -80,7 +80,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def rule_from_args(args) -> tuple[LearningRule, dict]:
     """Return the rule of the preset and options, and the fields the user set explicitly."""
-    from ..bench.learn import DEFAULT_RULES
+    from ..core.task_set_learning import DEFAULT_RULES
 
     base = DEFAULT_RULES[args.rule or "all_inc2_cap10"]
     explicit = {}
@@ -140,7 +140,7 @@ def _start_state(args, robot, rule, explicit, out: Path) -> LearnedMatrix:
 def _run(args) -> int:
     from tqdm import tqdm
 
-    from ..bench.learn import plan_task_set, rule_label
+    from ..core.task_set_learning import plan_task_set, rule_label
     from .planner import JointSpacePlanner
     from .tasks import load_tasks
 
