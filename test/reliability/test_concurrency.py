@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from aastar_interfaces.srv import PlanPath
 from aastar_ros.core import load_matrix
-from aastar_ros.node.soak import format_load, load_mix, run_load
+from aastar_ros.bench.soak import format_load, load_mix, run_load
 
 R = PlanPath.Response
 

@@ -10,7 +10,7 @@ import time
 from aastar_interfaces.srv import PlanPath
 from aastar_ros.core import load_matrix
 from aastar_ros.node.client import call
-from aastar_ros.node.soak import Clients, NodeChild, format_kills, load_mix, matrix_problems, plan_request, run_kills
+from aastar_ros.bench.soak import Clients, NodeChild, format_kills, load_mix, matrix_problems, plan_request, run_kills
 
 R = PlanPath.Response
 KILLS = 15     # `aastar soak --kills N` runs more

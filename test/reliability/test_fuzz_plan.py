@@ -18,7 +18,7 @@ from hypothesis import strategies as st
 from aastar_interfaces.srv import PlanPath
 from aastar_ros import paths
 from aastar_ros.node.client import call
-from aastar_ros.node.soak import Clients, NodeChild, code_names, colliding_configuration, plan_request
+from aastar_ros.bench.soak import Clients, NodeChild, code_names, colliding_configuration, plan_request
 from aastar_ros.robot.tasks import load_tasks
 from rel_helpers import JOINTS, Oracle
 

@@ -11,7 +11,7 @@ from shape_msgs.msg import SolidPrimitive
 
 from aastar_interfaces.srv import PlanPath, SetObstacles
 from aastar_ros.node.client import call, connect, obstacles_probe_request
-from aastar_ros.node.soak import Clients, NodeChild, plan_request
+from aastar_ros.bench.soak import Clients, NodeChild, plan_request
 from aastar_ros.robot.planner import JointSpacePlanner
 from aastar_ros.robot.scene import Obstacle, Scene
 from rel_helpers import Oracle

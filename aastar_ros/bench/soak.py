@@ -33,7 +33,7 @@ from pathlib import Path
 import numpy as np
 
 from .. import paths
-from .client import JOINTS, call, connect
+from ..node.client import JOINTS, call, connect
 
 DEFAULT_TASKS = "table.yaml"
 
@@ -729,7 +729,7 @@ def format_kills(report: KillReport) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
-    from .ros_env import local_ros_defaults
+    from ..node.ros_env import local_ros_defaults
 
     if args.requests is None and args.minutes is None:
         args.requests = 200
