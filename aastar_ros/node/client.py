@@ -30,11 +30,14 @@ def spinning_node(name: str, domain_id: int):
     node = rclpy.create_node(name, context=context)
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(node)
-    threading.Thread(target=executor.spin, daemon=True).start()
+    spinner = threading.Thread(target=executor.spin, daemon=True)
+    spinner.start()
     try:
         yield node
     finally:
         executor.shutdown()
+        # A spin thread still inside rclpy when the interpreter exits aborts the process.
+        spinner.join(timeout=5.0)
         node.destroy_node()
         rclpy.try_shutdown(context=context)
 
