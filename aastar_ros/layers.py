@@ -1,0 +1,55 @@
+"""The package's layers: which part of aastar_ros may import which (docs/architecture.md).
+
+A module may import from its own part and from parts of a lower rank, never from a part of the same or a
+higher rank. A part is a folder (or top-level module) of the package, named as in an import; a sub-folder
+listed on its own line (e.g. "robot.backend") overrides its folder. test/test_layers.py enforces the table on
+every import statement of the package, lazy ones inside functions included.
+"""
+
+#: part of the package -> rank. A new folder needs one line here.
+LAYERS = {
+    "__init__": 0,      # the package itself (its version)
+    "core": 0,          # the algorithm: matrix, lattice, search, learning, shortcut, files (numpy/scipy only)
+    "paths": 1,         # where the package's data is: the checkout or the ament share directory
+    "robot": 2,         # URDF model, scenes, Pinocchio + Coal checking, workspace guide, joint-space planner
+    "node": 3,          # the rclpy node, its messages, trajectories, matrix store, client helpers, demo
+    "bench": 4,         # measurement tools: benchmark against OMPL, soak of the node
+    "experiments": 4,   # the paper's 3D experiment
+    "cli": 5,           # the `aastar` command (imports its subcommands by name, lazily)
+    "layers": 5,        # this table
+}
+
+#: third-party package -> lowest rank that may import it (packages not listed: any rank).
+EXTERNAL = {
+    "ament_index_python": LAYERS["paths"],
+    "pinocchio": LAYERS["robot"],
+    "coal": LAYERS["robot"],
+    "hppfcl": LAYERS["robot"],
+    "rclpy": LAYERS["node"],
+    "rcl_interfaces": LAYERS["node"],
+    "builtin_interfaces": LAYERS["node"],
+    "aastar_interfaces": LAYERS["node"],
+    "ompl": LAYERS["bench"],
+}
+
+#: Suffixes of ROS message packages (sensor_msgs, std_srvs, ...): the node's rank, like rclpy.
+MESSAGE_PACKAGE_SUFFIXES = ("_msgs", "_srvs", "_actions")
+
+
+def part_of(module: str) -> str | None:
+    """Return the LAYERS key of a module of the package ("robot.checker" -> "robot"), or None if unlisted."""
+    pieces = module.split(".")
+    for n in range(len(pieces), 0, -1):
+        key = ".".join(pieces[:n])
+        if key in LAYERS:
+            return key
+    return None
+
+
+def external_rank(package: str) -> int:
+    """Return the lowest rank that may import a third-party top-level package (0 = any)."""
+    if package in EXTERNAL:
+        return EXTERNAL[package]
+    if package.endswith(MESSAGE_PACKAGE_SUFFIXES):
+        return LAYERS["node"]
+    return 0
