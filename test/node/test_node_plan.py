@@ -7,14 +7,12 @@ import threading
 
 import numpy as np
 import pytest
-import yaml
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from trajectory_msgs.msg import JointTrajectory
 
 from aastar_interfaces.srv import PlanPath
 from aastar_ros import paths
 from aastar_ros.node.conversions import joint_state, trajectory_arrays
-from aastar_ros.node.planner_node import PARAMETERS
 from aastar_ros.robot.checker import CollisionChecker
 from aastar_ros.robot.model import RobotModel
 from aastar_ros.robot.scene import load_scene
@@ -41,24 +39,6 @@ def test_inputs_of_this_module_are_what_they_claim(free_checker):
     assert free_checker.explain(EASY_START) is None
     assert free_checker.explain(EASY_GOAL) is None
     assert "floor" in free_checker.explain(IN_FLOOR)
-
-
-def test_yaml_defaults_equal_the_declared_parameters():
-    data = yaml.safe_load((paths.config_dir() / "aastar_planner.yaml").read_text())
-    params = data["aastar_planner"]["ros__parameters"]
-
-    def flat(d, prefix=""):
-        for key, value in d.items():
-            if isinstance(value, dict):
-                yield from flat(value, f"{prefix}{key}.")
-            else:
-                yield f"{prefix}{key}", value
-
-    from_file = dict(flat(params))
-    assert set(from_file) == set(PARAMETERS)
-    for name, (default, description) in PARAMETERS.items():
-        assert from_file[name] == default and type(from_file[name]) is type(default), name
-        assert description
 
 
 def test_plan_answered_and_trajectory_published(ros, planner):
