@@ -53,7 +53,7 @@ class BenchOptions:
     train_augment: jittered copies added per task of a <name>_train.yaml (the bundled window and shelf training
         sets have 3 tasks each).
     rules: names of learning rules (learn.DEFAULT_RULES) compared on the training tasks; the best is used
-        (default learn.BENCH_RULES; the defaults are the README's measured run, about 10 min on 2 cores).
+        (default learn.BENCH_RULES; the defaults take about 10 min on 2 cores).
     ompl_optimal: OMPL optimising planner (ompl_planners.PLANNERS key).
     simplify_time_s: budget of OMPL's path simplifier (also applied to AA* paths for a like-for-like column).
     joint_step_rad, epsilon: AA* unit-matrix step and starting epsilon (defaults of the robot planner).

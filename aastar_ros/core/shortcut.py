@@ -22,10 +22,9 @@ def shortcut(path: np.ndarray, is_motion_valid: Callable[[np.ndarray, np.ndarray
     """Return (the shortcut path, the number of motion checks it made).
 
     First a greedy pass (`greedy_shortcut`); then up to `rounds` rounds of corner cutting (`cut_corners`),
-    each followed by another greedy pass, while they still shorten the path. Corner cutting is off by
-    default: on the bundled manutec r2 tasks it made paths about 10 % shorter but cost 4x the validity checks
-    of a single-pass plan, and its new points hug the obstacles (with margin 0 and the planner's own motion
-    check, 3 of 48 paths then failed a dense re-check between the motion samples; hence `cut_motion_valid`).
+    each followed by another greedy pass, while they still shorten the path. Corner cutting is off by default
+    (what it costs and gives: docs/tuning.md#shortcut); its new points hug the obstacles, so its segments can
+    be checked with a stricter `cut_motion_valid`.
     `deadline`, when given and true, stops the work and returns the path as far as it got (always valid).
 
     Args:

@@ -60,14 +60,11 @@ PAPER_A14 = np.array([
 FIGURE_STEPS = (1, 3, 14)
 
 #: The rule setting that reproduces the paper: one unit on the weight vector of the row with the
-#: largest share of P_opt per step. Measured on the paper world (against top_k 2, all rows,
-#: proportional, decay with pruning): #P_opt 137 -> 109 -> 76 -> 32 after 1, 3, 14 steps (paper:
-#: 137 -> 133 -> 77 -> 33), and A_13 equals the paper's A_14 row for row.
+#: largest share of P_opt per step (its Table 1 beside ours: docs/paper_experiment.md).
 DEFAULT_RULE = LearningRule(increment=1.0, top_k=1)
 
 #: A second series run beside the paper's rule: the three rows of largest share gain one unit per
-#: step. Measured on the paper world it learns faster and computes far fewer reference points; its
-#: matrices are no longer the paper's.
+#: step; its matrices are no longer the paper's.
 COMPARE_RULE = LearningRule(increment=1.0, top_k=3)
 
 DIM_NAMES = ("x", "y", "theta")

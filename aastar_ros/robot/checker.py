@@ -121,9 +121,8 @@ class CollisionChecker:
 
         It tests the bounding boxes of the geometries, inflated by the pairs' security margins, before any
         narrow-phase call, so it answers exactly as a call on every pair does (test_checker compares the two).
-        The naive manager, which tests every box pair, is the fastest for a robot and a cell of a few dozen
-        geometries: on the shelf 3-4 us per state against 8-10 us for the call on every pair and 7.7 us for a
-        dynamic AABB tree (python -m aastar_ros.robot.checkbench; README "Where a state check's time goes").
+        The naive manager tests every box pair; for a robot and a cell of a few dozen geometries it is the
+        fastest of the managers measured (docs/tuning.md#collision-checking).
         """
         self._bp_gdata = geometry_data_like(self._geom, self._gdata)   # kept alive beside the manager
         return pin.BroadPhaseManager_NaiveCollisionManager(self._model, self._geom, self._bp_gdata)

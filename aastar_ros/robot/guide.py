@@ -32,9 +32,7 @@ class GuideOptions:
     voxel: edge of a voxel [m].
     clearance: obstacles are inflated by this distance [m] for the tool point's route.
     lever: tool travel assumed per radian of joint motion [m/rad]; one metre of route costs
-        cost_per_radian / lever. Default 0.2, chosen with the planner's epsilon and guide turns on the
-        benchmark's training sets (scripts/planner_sweep.py --augmented --levers; README "Default resolution,
-        ε, goal region and the guide"): summed planning time 1.5 s at 0.2 against 5.8 s at 0.4.
+        cost_per_radian / lever. How the defaults were chosen: docs/tuning.md.
     frame: robot frame whose origin is the tool point; None = the last frame of the model.
     """
 

@@ -17,14 +17,10 @@ from .model import RobotModel
 
 @dataclass(frozen=True)
 class PlannerOptions:
-    """Options of JointSpacePlanner (defaults chosen by measurement on the bundled manutec r2 training tasks).
+    """Options of JointSpacePlanner; the defaults were chosen on training task sets (docs/tuning.md).
 
     joint_step: step [rad] of the unit matrix rows (+- one step per joint).
-    epsilon: starting heuristic inflation (f = g + epsilon * h). Default 3, chosen with guide_turns and the
-        guide's lever on the training task sets at the node's margin (scripts/planner_sweep.py --augmented,
-        README "Default resolution, ε, goal region and the guide"): with lever 0.2 and 2 guide turns the summed
-        planning time on the benchmark's training sets is 1.5 s at ε 3, 2.3 s at ε 4 and 2.5 s at ε 5 (with the
-        former lever 0.4: 8.8 / 6.7 / 5.8 s).
+    epsilon: starting heuristic inflation (f = g + epsilon * h).
     final_epsilon, epsilon_step, anytime: ARA*-style improvement after the first solution.
     timeout: wall-clock budget [s] per plan call (None = unlimited).
     max_expansions: expansion budget per plan call (None = unlimited).
@@ -32,28 +28,16 @@ class PlannerOptions:
         answer is still proved with the admissible heuristic.
     guide_after: expansions before the guide is built and consulted (easy tasks never pay for it).
     guide_turns: pops from the guided list per pop from the admissible anchor list (SearchOptions.guide_turns).
-        Default 2, chosen on the benchmark's training sets (scripts/planner_sweep.py --augmented): at ε 3 and
-        lever 0.2 summed time 1.5 s against 1.9 s with strict alternation (1); at ε 5, 2.5 s against 2.0 s (1),
-        3.4 s (3) and 3.5 s (4): the shelf gains with every turn, but a misleading guide on a table task costs
-        more and more.
     guide_options: voxel size [m], clearance [m] and lever [m/rad] of the guide.
     connect_steps: goal region of the search in steps of the matrix per dimension (SearchOptions.connect_steps):
-        points within it try the goal by a straight checked motion. Default math.inf, every expanded point tries
-        it (chosen on the training task sets, scripts/planner_sweep.py: at ε 5 the summed planning time fell from
-        4.4 s at one step to 1.8 s, and the free-space tasks are solved by the start's own connection).
+        points within it try the goal by a straight checked motion; math.inf = every expanded point tries it.
     bidirectional: a search from the goal takes turns with the forward search (SearchOptions.bidirectional), with
         its own workspace guide towards the start; the first to find a path answers.
     bidirectional_slice: expansions per turn of the two searches.
     bidirectional_after: expansions the forward search makes alone before the search from the goal starts.
-        Default 1000, chosen on the benchmark's training sets and a probe of random shelf tasks
-        (scripts/planner_sweep.py --augmented --slices 0,100 --afters 0,500,1000,2000, scripts/shelf_probe.py; README
-        "Both directions"): with 1000 every training task is solved exactly as by the forward search alone
-        (6,438 shelf expansions summed; 11,497 with 0, 8,034 with 500), while the probe's solved tasks go from 8
-        to 11 of 12.
     shortcut: straighten the found path where the motion check allows (greedy shortcut between its own
         points, result.shortcut_path, core/shortcut.py); the time it takes is part of result.time.
-    shortcut_rounds: corner-cutting rounds after the greedy pass of a single-pass plan (0 = none: they cost
-        more checks than the search itself on easy tasks; see core.shortcut).
+    shortcut_rounds: corner-cutting rounds after the greedy pass of a single-pass plan (0 = none).
     anytime_shortcut_rounds: the same for an anytime plan, which has its reserve for them. Corner-cutting
         segments are checked at a quarter of the motion-check resolution (CollisionChecker.is_segment_valid,
         the dense re-check's sampling), since its points hug the obstacles.
