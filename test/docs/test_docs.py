@@ -124,3 +124,15 @@ def test_diagrams_are_rendered_from_their_sources():
             f"{svg.name} differs from {source.name}: run scripts/draw_diagrams.py"
         page_links = [t for p in PAGES for _, t in relative_links(p)]
         assert any(t.endswith(f"diagrams/{svg.name}") for t in page_links), f"no page shows {svg.name}"
+
+
+def test_the_code_links_into_docs_resolve():
+    """Docstrings point at docs/ instead of quoting figures: every such reference must lead somewhere."""
+    broken = []
+    for path in sorted([*(REPO / "aastar_ros").rglob("*.py"), *(REPO / "scripts").glob("*.py")]):
+        for number, line in enumerate(path.read_text().splitlines(), 1):
+            for page, anchor in re.findall(r"\bdocs/([\w/]+\.md)(?:#([\w-]+))?", line):
+                file = REPO / "docs" / page
+                if not file.is_file() or (anchor and anchor not in anchors(file)):
+                    broken.append(f"{path.relative_to(REPO)}:{number}: docs/{page}{'#' + anchor if anchor else ''}")
+    assert not broken, "\n".join(broken)
