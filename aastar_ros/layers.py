@@ -12,7 +12,7 @@ LAYERS = {
     "core": 0,          # the algorithm: matrix, lattice, search, learning, shortcut, files (numpy/scipy only)
     "paths": 1,         # where the package's data is: the checkout or the ament share directory
     "robot": 2,         # URDF model, scenes, Pinocchio + Coal checking, workspace guide, joint-space planner
-    "node": 3,          # the rclpy node, its messages, trajectories, matrix store, client helpers, demo
+    "node": 3,          # the rclpy node, its messages, trajectories, matrix store, client functions, demo
     "bench": 4,         # measurement tools: benchmark against OMPL, soak of the node
     "experiments": 4,   # the paper's 3D experiment
     "cli": 5,           # the `aastar` command (imports its subcommands by name, lazily)
