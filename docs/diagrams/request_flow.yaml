@@ -19,8 +19,8 @@ boxes:
   checker: {label: "CollisionChecker\nchecker.py: Pinocchio + Coal", column: 2, row: 3}
   guide: {label: "workspace guide\nguide.py: voxel wavefront", column: 3, row: 3}
   shortcut: {label: "shortcut\ncore/shortcut.py", column: 0, row: 4}
-  fallback: {label: "plan_with_fallback\ncore/learning.py", column: 1, row: 4}
-  search: {label: "plan: A* / ARA*, both ways\ncore/search.py, lattice.py", column: 2, row: 4}
+  fallback: {label: "portfolio_run: PlanRun(s)\ncore/learning.py, run.py", column: 1, row: 4}
+  search: {label: "Search: A* / ARA*, both ways\ncore/search.py, lattice.py", column: 2, row: 4}
   learning: {label: "LearnedMatrix.update\nsave_matrix: persistence.py", column: 4, row: 4}
 edges:
   - {from: client, to: plan, label: "1 PlanPath.Request"}
