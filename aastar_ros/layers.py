@@ -30,6 +30,7 @@ EXTERNAL = {
     "builtin_interfaces": LAYERS["node"],
     "aastar_interfaces": LAYERS["node"],
     "ompl": LAYERS["bench"],
+    "aastar_native._robot": LAYERS["robot"],   # the compiled checks (Pinocchio + Coal); its _search: any rank
 }
 
 #: Suffixes of ROS message packages (sensor_msgs, std_srvs, ...): the node's rank, like rclpy.
@@ -46,10 +47,16 @@ def part_of(module: str) -> str | None:
     return None
 
 
-def external_rank(package: str) -> int:
-    """Return the lowest rank that may import a third-party top-level package (0 = any)."""
-    if package in EXTERNAL:
-        return EXTERNAL[package]
-    if package.endswith(MESSAGE_PACKAGE_SUFFIXES):
+def external_rank(name: str) -> int:
+    """Return the lowest rank that may import a third-party module ("coal", "aastar_native._robot"; 0 = any).
+
+    The longest listed prefix of the dotted name decides.
+    """
+    pieces = name.split(".")
+    for n in range(len(pieces), 0, -1):
+        key = ".".join(pieces[:n])
+        if key in EXTERNAL:
+            return EXTERNAL[key]
+    if pieces[0].endswith(MESSAGE_PACKAGE_SUFFIXES):
         return LAYERS["node"]
     return 0

@@ -64,9 +64,9 @@ def violations(root: Path, table=layers) -> list[str]:
                 if table.LAYERS[target] >= rank:
                     found.append(f"{where}:{line}: {part} (rank {rank}) imports {rest} from {target} "
                                  f"(rank {table.LAYERS[target]})")
-            elif table.external_rank(top) > rank:
-                found.append(f"{where}:{line}: {part} (rank {rank}) imports {top}, allowed from rank "
-                             f"{table.external_rank(top)}")
+            elif table.external_rank(name) > rank:
+                found.append(f"{where}:{line}: {part} (rank {rank}) imports {name}, allowed from rank "
+                             f"{table.external_rank(name)}")
     return found
 
 
@@ -87,8 +87,10 @@ def test_the_check_finds_upward_sideways_and_external_imports(tmp_path):
     (root / "robot" / "ok.py").write_text("from ..core import bad\nfrom . import sibling\nimport numpy\n")
     (root / "bench" / "side.py").write_text("from aastar_ros.experiments import paper3d\n")
     (root / "extra" / "new.py").write_text("")
+    (root / "core" / "compiled.py").write_text("from aastar_native import _search\nfrom aastar_native import _robot\n")
     found = violations(root)
-    assert len(found) == 5, found
+    assert len(found) == 6, found
+    assert any("core/compiled.py:2" in f and "aastar_native._robot" in f for f in found)
     assert any("core/bad.py:2: core (rank 0) imports robot.model.RobotModel from robot" in f for f in found)
     assert any("core/ros.py:1" in f and "rclpy" in f for f in found)
     assert any("bench/side.py:1: bench (rank 4) imports experiments.paper3d" in f for f in found)
