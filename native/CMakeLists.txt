@@ -16,6 +16,10 @@ add_compile_options(-ffp-contract=off)
 set(CMAKE_INSTALL_RPATH_USE_LINK_PATH TRUE)
 
 find_package(ament_cmake QUIET)
+# colcon users pass -DPython3_EXECUTABLE (as for the interface package): the same interpreter here.
+if(DEFINED Python3_EXECUTABLE AND NOT DEFINED Python_EXECUTABLE)
+  set(Python_EXECUTABLE "${Python3_EXECUTABLE}")
+endif()
 find_package(Python 3.10 COMPONENTS Interpreter Development.Module REQUIRED)
 
 execute_process(COMMAND "${Python_EXECUTABLE}" -m nanobind --cmake_dir

@@ -200,7 +200,7 @@ def test_cli_rejects_unknown_subcommand(capsys):
     assert "no-such-command" in capsys.readouterr().err
 
 
-# --- colcon build of both packages -----------------------------------------
+# --- colcon build of the three packages -----------------------------------------
 
 
 def install_env(install_dir):
@@ -220,7 +220,7 @@ def install_env(install_dir):
 
 @pytest.fixture(scope="module")
 def colcon_install(tmp_path_factory):
-    """Build aastar_interfaces and aastar_ros with colcon; return the install dir."""
+    """Build aastar_interfaces, aastar_native and aastar_ros with colcon; return the install dir."""
     colcon = VENV / "bin" / "colcon"
     if not colcon.exists():
         pytest.fail(f"{colcon} missing: run scripts/setup_env.sh (build-requirements.txt installs colcon)")
@@ -235,7 +235,7 @@ def colcon_install(tmp_path_factory):
         str(colcon),
         "--log-base", str(ws / "log"),
         "build",
-        "--base-paths", str(REPO), str(REPO / "interfaces"),
+        "--base-paths", str(REPO), str(REPO / "interfaces"), str(REPO / "native"),
         "--build-base", str(ws / "build"),
         "--install-base", str(ws / "install"),
         "--parallel-workers", "1",
@@ -267,6 +267,13 @@ def test_colcon_install_space_provides_services_and_data(colcon_install, tmp_pat
         "from aastar_ros import paths\n"
         "assert PlanPath.Response.NO_PATH_FOR_MATRIX == -101\n"
         "PlanPath.Request(); SetObstacles.Request()\n"
+        "import aastar_native\n"
+        "from aastar_ros.core import native\n"
+        "from aastar_ros.robot.checker import CollisionChecker\n"
+        "from aastar_ros.robot.model import RobotModel\n"
+        "assert native.available(), native.import_error()\n"
+        "assert CollisionChecker(RobotModel.manutec_r2()).backend == 'native'\n"
+        "print('NATIVE', aastar_native.__file__)\n"
         "print('IFACE', aastar_interfaces.__file__)\n"
         "print('PKG', aastar_ros.__file__)\n"
         "print('SHARE', paths.share_dir())\n"
@@ -279,6 +286,7 @@ def test_colcon_install_space_provides_services_and_data(colcon_install, tmp_pat
     assert out.returncode == 0, out.stderr
     lines = dict(line.split(" ", 1) for line in out.stdout.splitlines() if " " in line)
     assert lines["IFACE"].startswith(str(colcon_install / "aastar_interfaces")), lines["IFACE"]
+    assert lines["NATIVE"].startswith(str(colcon_install / "aastar_native")), lines["NATIVE"]
     assert lines["PKG"].startswith(str(colcon_install / "aastar_ros")), lines["PKG"]
     assert lines["SHARE"] == str(colcon_install / "aastar_ros" / "share" / "aastar_ros")
 
