@@ -348,7 +348,7 @@ def _store_problems(file: Path, robot, acked) -> tuple[int, int, list]:
 def run_kills(work: Path, robot, args, log=print) -> KillReport:
     """Two nodes on one roadmap file; SIGKILL one of them `args.kills` times (see the module's docstring)."""
     from ..node.client import call
-    from ..node.soak import Clients, NodeChild, plan_request
+    from .soak import Clients, NodeChild, plan_request
 
     cell = Cell("table", robot)
     file = work / "kill_roadmap.sqlite"

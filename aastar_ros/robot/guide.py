@@ -32,9 +32,7 @@ class GuideOptions:
     voxel: edge of a voxel [m].
     clearance: obstacles are inflated by this distance [m] for the tool point's route.
     lever: tool travel assumed per radian of joint motion [m/rad]; one metre of route costs
-        cost_per_radian / lever. Default 0.2, chosen with the planner's epsilon and guide turns on the
-        benchmark's training sets (scripts/planner_sweep.py --augmented --levers; README "Default resolution,
-        ε, goal region and the guide"): summed planning time 1.5 s at 0.2 against 5.8 s at 0.4.
+        cost_per_radian / lever. How the defaults were chosen: docs/tuning.md.
     frame: robot frame whose origin is the tool point; None = the last frame of the model.
     """
 
@@ -191,6 +189,19 @@ class WorkspaceGuide:
         # Unreachable voxels (inside obstacles, enclosed): beyond every reachable one.
         distance[steps < 0] = (n + 1) * voxel
         return distance
+
+    def compiled(self):
+        """Return this guide as the compiled aastar_native Guide (same values, no Python per call), or None."""
+        try:
+            from aastar_native import _robot
+        except ImportError:
+            return None
+        from .checker import _model_text
+
+        grid = self.grid
+        return _robot.Guide(_model_text(self.model), int(self.frame_id), [float(v) for v in grid.origin],
+                            float(grid.options.voxel), [int(v) for v in grid.shape],
+                            np.ascontiguousarray(self.distance, dtype=float).ravel(), float(self.scale))
 
     def __call__(self, configs: np.ndarray) -> np.ndarray:
         """Return the guide value [cost units] of each configuration (rows of `configs`)."""
