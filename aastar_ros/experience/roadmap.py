@@ -21,6 +21,7 @@ from dataclasses import dataclass, field
 from typing import Iterable, Sequence
 
 import numpy as np
+from scipy.spatial import cKDTree   # imported here: its first import takes longer than a query's head start
 
 from ..core.errors import InvalidInputError
 
@@ -162,8 +163,6 @@ class Roadmap:
 
     def _kdtree(self):
         if self._tree is None and self.node_count:
-            from scipy.spatial import cKDTree
-
             self._tree = cKDTree(self.positions)
         return self._tree
 

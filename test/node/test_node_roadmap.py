@@ -16,6 +16,7 @@ from aastar_ros.experience import RoadmapStore
 from aastar_ros.node.conversions import trajectory_arrays
 from aastar_ros.node.planner_node import ConfigError
 from aastar_ros.robot.checker import CollisionChecker
+from aastar_ros.robot.experience import ExperienceOptions
 from aastar_ros.robot.model import RobotModel
 from aastar_ros.robot.tasks import load_tasks
 from aastar_ros.robot.verify import verify_path
@@ -29,6 +30,12 @@ TASK = TASKS.tasks[1]   # around_box_wrist: no straight motion, a search of a fe
 @pytest.fixture(scope="module")
 def contact():
     return CollisionChecker(RobotModel.manutec_r2(), TASKS.scene())
+
+
+def sure(node):
+    """Give the node's roadmap query a head start it never uses up: the answer does not depend on the machine's speed."""
+    node.experience.options = ExperienceOptions(head_start=5.0)
+    return node
 
 
 def sound(response, contact, start, goal) -> bool:
@@ -56,7 +63,8 @@ class Latest:
 
 
 def test_a_task_asked_again_is_answered_by_the_roadmap_shown_and_reset(ros, tmp_path, contact):
-    node = ros.start_planner("one", scene_file="table.yaml", matrix_file=str(tmp_path / "m.json"), timeout=10.0)
+    node = sure(ros.start_planner("one", scene_file="table.yaml", matrix_file=str(tmp_path / "m.json"),
+                                  timeout=10.0))
     assert node.roadmap_file == tmp_path / "m_roadmap.sqlite"
     client = ros.client(PlanPath, "/one/aastar_planner/plan")
     markers = Latest(ros, "/one")
@@ -97,16 +105,16 @@ def test_the_roadmap_survives_a_restart_and_a_second_node_shares_it(ros, tmp_pat
     client = ros.client(PlanPath, "/two/aastar_planner/plan")
     first = ros.call(client, plan_request(TASK.start, TASK.goal, timeout=10.0))
     assert first.error_code == R.SUCCESS and first.answered_by == "initial_matrix"
-    other = ros.start_planner("three", scene_file="table.yaml", matrix_file=str(tmp_path / "b.json"),
-                              **{"roadmap.file": str(roadmap)})
+    other = sure(ros.start_planner("three", scene_file="table.yaml", matrix_file=str(tmp_path / "b.json"),
+                                   **{"roadmap.file": str(roadmap)}))
     answer = ros.call(ros.client(PlanPath, "/three/aastar_planner/plan"),
                       plan_request(TASK.start, TASK.goal, timeout=10.0))
     assert answer.error_code == R.SUCCESS and answer.answered_by == "roadmap", answer.message
     sound(answer, contact, TASK.start, TASK.goal)
     ros.stop_planner(other)
     ros.stop_planner(node)
-    restarted = ros.start_planner("two", scene_file="table.yaml", matrix_file=str(tmp_path / "a.json"),
-                                  **{"roadmap.file": str(roadmap)})
+    restarted = sure(ros.start_planner("two", scene_file="table.yaml", matrix_file=str(tmp_path / "a.json"),
+                                       **{"roadmap.file": str(roadmap)}))
     again = ros.call(ros.client(PlanPath, "/two/aastar_planner/plan"),
                      plan_request(TASK.goal, TASK.start, timeout=10.0))   # the way back: the same edges
     assert again.error_code == R.SUCCESS and again.answered_by == "roadmap", again.message

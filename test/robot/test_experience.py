@@ -23,10 +23,14 @@ def table(r2, tasks_dir):
     return tasks, tasks.scene()
 
 
+#: A head start no roadmap query here needs up: which planner answers does not depend on the machine's speed.
+SURE = ExperienceOptions(head_start=5.0)
+
+
 @pytest.fixture()
 def experience(r2, tmp_path):
     store = RoadmapStore(tmp_path / "r.sqlite", r2.name, r2.joint_names, log=lambda *a: None)
-    yield Experience(store)
+    yield Experience(store, SURE)
     store.close()
 
 
