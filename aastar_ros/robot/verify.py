@@ -29,10 +29,13 @@ def dense_samples(q0, q1, step: float):
     accepts passes verify_path.
     """
     q0 = np.asarray(q0, dtype=float)
-    delta = np.asarray(q1, dtype=float) - q0
+    q1 = np.asarray(q1, dtype=float)
+    delta = q1 - q0
     n = max(1, math.ceil(float(np.max(np.abs(delta))) / step))
-    for j in range(1, n + 1):
+    for j in range(1, n):
         yield j / n, q0 + delta * (j / n)
+    # q1 itself, not q0 + delta: that sum can round a waypoint at a joint limit one ulp beyond it.
+    yield 1.0, q1.copy()
 
 
 def verify_path(checker, path, step: float | None = None) -> PathReport:

@@ -186,3 +186,16 @@ def test_bad_options_are_refused():
                                 ("local_expansions", 0, "local_expansions"), ("local_attempts", -1, "local_attempts")):
         with pytest.raises(ValueError, match=words):
             ExperienceOptions(**{field: value})
+
+
+def test_a_waypoint_on_a_joint_limit_passes_the_dense_check(r2):
+    """A roadmap node may sit exactly on a joint limit (the jitter of a benchmark clips to it): the dense re-check
+    samples the waypoint itself, not q0 + (q1 - q0), which rounds to one ulp beyond the limit here."""
+    checker = CollisionChecker(r2, Scene())
+    q0 = np.array([0.0, 0.3, 1.2, 0.0, -1.772, 0.0])
+    q1 = q0.copy()
+    q1[4] = r2.upper[4]
+    assert q0[4] + (q1[4] - q0[4]) > r2.upper[4], "the rounding this test is about"
+    assert checker.is_state_valid(q1) and checker.is_state_valid(q0)
+    report = verify_path(checker, np.array([q0, q1]))
+    assert report.ok, report.reason
