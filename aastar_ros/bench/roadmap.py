@@ -60,6 +60,19 @@ def _ratio(a, b) -> str:
     return f"{float(np.median(a)) / float(np.median(b)):.2f}" if len(a) and len(b) else "-"
 
 
+def _sum_ratio(a, b) -> str:
+    return f"{float(np.sum(a)) / float(np.sum(b)):.2f}" if len(a) and len(b) and np.sum(b) > 0 else "-"
+
+
+def _hard(ours, theirs, limit: float = 0.1) -> str:
+    """Return "n: ours / theirs [ms]" (medians) over the tasks the compared planner needs more than limit [s] for."""
+    pairs = [(a, b) for a, b in zip(ours, theirs) if b > limit]
+    if not pairs:
+        return "0"
+    a, b = zip(*pairs)
+    return f"{len(pairs)}: {_ms(a)} / {_ms(b)}"
+
+
 class Cell:
     """A workcell: its scene, tasks, the checker every planner shares, a contact checker for the re-check."""
 
@@ -509,11 +522,14 @@ def run(args: argparse.Namespace) -> int:
         ours = [t for r in rows for t in r.ours]
         theirs = [t for r in rows for t in r.theirs]
         table = [(r.name, f"{r.extra['solved']} ({r.extra['nodes']} nodes, {r.extra['edges']} edges)", len(r.ours),
-                  _ms(r.ours), _ms(r.theirs), _ratio(r.ours, r.theirs), _answered(r),
-                  f"{r.colliding[0]} / {r.colliding[1]}", f"{r.failed[0]} / {r.failed[1]}") for r in rows]
-        table.append(("all", "", len(ours), _ms(ours), _ms(theirs), _ratio(ours, theirs), "", "", ""))
+                  _ms(r.ours), _ms(r.theirs), _ratio(r.ours, r.theirs), _sum_ratio(r.ours, r.theirs),
+                  _hard(r.ours, r.theirs), _answered(r), f"{r.colliding[0]} / {r.colliding[1]}",
+                  f"{r.failed[0]} / {r.failed[1]}") for r in rows]
+        table.append(("all", "", len(ours), _ms(ours), _ms(theirs), _ratio(ours, theirs), _sum_ratio(ours, theirs),
+                      _hard(ours, theirs), "", "", ""))
         print(_table(table, ("workcell", "solved (roadmap)", "new tasks", "roadmap planner [ms]",
-                             "plain search [ms]", "ratio", "answered by", "colliding (ours / plain)",
+                             "plain search [ms]", "ratio of medians", "ratio of sums",
+                             "plain > 0.1 s: n: ours / plain [ms]", "answered by", "colliding (ours / plain)",
                              "failed (ours / plain)")))
         out["new"] = [r.__dict__ for r in rows]
         failures += [f"new {r.name}: {r.colliding[0]} colliding answers" for r in rows if r.colliding[0]]
@@ -523,12 +539,13 @@ def run(args: argparse.Namespace) -> int:
         ours = [t for r in rows for t in r.ours]
         theirs = [t for r in rows for t in r.theirs]
         table = [(r.name, f"{r.extra['blocked']} of {r.extra['stored']}", len(r.ours), _ms(r.ours), _ms(r.theirs),
-                  _ratio(r.ours, r.theirs), _answered(r), f"{r.colliding[0]} / {r.colliding[1]}",
-                  f"{r.failed[0]} / {r.failed[1]}") for r in rows]
-        table.append(("all", "", len(ours), _ms(ours), _ms(theirs), _ratio(ours, theirs), "", "", ""))
+                  _ratio(r.ours, r.theirs), _sum_ratio(r.ours, r.theirs), _answered(r),
+                  f"{r.colliding[0]} / {r.colliding[1]}", f"{r.failed[0]} / {r.failed[1]}") for r in rows]
+        table.append(("all", "", len(ours), _ms(ours), _ms(theirs), _ratio(ours, theirs), _sum_ratio(ours, theirs),
+                      "", "", ""))
         print(_table(table, ("workcell", "stored paths blocked", "tasks", "roadmap planner [ms]",
-                             "plain search [ms]", "ratio", "answered by", "colliding (ours / plain)",
-                             "failed (ours / plain)")))
+                             "plain search [ms]", "ratio of medians", "ratio of sums", "answered by",
+                             "colliding (ours / plain)", "failed (ours / plain)")))
         out["obstacle"] = [r.__dict__ for r in rows]
         failures += [f"obstacle {r.name}: {r.colliding[0]} colliding answers" for r in rows if r.colliding[0]]
     if "kills" in sections:

@@ -46,6 +46,7 @@ class QueryGraph:
         self.local: dict[tuple[int, int], np.ndarray] = {}   # key -> polyline from key[0] to key[1]
         self._local_adj: dict[int, dict[int, float]] = {}
         self._to_goal = None   # distance of every roadmap node to the goal, by row, computed on first use
+        self._neighbors: dict[int, tuple] = {}   # u -> ((v, weight), ...), built on first use
 
     def position(self, u: int) -> np.ndarray:
         if u == START:
@@ -73,6 +74,8 @@ class QueryGraph:
         length = float(np.linalg.norm(np.diff(polyline, axis=0), axis=1).sum())
         self._local_adj.setdefault(u, {})[v] = length
         self._local_adj.setdefault(v, {})[u] = length
+        self._neighbors.pop(u, None)
+        self._neighbors.pop(v, None)
 
     def kind(self, u: int, v: int) -> str:
         """Return the kind of edge u - v: "local", "stored" or "candidate"."""
@@ -82,8 +85,14 @@ class QueryGraph:
             return "stored"
         return "candidate"
 
-    def neighbors(self, u: int):
-        """Yield (v, weight) of every edge at u (each neighbour once, the cheapest kind)."""
+    def neighbors(self, u: int) -> tuple:
+        """Return ((v, weight), ...) of every edge at u (each neighbour once; a stored edge over a candidate)."""
+        cached = self._neighbors.get(u)
+        if cached is None:
+            cached = self._neighbors[u] = tuple(self._edges_at(u).items())
+        return cached
+
+    def _edges_at(self, u: int) -> dict:
         out: dict[int, float] = {}
         penalty = self.roadmap.options.candidate_penalty
         if u in (START, GOAL):
@@ -99,7 +108,7 @@ class QueryGraph:
             for v, d in self.roadmap.adjacency.get(u, {}).items():
                 out[v] = d
         out.update(self._local_adj.get(u, {}))   # a local edge replaces any other between the same nodes
-        return out.items()
+        return out
 
     def expand(self, path) -> np.ndarray:
         """Return the configurations along a node path: node positions, local edges' polylines in between."""
@@ -114,14 +123,16 @@ class QueryGraph:
         return np.array(points)
 
 
-def shortest_path(graph: QueryGraph, source: int, target: int, blocked=None,
+def shortest_path(graph: QueryGraph, source: int, target: int, refused=frozenset(),
                   counter: list | None = None, epsilon: float = 1.0) -> tuple[list[int], float] | None:
     """Return (node path, weight) of a shortest path by A* (Euclidean heuristic), or None.
 
-    blocked: callable(u, v) -> bool, true for an edge to leave out. counter: a one-element list that gets
+    refused: edge keys to leave out (a local edge is never left out). counter: a one-element list that gets
     the number of expanded nodes added (the search's work). epsilon: inflation of the heuristic (>= 1); the
     path's weight is then at most epsilon times the shortest (weighted A*), for far fewer expanded nodes.
     """
+    local = graph.local
+
     def h(u):
         return epsilon * graph.heuristic(u, target)
 
@@ -146,8 +157,12 @@ def shortest_path(graph: QueryGraph, source: int, target: int, blocked=None,
             return path[::-1], best[u]
         g = best[u]
         for v, w in graph.neighbors(u):
-            if v in closed or (blocked is not None and blocked(u, v)):
+            if v in closed:
                 continue
+            if refused:
+                key = (u, v) if u < v else (v, u)
+                if key in refused and key not in local:
+                    continue
             cost = g + w
             if cost < best.get(v, math.inf):
                 best[v] = cost
@@ -170,32 +185,33 @@ def check_order(edges: list) -> list:
 
 
 def lazy_shortest_path(graph: QueryGraph, known: MutableMapping, source: int = START, target: int = GOAL,
-                       counter: list | None = None, epsilon: float = 1.0
+                       counter: list | None = None, epsilon: float = 1.0, refused: set | None = None
                        ) -> Generator[tuple[int, int], bool, tuple | None]:
     """Search lazily: yield (u, v) for each edge whose validity is needed, receive True or False by send().
 
     known: edge key -> bool, the validities known so far (read, and written with every answer). Local edges
-    are valid. Return (node path, weight) of the shortest valid path (at most epsilon times the shortest with
-    epsilon > 1), or None when no path is left.
+    are valid. refused: the keys `known` holds False for, when the caller keeps them as a set (it is then
+    updated here too); else they are collected from `known`. Return (node path, weight) of the shortest valid
+    path (at most epsilon times the shortest with epsilon > 1), or None when no path is left.
     """
-    def blocked(u, v):
-        return known.get(edge_key(u, v)) is False and graph.kind(u, v) != "local"
-
+    if refused is None:
+        refused = {k for k, ok in known.items() if ok is False}
     while True:
-        found = shortest_path(graph, source, target, blocked, counter, epsilon)
+        found = shortest_path(graph, source, target, refused, counter, epsilon)
         if found is None:
             return None
         path, weight = found
         unknown = [(u, v) for u, v in zip(path[:-1], path[1:])
                    if graph.kind(u, v) != "local" and known.get(edge_key(u, v)) is not True]
-        refused = False
+        failed = False
         for u, v in check_order(unknown):
             ok = bool((yield (u, v)))
             known[edge_key(u, v)] = ok
             if not ok:
-                refused = True
+                refused.add(edge_key(u, v))
+                failed = True
                 break
-        if not refused:
+        if not failed:
             return path, weight
 
 

@@ -123,12 +123,12 @@ class ValidityCache:
         self._caches: OrderedDict = OrderedDict()
         self._lock = threading.Lock()
 
-    def get(self, key) -> tuple[dict, dict]:
-        """Return (node id -> bool, edge key -> bool) of `key`."""
+    def get(self, key) -> tuple[dict, dict, set]:
+        """Return (node id -> bool, edge key -> bool, the edge keys refused) of `key`."""
         with self._lock:
             entry = self._caches.get(key)
             if entry is None:
-                entry = self._caches[key] = ({}, {})
+                entry = self._caches[key] = ({}, {}, set())
                 while len(self._caches) > self.scenes:
                     self._caches.popitem(last=False)
             else:
@@ -141,11 +141,15 @@ class ValidityCache:
 
 
 class _Known:
-    """The edge validities a query sees: the scene's for roadmap edges, the query's own for start and goal edges."""
+    """The edge validities a query sees: the scene's for roadmap edges, the query's own for start and goal edges.
 
-    def __init__(self, scene_edges: dict):
-        self.scene = scene_edges
+    `refused` holds the refused keys of both, for the graph search (a set is what it looks up per edge).
+    """
+
+    def __init__(self, scene_edges: dict, scene_refused: set):
+        self.scene, self.scene_refused = scene_edges, scene_refused
         self.local: dict = {}
+        self.refused = set(scene_refused)
 
     def _for(self, key) -> dict:
         return self.local if key[0] < 0 else self.scene
@@ -155,6 +159,10 @@ class _Known:
 
     def __setitem__(self, key, value) -> None:
         self._for(key)[key] = value
+        if value is False:
+            self.refused.add(key)
+            if key[0] >= 0:
+                self.scene_refused.add(key)
 
 
 class RoadmapQuery:
@@ -172,8 +180,8 @@ class RoadmapQuery:
         self.deadline = deadline
         self.snapshot = experience.store.snapshot()
         key = (self.snapshot.generation, scene_key(self.checker))
-        self.nodes_valid, scene_edges = experience.validity.get(key)
-        self.known = _Known(scene_edges)
+        self.nodes_valid, scene_edges, scene_refused = experience.validity.get(key)
+        self.known = _Known(scene_edges, scene_refused)
         self.finished = False
         self.answer: PlanResult | None = None
         self.time = 0.0
@@ -243,7 +251,8 @@ class RoadmapQuery:
         tried: set[tuple[int, int]] = set()
         local_left = opts.local_attempts
         while True:
-            search = lazy_shortest_path(graph, self.known, counter=self._pops, epsilon=opts.graph_epsilon)
+            search = lazy_shortest_path(graph, self.known, counter=self._pops, epsilon=opts.graph_epsilon,
+                                        refused=self.known.refused)
             try:
                 request = next(search)
                 while True:

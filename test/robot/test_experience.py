@@ -111,8 +111,8 @@ def test_an_obstacle_across_the_stored_path_never_gets_a_colliding_answer(r2, ta
     assert_sound(r2, blocked, answer, np.asarray(task.start), np.asarray(task.goal))
     # The refused edges are refused in the new scene only; the store keeps them.
     generation = stored.generation
-    _, new_edges = experience.validity.get((generation, scene_key(after.checker)))
-    _, old_edges = experience.validity.get((generation, scene_key(planner.checker)))
+    _, new_edges, _ = experience.validity.get((generation, scene_key(after.checker)))
+    _, old_edges, _ = experience.validity.get((generation, scene_key(planner.checker)))
     refused = [k for k, ok in new_edges.items() if ok is False and k[0] > 0]
     experience.add(answer)
     assert refused and all(k in experience.store.snapshot().edges for k in refused if k in stored.edges)
