@@ -131,7 +131,7 @@ class RoadmapStore:
         self.dof = len(self.joints)
         self.options = options
         self.busy_timeout_s = float(busy_timeout_s)
-        self._log = log or (lambda level, msg: logging.getLogger("aastar_ros").log(
+        self.log = log or (lambda level, msg: logging.getLogger("aastar_ros").log(
             {"info": logging.INFO, "warn": logging.WARNING, "error": logging.ERROR}[level], msg))
         self.quarantined: list[Path] = []
         self._mutex = threading.RLock()
@@ -181,7 +181,7 @@ class RoadmapStore:
             if bad_keys:
                 raise RoadmapStoreError(self.path, f"{len(bad_keys)} edges refer to missing nodes")
             self._conn = conn
-            snapshot = self._load()
+            snapshot, version = self._read()
         except (sqlite3.DatabaseError, RoadmapStoreError) as exc:
             if conn is not None:
                 conn.close()
@@ -191,15 +191,15 @@ class RoadmapStore:
             foreign = isinstance(exc, _Foreign)
             problem = exc.problem if isinstance(exc, RoadmapStoreError) else f"not a readable SQLite file ({exc})"
             moved = self._move_aside("foreign" if foreign else "corrupt")
-            self._log("error", f"roadmap file unusable: {problem}; moved {self.path} aside to {moved} (kept) "
+            self.log("error", f"roadmap file unusable: {problem}; moved {self.path} aside to {moved} (kept) "
                                "and starting an empty roadmap")
             return self._open(attempt + 1)
-        self._data_version = self._version()
+        self._data_version = version
         if existed:
-            self._log("info", f"loaded roadmap {self.path}: {snapshot.node_count} nodes, {snapshot.edge_count} "
+            self.log("info", f"loaded roadmap {self.path}: {snapshot.node_count} nodes, {snapshot.edge_count} "
                               f"edges, {snapshot.paths_added} paths added")
         else:
-            self._log("info", f"no roadmap at {self.path}: starting an empty one")
+            self.log("info", f"no roadmap at {self.path}: starting an empty one")
         return snapshot
 
     def _create(self, conn: sqlite3.Connection) -> None:
@@ -259,6 +259,24 @@ class RoadmapStore:
     def _version(self) -> int:
         return int(self._conn.execute("PRAGMA data_version").fetchone()[0])
 
+    def _read(self) -> tuple[Roadmap, int]:
+        """Return (snapshot, data_version) from one read transaction (or the write transaction under way).
+
+        Its statements see one state of the file: read one by one, the nodes and the edges of another process's
+        commit in between would not match. The version is taken first, so that the state read is at least as new.
+        """
+        conn = self._conn
+        own = not conn.in_transaction
+        if own:
+            conn.execute("BEGIN")
+        try:
+            version = self._version()
+            snapshot = self._load()
+        finally:
+            if own and conn.in_transaction:
+                conn.execute("COMMIT")
+        return snapshot, version
+
     def _load(self) -> Roadmap:
         """Read the whole file into a snapshot; raise RoadmapStoreError naming the first bad row."""
         conn = self._conn
@@ -302,10 +320,8 @@ class RoadmapStore:
     def _refresh(self) -> None:
         """Re-read the file if another connection committed since (the caller holds the mutex)."""
         self._need()
-        version = self._version()
-        if version != self._data_version:
-            self._snapshot = self._load()
-            self._data_version = version
+        if self._version() != self._data_version:
+            self._snapshot, self._data_version = self._read()
 
     def snapshot(self) -> Roadmap:
         """Return the current roadmap (re-read when another process changed the file)."""

@@ -20,6 +20,7 @@ request never waits long for a roadmap that cannot help, and the first path foun
 from __future__ import annotations
 
 import math
+import sqlite3
 import threading
 import time
 from collections import OrderedDict
@@ -29,7 +30,8 @@ import numpy as np
 
 from ..core import (CONNECT, AdaptiveMatrix, BudgetExceededError, InvalidGoalError, InvalidStartError,
                     LearnedMatrix, PlanCanceledError, PlanResult, SearchExhaustedError, path_length, shortcut)
-from ..experience import GOAL, START, QueryGraph, RoadmapStore, component, edge_key, lazy_shortest_path
+from ..experience import (GOAL, START, QueryGraph, RoadmapError, RoadmapStore, component, edge_key,
+                          lazy_shortest_path)
 from ..experience.store import Added
 from .checker import CollisionChecker
 
@@ -178,7 +180,7 @@ class RoadmapQuery:
         self.checker: CollisionChecker = planner.checker
         self.start, self.goal = start, goal
         self.deadline = deadline
-        self.snapshot = experience.store.snapshot()
+        self.snapshot = experience.snapshot()
         key = (self.snapshot.generation, scene_key(self.checker))
         self.nodes_valid, scene_edges, scene_refused = experience.validity.get(key)
         self.known = _Known(scene_edges, scene_refused)
@@ -355,6 +357,15 @@ class Experience:
         self.options = options
         self.validity = ValidityCache()
         self._tool_cache: dict = {}
+
+    def snapshot(self):
+        """Return the store's current roadmap; if the file cannot be read now, the last one read (reported)."""
+        try:
+            return self.store.snapshot()
+        except (RoadmapError, sqlite3.Error) as exc:
+            self.store.log("error", f"roadmap {self.store.path} cannot be read ({exc}); this request uses the "
+                                    "roadmap as last read")
+            return self.store.cached
 
     def query(self, planner, start, goal, deadline: float | None = None) -> RoadmapQuery:
         """Return a roadmap query (start and goal must be valid states; deadline on time.monotonic())."""

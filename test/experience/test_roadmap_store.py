@@ -79,6 +79,42 @@ def test_two_stores_on_one_file_see_and_keep_each_others_paths(tmp_path):
     two.close()
 
 
+def test_a_reader_never_sees_half_of_another_writers_commit(tmp_path):
+    """Nodes and edges are read in one transaction: read one by one, a commit in between gave edges whose nodes
+    were not read (the 50-kill soak once moved a sound file aside for it)."""
+    import threading
+
+    file = tmp_path / "r.sqlite"
+    reader, writer = store_at(file), store_at(file)
+    stop, errors = threading.Event(), []
+
+    def write():
+        rng = np.random.default_rng(1)
+        while not stop.is_set():
+            writer.add_path(rng.uniform(-2, 2, (6, 6)))
+
+    thread = threading.Thread(target=write)
+    thread.start()
+    reads = 0
+    try:
+        deadline = time.monotonic() + 3.0
+        while time.monotonic() < deadline:
+            try:
+                snap = reader.snapshot()
+            except RoadmapStoreError as exc:
+                errors.append(str(exc))
+                break
+            reads += 1
+            assert all(a in snap and b in snap for a, b in snap.edges)
+            reader._data_version = None   # read again, whether or not the writer committed since
+    finally:
+        stop.set()
+        thread.join()
+    assert errors == [] and reads > 20, (errors, reads)
+    reader.close()
+    writer.close()
+
+
 def test_a_store_that_is_not_sqlite_is_moved_aside_reported_and_replaced(tmp_path):
     file = tmp_path / "r.sqlite"
     file.write_bytes(b"this is not a database, it is a note" * 100)
