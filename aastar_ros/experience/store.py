@@ -137,6 +137,7 @@ class RoadmapStore:
         self._mutex = threading.RLock()
         self._conn: sqlite3.Connection | None = None
         self._data_version = None
+        self._inode = None
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self.lock_path = self.path.with_name(self.path.name + ".lock")
         with self._file_lock():
@@ -195,6 +196,7 @@ class RoadmapStore:
                                "and starting an empty roadmap")
             return self._open(attempt + 1)
         self._data_version = version
+        self._inode = self._file_inode()
         if existed:
             self.log("info", f"loaded roadmap {self.path}: {snapshot.node_count} nodes, {snapshot.edge_count} "
                               f"edges, {snapshot.paths_added} paths added")
@@ -255,6 +257,26 @@ class RoadmapStore:
                 os.replace(side, moved.with_name(moved.name + suffix))
         self.quarantined.append(moved)
         return moved
+
+    def _file_inode(self) -> int | None:
+        try:
+            return os.stat(self.path).st_ino
+        except FileNotFoundError:
+            return None
+
+    def _follow_file(self) -> None:
+        """Reopen the path when another process moved the file aside (the caller holds the mutex).
+
+        The open connection would go on reading and writing the moved file; a store shared by several processes
+        follows the one that found the file unusable.
+        """
+        if self._conn is None or self._file_inode() == self._inode:
+            return
+        self.log("warn", f"roadmap file {self.path} was moved or replaced by another process: reopening it")
+        self._conn.close()
+        self._conn = None
+        with self._file_lock():
+            self._snapshot = self._open()
 
     def _version(self) -> int:
         return int(self._conn.execute("PRAGMA data_version").fetchone()[0])
@@ -320,6 +342,8 @@ class RoadmapStore:
     def _refresh(self) -> None:
         """Re-read the file if another connection committed since (the caller holds the mutex)."""
         self._need()
+        if not self._conn.in_transaction:
+            self._follow_file()
         if self._version() != self._data_version:
             self._snapshot, self._data_version = self._read()
 
@@ -336,6 +360,8 @@ class RoadmapStore:
 
     @contextmanager
     def _write(self):
+        self._need()
+        self._follow_file()
         conn = self._need()
         conn.execute("BEGIN IMMEDIATE")
         try:

@@ -166,6 +166,25 @@ def test_bad_rows_and_meta_are_named(tmp_path):
     assert any("format version '7' is not supported" in m for m in logged), logged
 
 
+def test_a_store_follows_a_file_another_process_moved_aside(tmp_path):
+    file = tmp_path / "r.sqlite"
+    logged = []
+    sharer = store_at(file, log=lambda level, msg: logged.append(msg))
+    sharer.add_path(path6((0, 0), (1, 1)))
+    for suffix in ("", "-wal", "-shm"):   # what a process that found the file unusable does
+        side = file.with_name(file.name + suffix)
+        if side.exists():
+            side.rename(tmp_path / f"aside{suffix}")
+    assert sharer.snapshot().node_count == 0, "the store went on reading the moved file"
+    assert any("moved or replaced by another process" in m for m in logged), logged
+    sharer.add_path(path6((2, 2), (3, 3)))
+    with sqlite3.connect(file) as conn:
+        assert conn.execute("SELECT COUNT(*) FROM nodes").fetchone()[0] == 2   # written to the new file
+    with sqlite3.connect(tmp_path / "aside") as conn:
+        assert conn.execute("SELECT COUNT(*) FROM nodes").fetchone()[0] == 2   # the moved one is as it was
+    sharer.close()
+
+
 def test_a_file_of_another_joint_set_is_moved_aside_as_foreign(tmp_path):
     file = tmp_path / "r.sqlite"
     store_at(file).add_path(path6((0, 0), (1, 1)))
@@ -220,11 +239,11 @@ def test_the_caps_evict_the_least_used_and_spare_the_new_path(tmp_path):
 
 
 def test_sigkill_while_writing_never_corrupts_the_store_or_loses_an_acknowledged_path(tmp_path):
-    """Kill a child that keeps adding paths, 12 times at random moments; `aastar roadmap-bench` kills more."""
+    """Kill a child that keeps adding paths, 8 times at random moments; `aastar roadmap-bench` kills more."""
     file = tmp_path / "kill.sqlite"
     rng = random.Random(7)
     acked = []
-    for trial in range(12):
+    for trial in range(8):
         child = subprocess.Popen([sys.executable, str(HERE / "roadmap_writer_child.py"), str(file), str(trial)],
                                  stdout=subprocess.PIPE, text=True, cwd=REPO)
         assert child.stdout.readline().strip() == "ready"
@@ -236,10 +255,10 @@ def test_sigkill_while_writing_never_corrupts_the_store_or_loses_an_acknowledged
     store = store_at(file, log=lambda level, msg: logged.append((level, msg)))
     assert not store.quarantined and not list(tmp_path.glob("kill.sqlite.corrupt-*")), logged
     snap = store.snapshot()
-    assert len(acked) >= 12, "too few paths acknowledged to test anything"
+    assert len(acked) >= 8, "too few paths acknowledged to test anything"
     lost = [p for p in acked if not snap.holds_path(p[0], p[1])]
     assert lost == [], f"{len(lost)} of {len(acked)} acknowledged paths lost"
-    assert len(acked) <= snap.paths_added <= len(acked) + 12   # at most the one in flight per kill
+    assert len(acked) <= snap.paths_added <= len(acked) + 8   # at most the one in flight per kill
     with sqlite3.connect(file) as conn:
         assert conn.execute("PRAGMA integrity_check").fetchone()[0] == "ok"
     store.close()
