@@ -14,7 +14,7 @@ one run, interleaved, on one CollisionChecker per workcell with the node's margi
 - kills: two planner nodes (real processes) share one roadmap file; clients stream plan requests to both, and one
   node is killed with SIGKILL again and again (half of the kills the moment the file's write-ahead log grows,
   that is inside a write), and restarted. After every kill the store must open unchanged (no quarantine) and
-  hold every path acknowledged so far.
+  hold every path acknowledged so far (the nodes run without a size cap, so that no path is evicted).
 
 Random tasks: start and goal uniform in the joint limits, both valid states, and the straight motion between them
 invalid (a straight task is answered by the plain search's first expansion in both planners alike). Tasks come
@@ -378,8 +378,10 @@ def run_kills(work: Path, robot, args, log=print) -> KillReport:
     t0 = time.monotonic()
 
     def start_node(name: str, k: int):
+        # No eviction: every acknowledged path must stay in the store.
         return NodeChild(domain, work / f"kill_{name}_{k}.log", work / f"{name}_matrix.json", scene, args.timeout,
-                         extra=("-r", f"__ns:=/{name}", "-p", f"roadmap.file:={file}"))
+                         extra=("-r", f"__ns:=/{name}", "-p", f"roadmap.file:={file}",
+                                "-p", "roadmap.max_nodes:=10000000"))
 
     def stream(client, stop: threading.Event, seed: int):
         local = np.random.default_rng(seed)
