@@ -65,12 +65,16 @@ class OmplOptions:
     time_limit_s: planning budget [s]; optimising planners use all of it.
     simplify_time_s: budget [s] of the path simplifier (shortcutting, smoothing), timed separately.
     range_rad: planner step length [rad, L2] (None: OMPL's default, 20 % of the space's extent).
+    max_state_checks: also stop after this many state checks of the checker (None: the time limit alone). With a
+        time limit that never ends first, the outcome depends on OMPL's seed alone, not on the machine's speed
+        (the workcell generator's proofs).
     """
 
     planner: str = "rrtconnect"
     time_limit_s: float = 5.0
     simplify_time_s: float = 1.0
     range_rad: float | None = None
+    max_state_checks: int | None = None
 
     def __post_init__(self):
         if self.planner.lower() not in PLANNERS:
@@ -81,6 +85,8 @@ class OmplOptions:
             raise ValueError(f"simplify_time_s must be >= 0 s, got {self.simplify_time_s}")
         if self.range_rad is not None and not self.range_rad > 0:
             raise ValueError(f"range_rad must be > 0 rad or None, got {self.range_rad}")
+        if self.max_state_checks is not None and not self.max_state_checks >= 1:
+            raise ValueError(f"max_state_checks must be >= 1 or None, got {self.max_state_checks}")
 
 
 @dataclass(frozen=True)
@@ -209,7 +215,13 @@ class OmplJointPlanner:
         ss.setPlanner(planner)
         checks0, motions0, collision0 = checker.state_checks, checker.motion_checks, checker.collision_time
         t0 = time.perf_counter()
-        status = ss.solve(float(options.time_limit_s))
+        if options.max_state_checks is None:
+            status = ss.solve(float(options.time_limit_s))
+        else:
+            cap = checks0 + int(options.max_state_checks)
+            status = ss.solve(ob.plannerOrTerminationCondition(
+                ob.timedPlannerTerminationCondition(float(options.time_limit_s)),
+                ob.PlannerTerminationCondition(lambda: checker.state_checks >= cap)))
         elapsed = time.perf_counter() - t0
         state_checks = checker.state_checks - checks0
         collision_time = checker.collision_time - collision0

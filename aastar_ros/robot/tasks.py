@@ -7,6 +7,9 @@ File shape::
       - name: over_the_box
         start: [0.0, 0.3, 1.2, 0.0, 0.5, 0.0]   # rad, joint_1 ... joint_6
         goal: [1.4, 0.6, 0.9, 0.0, 0.8, 0.0]
+
+A generated task set (``aastar tasks generate``) also holds a ``workcell`` mapping: at least its ``type`` (the
+label per-type tables group by) and its ``seed``; further keys describe how it was generated.
 """
 
 from __future__ import annotations
@@ -39,6 +42,17 @@ class TaskSet:
     scene_path: Path
     tasks: tuple[Task, ...]
     source: Path | None = None
+    workcell: Mapping | None = None   # the file's workcell mapping (generated sets), else None
+
+    @property
+    def kind(self) -> str:
+        """Return the workcell type of a generated set, else the scene's file stem (the bundled sets)."""
+        return str(self.workcell["type"]) if self.workcell else self.scene_path.stem
+
+    @property
+    def seed(self) -> int | None:
+        """Return the seed of a generated set, else None."""
+        return int(self.workcell["seed"]) if self.workcell else None
 
     def scene(self) -> Scene:
         """Load the scene of this task set."""
@@ -86,6 +100,7 @@ def load_tasks(path: str | os.PathLike, robot=None, checker=None) -> TaskSet:
     scene_path = (path.parent / data["scene"]).resolve()
     if not scene_path.is_file():
         raise TaskError(f"{path}: field 'scene': scene file not found: {scene_path}")
+    workcell = _workcell(data.get("workcell"), path)
     items = data["tasks"]
     if not isinstance(items, list) or not items:
         raise TaskError(f"{path}: field 'tasks' must be a non-empty list")
@@ -124,7 +139,41 @@ def load_tasks(path: str | os.PathLike, robot=None, checker=None) -> TaskSet:
                 if why:
                     raise TaskError(f"{label}: {key} is not a valid state: {why}")
         tasks.append(Task(name, start, goal))
-    return TaskSet(scene_path, tuple(tasks), path)
+    return TaskSet(scene_path, tuple(tasks), path, workcell)
+
+
+def _workcell(value: Any, path: Path) -> Mapping | None:
+    """Return the optional workcell mapping of a task file, checked."""
+    if value is None:
+        return None
+    if not isinstance(value, Mapping):
+        raise TaskError(f"{path}: field 'workcell' must be a mapping with 'type' and 'seed', got {value!r}")
+    kind, seed = value.get("type"), value.get("seed")
+    if not isinstance(kind, str) or not kind:
+        raise TaskError(f"{path}: field 'workcell.type' must be a non-empty string, got {kind!r}")
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 1:
+        raise TaskError(f"{path}: field 'workcell.seed' must be an integer >= 1, got {seed!r}")
+    return dict(value)
+
+
+def format_task_set(scene: str, tasks, workcell: Mapping | None = None, header: str | None = None) -> str:
+    """Return the YAML text of a task file: `scene` (path relative to the file), tasks, optional workcell mapping.
+
+    Deterministic: the same arguments give the same text (joint values as Python prints the floats given).
+    """
+    import yaml
+
+    lines = [f"# {line}" for line in (header or "").splitlines()]
+    lines.append(f"scene: {scene}")
+    if workcell is not None:
+        body = yaml.safe_dump({"workcell": dict(workcell)}, sort_keys=False, default_flow_style=None, width=120)
+        lines += body.rstrip("\n").splitlines()
+    lines.append("tasks:")
+    for task in tasks:
+        lines += [f"  - name: {task.name}",
+                  "    start: [" + ", ".join(repr(float(v)) for v in task.start) + "]",
+                  "    goal: [" + ", ".join(repr(float(v)) for v in task.goal) + "]"]
+    return "\n".join(lines) + "\n"
 
 
 def load_tasks_checked(path: str | os.PathLike, robot, margin: float = 0.0):
