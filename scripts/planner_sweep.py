@@ -18,6 +18,17 @@ config/tasks/*_train.yaml, never on the evaluation sets the benchmark measures, 
 --augmented plans the benchmark's training sets instead of the files alone: each file's tasks plus 3 jittered
 copies of each (aastar bench's defaults, seed 1), the sets the benchmark learns on.
 
+Generated workcells (the way every default is to be re-chosen, issue 13): --seeds A-B plans the workcells of
+tune seeds (aastar_ros/bench/seeds.py TUNE_SEEDS; report seeds are refused, so no default is ever chosen on the
+workcells the published figures come from), generated into --workcells (or reused from it); --workcells DIR
+alone plans a folder written by ``aastar tasks generate`` (its seeds must be tune seeds too). OMPL RRTConnect
+plans each task right after each setting (interleaved, same checker), and the totals add, per setting, the
+median and 90th percentile of the time ratio AA* / RRTConnect per workcell type:
+
+    .venv/bin/python -m aastar_ros.cli tasks generate --seed 1000 --count 24 --out runs/tune
+    .venv/bin/python scripts/planner_sweep.py --workcells runs/tune --epsilons 2,3,5 --guide-turns 2 --levers 0.2
+    .venv/bin/python scripts/planner_sweep.py --seeds 1000-1023 --workcells runs/tune --afters 0,200,1000
+
 --long-rows plans with fixed matrices of the unit rows plus copies of them scaled by each factor ("1" = the unit
 matrix alone, "3+5" = the 12 unit rows, 12 rows 3x as long and 12 rows 5x as long, costs scaled alike): what
 longer rows give before any learning chooses among them.
@@ -30,7 +41,9 @@ from __future__ import annotations
 
 import argparse
 import itertools
+import sys
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -43,8 +56,41 @@ from aastar_ros.robot.planner import JointSpacePlanner, PlannerOptions
 from aastar_ros.robot.tasks import load_tasks
 
 
+def generated_files(args) -> list[Path]:
+    """Return the task files of --seeds / --workcells; exit with a message for any seed that is not a tune seed."""
+    from aastar_ros.bench.seeds import SeedRangeError, parse_seeds, require_tune_seeds
+    from aastar_ros.bench.workcells import ensure_workcells, task_files
+
+    try:
+        if args.seeds:
+            seeds = parse_seeds(args.seeds)
+            require_tune_seeds(seeds, "tuning")
+            return ensure_workcells(seeds, Path(args.workcells or "runs/workcells_tune"), jobs=args.jobs)
+        files = task_files(Path(args.workcells))
+        if not files:
+            raise SeedRangeError(f"no task files in {args.workcells}")
+        seeds = []
+        for path in files:
+            taskset = load_tasks(path)
+            if taskset.seed is None:
+                raise SeedRangeError(f"{path} is not a generated workcell (no workcell seed): tune on generated "
+                                     f"workcells of tune seeds")
+            seeds.append(taskset.seed)
+        require_tune_seeds(seeds, "tuning")
+        return files
+    except SeedRangeError as exc:
+        sys.exit(f"planner_sweep.py: {exc}")
+
+
 def task_sets(robot, args):
-    """Yield (scene, file, checker, tasks) per scene: the training files, or the benchmark's training sets."""
+    """Yield (label, file, checker, tasks) per task set: generated workcells, the training files, or the
+    benchmark's training sets."""
+    if args.seeds or args.workcells:
+        for path in generated_files(args):
+            taskset = load_tasks(path, robot)
+            checker = CollisionChecker(robot, taskset.scene(), margin=SAFE_MARGIN)
+            yield taskset.kind, path, checker, load_tasks(path, robot, checker).tasks
+        return
     scenes = args.scenes.split(",")
     if args.augmented:
         from aastar_ros.bench.run import BenchOptions, SceneBench, bundled_task_files
@@ -82,7 +128,21 @@ def main() -> None:
     parser.add_argument("--max-expansions", type=int, default=40000)
     parser.add_argument("--augmented", action="store_true",
                         help="the benchmark's training sets: the files plus their jittered copies (seed 1)")
+    parser.add_argument("--seeds", help="generated workcells of these tune seeds ('A-B'); report seeds are refused")
+    parser.add_argument("--workcells", help="folder of generated workcells (written with --seeds, or read alone)")
+    parser.add_argument("--jobs", type=int, default=2, help="workcells generated at a time (default 2)")
+    parser.add_argument("--no-rrtconnect", action="store_true",
+                        help="with generated workcells: do not time RRTConnect beside each setting")
+    parser.add_argument("--rrtconnect-budget", type=float, default=30.0, help="RRTConnect's budget [s] (default 30)")
     args = parser.parse_args()
+    generated = bool(args.seeds or args.workcells)
+    ompl = None
+    if generated and not args.no_rrtconnect:
+        from aastar_ros.bench.ompl_planners import OmplOptions, seed_ompl
+
+        seed_ompl(1)
+        ompl = OmplOptions("rrtconnect", time_limit_s=args.rrtconnect_budget, simplify_time_s=0.0)
+    ratios = {}   # (setting, workcell type) -> AA* time / RRTConnect time per task
     def numbers(text, kind=float):
         return [kind(v) for v in text.split(",")]
 
@@ -100,6 +160,11 @@ def main() -> None:
         warm = JointSpacePlanner(robot, checker)
         warm.guide(tasks[0].goal)
         warm.plan(tasks[0].start, tasks[0].goal)
+        rrt_planner = None
+        if ompl is not None:
+            from aastar_ros.bench.ompl_planners import OmplJointPlanner
+
+            rrt_planner = OmplJointPlanner(checker)
         for setting in settings:
             eps, steps, turns, lever, clearance, voxel, turn, after, rows = setting
             options = PlannerOptions(epsilon=eps, connect_steps=steps, guide_turns=turns,
@@ -111,13 +176,21 @@ def main() -> None:
             cells, summed, expansions = [], 0.0, 0
             for task in tasks:
                 t0 = time.perf_counter()
+                solved = None
                 try:
                     result = planner.plan(task.start, task.goal)
                     cell = f"{result.expansions} exp {1e3 * (time.perf_counter() - t0):.0f} ms"
                     expansions += result.expansions
+                    solved = result.time
                 except AAStarError as exc:
                     cell = f"failed ({type(exc).__name__})"
                 summed += time.perf_counter() - t0
+                if rrt_planner is not None:
+                    rrt = rrt_planner.plan(np.array(task.start), np.array(task.goal), ompl)
+                    if rrt.success:
+                        cell += f", RRTConnect {1e3 * rrt.time:.0f} ms"
+                        ratios.setdefault((setting, scene), []).append(
+                            None if solved is None else solved / rrt.time)
                 cells.append(f"{task.name}: {cell}")
             total[setting] += summed
             total_expansions[setting] += expansions
@@ -125,6 +198,18 @@ def main() -> None:
                   + " | ".join(cells), flush=True)
     print("total [ms, expansions of the solved tasks]: "
           + ", ".join(f"{label(setting)}: {1e3 * v:.0f}, {total_expansions[setting]}" for setting, v in total.items()))
+    if ratios:
+        print("AA* planning time / RRTConnect solve time per task, median and 90th percentile per workcell type "
+              "(a task AA* did not solve counts as infinitely slow):")
+        kinds = sorted({kind for _, kind in ratios})
+        for setting in settings:
+            parts = []
+            for kind in kinds + ["all"]:
+                values = [np.inf if v is None else v for (s, k), vs in ratios.items()
+                          if s == setting and (kind == "all" or k == kind) for v in vs]
+                if values:
+                    parts.append(f"{kind} {np.median(values):.2f}x / {np.percentile(values, 90):.2f}x")
+            print(f"  {label(setting)}: " + ", ".join(parts))
 
 
 def long_rows(robot, factors: str) -> AdaptiveMatrix:

@@ -15,7 +15,7 @@ def _pyplot():
 
 
 def write_plots(report: dict, out_dir: Path) -> list[str]:
-    """Write times.png, learning.png and time_vs_length.png into out_dir; return their file names."""
+    """Write times.png, learning.png (when learning ran) and time_vs_length.png into out_dir; return their names."""
     plt = _pyplot()
     out_dir = Path(out_dir)
     records = report["records"]
@@ -38,8 +38,10 @@ def write_plots(report: dict, out_dir: Path) -> list[str]:
     plt.close(fig)
     names.append("times.png")
 
-    # Learning curves: training expansions per step, per rule and task set.
-    sets = list(report["learning"])
+    # Learning curves: training expansions per step, per rule and task set (runs that learned only).
+    sets = [name for name, info in report.get("learning", {}).items() if info.get("rules") and "same" in info]
+    if not sets:
+        return names + _time_vs_length(plt, records, keys, out_dir)
     fig, axes = plt.subplots(1, max(1, len(sets)), figsize=(4.5 * max(1, len(sets)), 4), squeeze=False)
     for ax, name in zip(axes[0], sets):
         info = report["learning"][name]
@@ -61,7 +63,11 @@ def write_plots(report: dict, out_dir: Path) -> list[str]:
     plt.close(fig)
     names.append("learning.png")
 
-    # Time against path length.
+    return names + _time_vs_length(plt, records, keys, out_dir)
+
+
+def _time_vs_length(plt, records, keys, out_dir: Path) -> list[str]:
+    """Write time_vs_length.png: planning time against raw path length per planner."""
     fig, ax = plt.subplots(figsize=(7, 5))
     for k in keys:
         pts = [(r["time"], r["path_length"]) for r in records if r["planner"] == k and r["success"]
@@ -76,5 +82,4 @@ def write_plots(report: dict, out_dir: Path) -> list[str]:
     fig.tight_layout()
     fig.savefig(out_dir / "time_vs_length.png", dpi=110)
     plt.close(fig)
-    names.append("time_vs_length.png")
-    return names
+    return ["time_vs_length.png"]

@@ -1,4 +1,7 @@
-"""Markdown report of a benchmark run: machine, versions, command, summary table, targets, learning rules."""
+"""The Markdown page of a benchmark run (docs/benchmarks.md): command, commit, machine, seeds, then the tables.
+
+Written by the command itself from its records (bench/records.py), never by hand.
+"""
 
 from __future__ import annotations
 
@@ -45,7 +48,10 @@ def rules_table(report: dict) -> str:
     for name, info in report["rules"].items():
         cells = []
         for s in sets:
-            run = report["learning"][s]["rules"][name]
+            run = report["learning"][s]["rules"].get(name)
+            if run is None:
+                cells.append("-")
+                continue
             first, best = run["curve"][0], run["curve"][run["best_step"]]
             factor = best["expansions"] / first["expansions"] if first["expansions"] else float("nan")
             cells.append(f"{run['best_step']}, {best['expansions']} ({factor:.2f}x), {best['solved']}/{best['tasks']}")
@@ -63,55 +69,134 @@ def targets_table(report: dict, key: str = "targets") -> str:
     return "\n".join(lines)
 
 
+def _x(value) -> str:
+    return "-" if value is None else f"{value:.2f}x"
+
+
+def per_type_table(report: dict) -> str:
+    """Return the per-workcell-type ratios against RRTConnect (bench/compare.py) as a Markdown table."""
+    lines = ["| type | task sets | tasks x reps | RRTConnect solved | AA* solved where RRTConnect did | AA* time / "
+             "RRTConnect: median | p90 | worst | AA* length / RRTConnect simplified: median | AA* dense re-check "
+             "failures | node request / RRTConnect solve + simplify: median | node solved where RRTConnect did | "
+             "free-line round trip: median [ms] |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    for row in report.get("per_type", []):
+        name = "**all**" if row["type"] == "all" else row["type"]
+        aa = f"{row['aa_solved']}/{row['aa_measured']}" if row["aa_measured"] else "-"
+        node = f"{row['node_solved']}/{row['node_measured']}" if row["node_measured"] else "-"
+        length = "-" if row["length_ratio_median"] is None else f"{row['length_ratio_median']:.2f}"
+        free = _ms(row["free_roundtrip_median"]) if row["free_measured"] else "-"
+        lines.append(f"| {name} | {row['task_sets']} | {row['pairs']} | {row['rrt_solved']}/{row['pairs']} | {aa} "
+                     f"| {_x(row['time_ratio_median'])} | {_x(row['time_ratio_p90'])} | {_x(row['time_ratio_max'])} "
+                     f"| {length} | {row['aa_invalid'] if row['aa_measured'] else '-'} "
+                     f"| {_x(row['node_ratio_median'])} | {node} | {free} |")
+    return "\n".join(lines)
+
+
+def task_table(report: dict) -> str:
+    """Return one row per task and repetition: RRTConnect, AA* and the node side by side."""
+    from .compare import DEFAULT_PLANNER, by_pair
+
+    recs = report["records"]
+    rrt, aa, node = by_pair(recs, "rrtconnect"), by_pair(recs, DEFAULT_PLANNER), by_pair(recs, "node")
+    lines = ["| task set | task | rep | RRTConnect solve [ms] | + simplify [ms] | AA* [ms] | AA* expansions | "
+             "AA* / RRTConnect | node round trip [ms] | node planning [ms] |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
+    for key in sorted(set(rrt) | set(aa) | set(node)):
+        r, a, n = rrt.get(key), aa.get(key), node.get(key)
+
+        def t(rec, field="time"):
+            if rec is None:
+                return "-"
+            if not rec["success"]:
+                return "failed"
+            return _ms(rec.get(field))
+        ratio = (_x(a["time"] / r["time"]) if r and a and r["success"] and a["success"] and r["time"] else "-")
+        lines.append(f"| {key[0]} | {key[1]} | {key[2]} | {t(r)} | {t(r, 'simplify_time')} | {t(a)} "
+                     f"| {_num(a['expansions']) if a else '-'} | {ratio} | {t(n)} | {t(n, 'node_planning_time')} |")
+    return "\n".join(lines)
+
+
+RANGE_NOTES = {
+    "report": "report range: no default was chosen on these workcells",
+    "tune": "tune range: defaults are chosen on these workcells; not for reporting",
+    "bundled": "the bundled task sets (examples; defaults were first chosen on their training sets)",
+}
+
+
 def markdown(report: dict) -> str:
-    """Return the whole report as Markdown."""
+    """Return the whole page as Markdown."""
     m, v, o = report["machine"], report["versions"], report["options"]
     po = report.get("planner_options", {})
+    seeds = report.get("seeds", {})
+    label = seeds.get("range", "bundled")
+    workcells = f"workcells {seeds['workcells']} ({RANGE_NOTES.get(label, label)})" if seeds.get("workcells") \
+        else RANGE_NOTES.get(label, label)
+    load = m.get("load_average")
+    records = report["records"]
     out = [
-        "# aastar bench",
+        "# Benchmarks",
+        "",
+        "This page is written by `aastar bench` from its record file (one JSON line per plan, appended as each plan "
+        "ends); do not edit it: run the command again, or rebuild the page from the records with "
+        "`aastar bench --from-records FILE --markdown PAGE`.",
         "",
         f"Command: `{report['command']}`  ",
+        f"Commit: {v.get('aastar_ros') or 'unknown'}; planner backend: {report.get('backend') or 'unknown'}  ",
         f"Machine: {m['cpu']}, {m['nproc']} cores (shared with other jobs while measured), {m['os']}, "
-        f"Python {m['python']}  ",
-        "Versions: " + ", ".join(f"{k} {val}" for k, val in v.items() if val) + "  ",
-        f"Started {report['started']}, wall time {report['wall_time_s']:.0f} s; seed {o['seed']} "
-        f"(OMPL process seed and training tasks), {o['repetitions']} repetitions, planners interleaved per task.",
+        f"Python {m['python']}" + (f"; load average {load[0]:.2f} at the start" if load else "") + "  ",
+        f"Seeds: {workcells}; OMPL process seed {seeds.get('ompl', o['seed'])}, training tasks seed "
+        f"{seeds.get('training_tasks', o['seed'])}  ",
+        f"Run: started {report['started']}, wall time {report['wall_time_s']:.0f} s"
+        + (" (to its last record)" if report["stopped"].startswith("killed") else "")
+        + f", stopped: {report['stopped']}"
+        + (f" (time budget {o['time_budget_s']:g} s)" if o.get("time_budget_s") else "")
+        + f"; {len(records)} plan records" + (f", {report['torn_lines']} torn lines left out"
+                                              if report.get("torn_lines") else "") + "  ",
+        "Versions: " + ", ".join(f"{k} {val}" for k, val in v.items() if val and k != "aastar_ros"),
         "",
         f"Settings: checker resolution {report['checker'].get('resolution_rad')} rad (OMPL's longest valid segment "
         f"set to it), obstacle margin {report['checker'].get('margin_m')} m, AA* unit step {po.get('joint_step')} "
-        f"rad, starting eps {po.get('epsilon')} (single pass: "
-        f"time to first solution), workspace guide {'on' if po.get('guide') else 'off'} after "
-        f"{po.get('guide_after')} expansions (one row with it off), first-solution budget {o['budget_s']} s, anytime and optimising-OMPL budget "
-        f"{o['anytime_budget_s']} s, BFS <= {o['bfs_max_expansions']} and exact A* <= {o['astar_max_expansions']} "
-        f"expansions, OMPL simplifier {o['simplify_time_s']} s (timed separately; also applied to AA* paths for "
-        f"the 'simplified' column), {o['learning_steps']} learning steps.",
-        "",
-        "Times, counts and lengths are medians over successful runs; path length is the sum of segment L2 norms in "
-        "joint space; validity checks count Pinocchio/Coal state checks (motion checks included); "
-        "'in collision calls' is the share of planning time spent inside Pinocchio/Coal. Every raw and simplified "
-        "path was re-checked densely (a quarter of the resolution) for contact (margin "
-        f"{report['checker'].get('recheck_margin_m', report['checker'].get('margin_m'))} m); failures are named in "
-        "the planner column.",
-        "",
-        "## All task sets",
-        "",
-        summary_table(report, "all"),
-        "",
-        "## Targets (issue 5)",
-        "",
-        targets_table(report),
-        "",
-        "## Targets (issue 3)",
-        "",
-        targets_table(report, "targets_issue3"),
-        "",
-        "## Learning rules (training tasks only; best step kept by fewest unsolved, then total expansions)",
-        "",
-        rules_table(report),
+        f"rad, starting eps {po.get('epsilon')} (single pass: time to first solution, shortcut included), "
+        f"workspace guide {'on' if po.get('guide') else 'off'} after {po.get('guide_after')} expansions, both "
+        f"directions {'on' if po.get('bidirectional') else 'off'} (after {po.get('bidirectional_after')} forward "
+        f"expansions), first-solution budget {o['budget_s']} s, OMPL simplifier {o['simplify_time_s']} s (timed "
+        f"separately), {o['repetitions']} repetitions, planners interleaved per task (order rotated per task and "
+        f"repetition). The scene's workspace grid is built untimed before the first plan, as the node builds it when "
+        f"its scene is set.",
         "",
     ]
-    for name, info in report["task_sets"].items():
-        src = report["learning"][name]["training_source"]
-        out += [f"## Task set {name} (scene {info['scene']}, {len(info['tasks'])} tasks; training: {src})", "",
-                summary_table(report, name), ""]
+    if report.get("targets_issue13"):
+        out += ["## Targets (issue 13)", "",
+                "Ratios are taken per pair (the same task and repetition, the two planners measured one after the "
+                "other) and then summarised; AA* is the robot planner with its defaults and the initial matrix "
+                "(the node's before any learning). The node rows are its ~/plan service called by a plain rclpy "
+                "client, learning off.", "",
+                targets_table(report, "targets_issue13"), "",
+                "## Per workcell type", "", per_type_table(report), ""]
+    out += ["## All task sets", "", summary_table(report, "all"), "",
+            "Times, counts and lengths are medians over successful runs; path length is the sum of segment L2 norms "
+            "in joint space (for the node: of its trajectory's points); validity checks count Pinocchio/Coal state "
+            "checks (motion checks included); 'in collision calls' is the share of planning time spent inside "
+            "Pinocchio/Coal. Every raw and simplified path was re-checked densely (a quarter of the resolution) for "
+            f"contact (margin {report['checker'].get('recheck_margin_m', 0.0)} m); failures are named in the planner "
+            "column.", ""]
+    if any(r["planner"] == "aastar_trained" for r in records) and report.get("targets"):
+        out += ["## Targets (issue 5)", "", targets_table(report), ""]
+    elif report.get("targets"):
+        out += ["## Determinism", "", targets_table(report), ""]
+    if report.get("targets_issue3"):
+        out += ["## Targets (issue 3)", "", targets_table(report, "targets_issue3"), ""]
+    if report.get("chosen_rule") and report.get("rules"):
+        out += ["## Learning rules (training tasks only; best step kept by fewest unsolved, then total expansions)",
+                "", rules_table(report), ""]
+    sets = report["task_sets"]
+    if any(info.get("seed") is not None for info in sets.values()):
+        out += ["## Every task", "", "<details><summary>One row per task and repetition</summary>", "",
+                task_table(report), "", "</details>", ""]
+    else:
+        for name, info in sets.items():
+            src = report.get("learning", {}).get(name, {}).get("training_source")
+            out += [f"## Task set {name} (scene {info['scene']}, {len(info['tasks'])} tasks"
+                    + (f"; training: {src}" if src else "") + ")", "", summary_table(report, name), ""]
     return "\n".join(out)

@@ -1,17 +1,28 @@
-"""``aastar bench``: Adaptive AA* against BFS, unit-matrix A* and OMPL on the same checker, scene and tasks.
+"""``aastar bench``: Adaptive AA* against OMPL RRTConnect (and BFS, exact A*, an optimising OMPL planner) on the
+same checker, scenes and tasks; optionally through the real node.
 
-Per task set (one scene): learning rules are compared on a training task set (never the measured tasks), the
-best rule's best matrix is measured ("trained"), and the same rule learned on the measured tasks themselves
-gives the paper's setting ("same"). Then every planner runs on every task, interleaved, for several
-repetitions, each plan call on the one CollisionChecker of the scene with fresh counters.
+Task sets: the bundled ones (config/tasks/*.yaml without *_train), files or folders given, or the workcells of
+generated seeds (``--generated --seeds A-B``, written by aastar_ros/bench/workcells.py). Every planner runs on
+every task, interleaved (the order rotates per task and repetition), each plan call on the one CollisionChecker
+of the scene with fresh counters. With ``--node`` the planner node runs as a child process per task set and is
+called through ~/plan like any program would (bench/node_bench.py).
+
+Learned matrices (the "trained" and "same" rows) come from learning rules compared on training tasks, never
+the measured ones; that phase runs only when a learned planner is measured.
+
+Every measurement is appended to a record file as it ends (bench/records.py); the tables (bench.json, the
+Markdown page, the plots) are built from those records, at the end of a run, when its time budget ends, when it
+is interrupted, or later with ``--from-records``.
 """
 
 from __future__ import annotations
 
 import argparse
 import hashlib
+import json
 import math
 import os
+import signal
 import sys
 import time
 from dataclasses import asdict, dataclass, replace
@@ -35,7 +46,13 @@ PLANNERS = {
     "aastar_same": "AA* learned on the measured tasks (paper setting)",
     "rrtconnect": "OMPL RRTConnect",
     "ompl_optimal": "OMPL asymptotically optimal",
+    "node": "aastar_planner node: whole request (round trip, trajectory included), learning off",
+    "node_free": "aastar_planner node: request whose straight line is free (round trip)",
 }
+#: Planners that need the learning phase.
+LEARNED = ("aastar_trained", "aastar_trained_anytime", "aastar_same")
+#: Planners measured by default on generated workcells: the robot planner's defaults against RRTConnect.
+GENERATED_DEFAULT = ("aastar_unit", "rrtconnect")
 
 
 @dataclass(frozen=True)
@@ -44,7 +61,7 @@ class BenchOptions:
 
     repetitions: measured runs of every planner on every task (interleaved).
     seed: seed of OMPL (one per process) and of the generated training tasks.
-    budget_s: time budget of a first-solution plan call (AA*, A*, BFS, RRTConnect).
+    budget_s: time budget of a first-solution plan call (AA*, A*, BFS, RRTConnect, a node request).
     anytime_budget_s: budget of the anytime AA* call and of the optimising OMPL planner.
     bfs_max_expansions, astar_max_expansions: expansion budgets of BFS and exact A*.
     learning_steps: updates per learning run; learn_budget_s: budget of each plan call while learning.
@@ -60,7 +77,8 @@ class BenchOptions:
     margin_m: obstacle margin of the one checker every planner uses (default: the node's, checker.SAFE_MARGIN, under
         which a motion whose samples are valid is contact-free). The dense re-check of every path looks for contact
         (margin 0) at a quarter of the resolution.
-    save_paths: keep every raw and simplified path [rad] in the JSON records ("path", "simplified").
+    save_paths: keep every raw and simplified path [rad] in the records ("path", "simplified").
+    time_budget_s: wall-clock budget of the whole run [s]: no plan starts after it (None: no budget).
     """
 
     repetitions: int = 3
@@ -81,6 +99,7 @@ class BenchOptions:
     epsilon: float | None = None
     margin_m: float = SAFE_MARGIN
     save_paths: bool = False
+    time_budget_s: float | None = None
 
 
 QUICK = dict(repetitions=1, budget_s=2.0, anytime_budget_s=0.5, bfs_max_expansions=300, astar_max_expansions=1500,
@@ -96,10 +115,15 @@ def bundled_task_files() -> list[Path]:
     return sorted(p for p in folder.glob("*.yaml") if not p.stem.endswith("_train"))
 
 
+def planner_backend(planner) -> str:
+    """Return which implementation of the search and checks `planner` (a JointSpacePlanner) runs."""
+    return str(getattr(planner, "backend", "python"))
+
+
 # -- machine and versions ------------------------------------------------------------------------------------------
 
 def machine_info() -> dict:
-    """Return the CPU model, core count, OS and Python of this machine."""
+    """Return the CPU model, core count, OS, Python and the load average of this machine."""
     import platform
 
     cpu = "unknown"
@@ -110,7 +134,12 @@ def machine_info() -> dict:
                 break
     except OSError:
         pass
-    return {"cpu": cpu, "nproc": os.cpu_count(), "os": platform.platform(), "python": platform.python_version()}
+    try:
+        load = [round(v, 2) for v in os.getloadavg()]
+    except OSError:
+        load = None
+    return {"cpu": cpu, "nproc": os.cpu_count(), "os": platform.platform(), "python": platform.python_version(),
+            "load_average": load}
 
 
 def versions() -> dict:
@@ -217,6 +246,9 @@ class SceneBench:
         self.tasks = list(self.taskset.tasks)
         self.scene = self.taskset.scene_path.stem
         self.name = self.file.stem
+        self.kind, self.seed = self.taskset.kind, self.taskset.seed
+        free = self.file.with_name(self.file.stem + "_free.yaml")
+        self.free_tasks = list(load_tasks(free, robot, self.checker).tasks) if free.is_file() else []
         base = PlannerOptions()
         self.planner_options = replace(
             base, joint_step=options.joint_step_rad if options.joint_step_rad is not None else base.joint_step,
@@ -224,9 +256,40 @@ class SceneBench:
         self.unit = JointSpacePlanner.unit_matrix(robot, self.planner_options.joint_step)
         self._planner_cls = JointSpacePlanner
         self.ompl = OmplJointPlanner(self.checker)
-        self.train, self.train_source = training_tasks(self.file, self.tasks, self.checker, options, rng)
+        self._rng = rng
+        self._train = None
         self.matrices: dict[str, AdaptiveMatrix] = {"aastar_unit": self.unit}
         self.learning: dict[str, LearningRun] = {}
+        self.backend = planner_backend(self.planner(self.unit))
+
+    @property
+    def train(self) -> list:
+        """Return the training tasks (made on first use, from the generator given at construction)."""
+        if self._train is None:
+            self._train = training_tasks(self.file, self.tasks, self.checker, self.options, self._rng)
+        return self._train[0]
+
+    @property
+    def train_source(self) -> str:
+        """Return where the training tasks come from."""
+        self.train
+        return self._train[1]
+
+    def warm_up(self) -> None:
+        """Build the scene's workspace grid untimed (the node builds it when its scene is set)."""
+        if self.planner_options.guide and self.tasks:
+            self.planner(self.unit).guide(self.tasks[0].goal)
+            self.checker.reset_counters()
+
+    def base_record(self, key: str, task) -> dict:
+        """Return the record of planner `key` on `task` before it is measured (every field, none filled)."""
+        return {"planner": key, "task_set": self.name, "scene": self.scene, "type": self.kind, "seed": self.seed,
+                "task": task.name, "success": False, "time": None, "first_time": None, "expansions": None,
+                "state_checks": None, "motion_checks": None, "collision_time": None, "path_length": None,
+                "path_points": None, "epsilon": None, "cost": None, "simplified_length": None,
+                "simplify_time": None, "path_valid": None, "simplified_valid": None, "termination": None,
+                "matrix_used": None, "error": None, "path_sha": None, "lattice_length": None,
+                "shortcut_time": None, "shortcut_cut": None, "direction": None, "backend": None}
 
     def planner(self, matrix, **overrides):
         """Return the robot layer's JointSpacePlanner with `matrix` on this scene's checker."""
@@ -240,12 +303,9 @@ class SceneBench:
     def run(self, key: str, task) -> dict:
         """Plan `task` with planner `key`; return its record (never raises for a planner failure)."""
         opts, checker = self.options, self.checker
-        rec = {"planner": key, "task_set": self.name, "scene": self.scene, "task": task.name, "success": False,
-               "time": None, "first_time": None, "expansions": None, "state_checks": None, "motion_checks": None,
-               "collision_time": None, "path_length": None, "path_points": None, "epsilon": None, "cost": None,
-               "simplified_length": None, "simplify_time": None, "path_valid": None, "simplified_valid": None,
-               "termination": None, "matrix_used": None, "error": None, "path_sha": None,
-               "lattice_length": None, "shortcut_time": None, "shortcut_cut": None, "direction": None}
+        rec = self.base_record(key, task)
+        if key.startswith("aastar"):
+            rec["backend"] = self.backend
         checker.reset_counters()
         t0 = time.perf_counter()
         path = simplified = None
@@ -351,7 +411,7 @@ def summarise(records: list[dict], planners=PLANNERS) -> list[dict]:
                 continue
             ok = [r for r in recs if r["success"]]
             coll = sum(r["collision_time"] or 0.0 for r in ok)
-            spent = sum(r["time"] or 0.0 for r in ok)
+            spent = sum(r["time"] or 0.0 for r in ok) if any(r["collision_time"] is not None for r in ok) else 0.0
             rows.append({
                 "group": group, "planner": key, "runs": len(recs), "solved": len(ok),
                 "success_rate": len(ok) / len(recs),
@@ -408,7 +468,7 @@ def targets(records: list[dict]) -> list[dict]:
                      "measured": f"{ratio:.2f}, {worst:.2f}", "goal": "<= 1.00", "met": worst <= 1.0})
     rrt_ok = {(r["task_set"], r["task"], r["rep"]) for r in records if r["planner"] == "rrtconnect" and r["success"]}
     aa_ok = {(r["task_set"], r["task"], r["rep"]) for r in records if r["planner"] == "aastar_trained" and r["success"]}
-    if rrt_ok:
+    if rrt_ok and any(r["planner"] == "aastar_trained" for r in records):
         missed = len(rrt_ok - aa_ok)
         rows.append({"target": "AA* trained success where RRTConnect succeeds",
                      "measured": f"{len(rrt_ok) - missed}/{len(rrt_ok)}", "goal": "100 %", "met": missed == 0})
@@ -517,28 +577,169 @@ def choose_rule(scenes: list[SceneBench], runs: dict) -> str:
     return min(runs, key=lambda n: (score(n), list(runs).index(n)))
 
 
+class _Stop(Exception):
+    """The run's time budget ended: no further plan starts."""
+
+
+def node_record(sb: SceneBench, session, key: str, task, options: BenchOptions) -> dict:
+    """Send `task` to the node of `session`; return its record (round trip as "time", never raises for a failure)."""
+    from aastar_interfaces.srv import PlanPath
+
+    from .node_bench import code_name, replay_check
+
+    rec = sb.base_record(key, task)
+    rec.update(roundtrip=None, node_planning_time=None, error_code=None, validity_checks=None,
+               trajectory_points=None, trajectory_valid=None, trajectory_duration=None)
+    response, roundtrip = session.request(task.start, task.goal, options.budget_s)
+    rec.update(time=roundtrip, roundtrip=roundtrip)
+    if response is None:
+        rec["error"] = f"no answer within {options.budget_s + 30.0:g} s"
+        return rec
+    rec.update(node_planning_time=float(response.planning_time), error_code=code_name(response.error_code),
+               expansions=int(response.expansions), path_points=int(response.path_points),
+               validity_checks=int(response.validity_checks), cost=float(response.path_cost),
+               epsilon=float(response.epsilon), matrix_used=response.matrix_used)
+    if response.error_code != PlanPath.Response.SUCCESS:
+        rec["error"] = response.message
+        return rec
+    points = response.trajectory.points
+    ok, why, length = replay_check(response.trajectory, task, sb.contact, sb.checker.resolution / 4)
+    last = points[-1].time_from_start
+    rec.update(success=True, trajectory_points=len(points), trajectory_valid=ok, path_valid=ok, path_length=length,
+               trajectory_duration=last.sec + last.nanosec * 1e-9, error=None if ok else f"replay re-check: {why}")
+    return rec
+
+
 def run_bench(task_files, options: BenchOptions, out_dir: Path, command: str, planners=tuple(PLANNERS),
-              progress: bool = True, log=print) -> dict:
-    """Run the benchmark; write bench.json, bench.md and the PNG plots into out_dir; return the report dict."""
+              progress: bool = True, log=print, records_path: Path | None = None, markdown_path: Path | None = None,
+              domain_id: int | None = None) -> dict:
+    """Run the benchmark; append records as they end; write bench.json, the Markdown page and the plots.
+
+    Return the report dict (build_report of the records). A KeyboardInterrupt stops the run after the plan in
+    progress is lost; the tables of every finished plan are still written (report["stopped"] == "interrupted").
+    """
     from tqdm import tqdm
 
     from ..robot.model import RobotModel
     from .ompl_planners import ompl_version, seed_ompl
-    from .plots import write_plots
-    from .report import markdown
+    from .records import RecordLog
+    from .seeds import format_seeds, range_label
 
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
+    started = time.time()
     seed_ompl(options.seed)
     rng = np.random.default_rng(options.seed)
     robot = RobotModel.manutec_r2()
-    started = time.time()
     scenes = [SceneBench(Path(f), robot, options, rng) for f in task_files]
+    learned = any(k in planners for k in LEARNED)
+    with_node = "node" in planners
+    keys = [k for k in PLANNERS if k in planners and k != "node_free"]
+    if learned:
+        for sb in scenes:
+            if not sb.train:
+                raise SystemExit(f"{sb.file}: no valid training task could be generated")
+    records_path = Path(records_path) if records_path is not None else out_dir / "records.jsonl"
+    book = RecordLog(records_path)
+    if book.moved is not None:
+        log(f"aastar bench: the earlier record file {records_path} was moved to {book.moved}")
+    seeds = [sb.seed for sb in scenes]
+    book.write("run", format=1, command=command,
+               started=time.strftime("%Y-%m-%d %H:%M:%S", time.localtime(started)), machine=machine_info(),
+               versions={**versions(), "ompl_wheel": ompl_version()},
+               backend=scenes[0].backend if scenes else None,
+               options={**asdict(options), "rules": list(options.rules)},
+               planner_options=asdict(scenes[0].planner_options) if scenes else {},
+               checker={"resolution_rad": scenes[0].checker.resolution, "margin_m": scenes[0].checker.margin,
+                        "recheck_margin_m": scenes[0].contact.margin} if scenes else {},
+               seeds={"ompl": options.seed, "training_tasks": options.seed,
+                      "workcells": format_seeds([s for s in seeds if s is not None]) or None,
+                      "range": range_label(seeds)},
+               planners={k: PLANNERS[k] for k in keys + (["node_free"] if with_node else [])},
+               records_file=str(records_path.resolve()),
+               rules={name: {"label": rule_label(DEFAULT_RULES[name]), **DEFAULT_RULES[name].to_dict()}
+                      for name in options.rules} if learned else {})
     for sb in scenes:
-        if not sb.train:
-            raise SystemExit(f"{sb.file}: no valid training task could be generated")
+        book.write("task_set", name=sb.name, file=str(sb.file), scene=sb.scene, type=sb.kind, seed=sb.seed,
+                   tasks=[t.name for t in sb.tasks], free_tasks=[t.name for t in sb.free_tasks])
 
-    # 1. learning-rule comparison on the training tasks only.
+    def check_budget():
+        if options.time_budget_s is not None and time.time() - started >= options.time_budget_s:
+            raise _Stop()
+
+    stopped, client, session = "done", None, None
+    try:
+        if learned:
+            _learning_phase(scenes, options, book, progress, check_budget)
+        if any(k.startswith("aastar") for k in keys):
+            for sb in scenes:
+                sb.warm_up()
+        if with_node:
+            from .node_bench import NodeClient, domain_id_from_env
+
+            client = NodeClient(domain_id if domain_id is not None else domain_id_from_env(), out_dir / "ros_log")
+        total = options.repetitions * sum(len(sb.tasks) * len(keys) + (len(sb.free_tasks) if with_node else 0)
+                                          for sb in scenes)
+        # With the node, one task set after the other (a node process per set); else repetition after repetition.
+        order = ([(rep, sb) for sb in scenes for rep in range(options.repetitions)] if with_node
+                 else [(rep, sb) for rep in range(options.repetitions) for sb in scenes])
+        with tqdm(total=total, desc="planning", unit="plan", disable=not progress, file=sys.stderr) as bar:
+            for rep, sb in order:
+                if with_node and (session is None or session[0] is not sb):
+                    if session is not None:
+                        session[1].close()
+                        session = None
+                    check_budget()
+                    session = (sb, _open_session(client, sb, out_dir, options))
+                for t_index, task in enumerate(sb.tasks):
+                    shift = (rep + t_index) % len(keys)
+                    for key in keys[shift:] + keys[:shift]:
+                        check_budget()
+                        rec = node_record(sb, session[1], key, task, options) if key == "node" else sb.run(key, task)
+                        book.write("plan", rep=rep, ended_s=time.time() - started, **rec)
+                        bar.update(1)
+                if with_node:
+                    for task in sb.free_tasks:
+                        check_budget()
+                        rec = node_record(sb, session[1], "node_free", task, options)
+                        book.write("plan", rep=rep, ended_s=time.time() - started, **rec)
+                        bar.update(1)
+    except _Stop:
+        stopped = "time budget"
+        log(f"aastar bench: time budget of {options.time_budget_s:g} s reached; no further plan was started")
+    except KeyboardInterrupt:
+        stopped = "interrupted"
+        log("aastar bench: interrupted; the tables hold every finished plan")
+    finally:
+        if session is not None:
+            session[1].close()
+        if client is not None:
+            client.close()
+        book.write("end", wall_time_s=time.time() - started, stopped=stopped,
+                   plans=sum(1 for line in book.lines if line["kind"] == "plan"),
+                   load_average=machine_info()["load_average"])
+        book.close()
+    report = build_report(book.lines)
+    write_outputs(report, out_dir, markdown_path)
+    return report
+
+
+def _open_session(client, sb: SceneBench, out_dir: Path, options: BenchOptions):
+    """Start the node on the scene of `sb` and send it one untimed request (its first pays for lazy imports)."""
+    from .node_bench import NodeSession
+
+    session = NodeSession(client, sb.taskset.scene_path, out_dir / "node" / f"{sb.name}_matrix.json", sb.name)
+    warm = sb.free_tasks[0] if sb.free_tasks else sb.tasks[0]
+    session.request(warm.start, warm.goal, options.budget_s)
+    return session
+
+
+def _learning_phase(scenes, options: BenchOptions, book, progress: bool, check_budget) -> None:
+    """Compare the learning rules on the training tasks, choose one, learn it on the measured tasks too."""
+    from tqdm import tqdm
+
+    for sb in scenes:
+        book.write("training", task_set=sb.name, source=sb.train_source, tasks=[asdict(t) for t in sb.train])
     rules = {name: DEFAULT_RULES[name] for name in options.rules}
     steps = options.learning_steps
     total_learn = (len(rules) + 1) * len(scenes) * (steps + 1)
@@ -546,70 +747,83 @@ def run_bench(task_files, options: BenchOptions, out_dir: Path, command: str, pl
     with tqdm(total=total_learn, desc="learning", unit="step", disable=not progress, file=sys.stderr) as bar:
         for name, rule in rules.items():
             for sb in scenes:
+                check_budget()
                 rule_k = replace(rule, keep_best_by="expansions")
-                runs[name][sb.name] = learn(sb.learner, sb.unit, sb.train, rule_k, steps, bar)
+                run = runs[name][sb.name] = learn(sb.learner, sb.unit, sb.train, rule_k, steps, bar)
+                book.write("learning", task_set=sb.name, which="rule", rule=name, run=_run_dict(run),
+                           weights=run.best.weights.tolist())
         chosen = choose_rule(scenes, runs)
+        book.write("chosen_rule", rule=chosen)
         for sb in scenes:
             sb.learning["trained"] = runs[chosen][sb.name]
             sb.matrices["aastar_trained"] = runs[chosen][sb.name].best
+        for sb in scenes:
+            check_budget()
             rule_k = replace(rules[chosen], keep_best_by="expansions")
             sb.learning["same"] = learn(sb.learner, sb.unit, sb.tasks, rule_k, steps, bar)
             sb.matrices["aastar_same"] = sb.learning["same"].best
+            book.write("learning", task_set=sb.name, which="same", rule=chosen, run=_run_dict(sb.learning["same"]),
+                       weights=sb.matrices["aastar_same"].weights.tolist())
 
-    # 2. measurement, planners interleaved per task and rotated per repetition.
-    keys = [k for k in PLANNERS if k in planners]
-    records = []
-    total = options.repetitions * sum(len(sb.tasks) for sb in scenes) * len(keys)
-    with tqdm(total=total, desc="planning", unit="plan", disable=not progress, file=sys.stderr) as bar:
-        for rep in range(options.repetitions):
-            for sb in scenes:
-                for t_index, task in enumerate(sb.tasks):
-                    shift = (rep + t_index) % len(keys)
-                    for key in keys[shift:] + keys[:shift]:
-                        rec = sb.run(key, task)
-                        rec["rep"] = rep
-                        records.append(rec)
-                        bar.update(1)
 
-    learning = {}
-    for sb in scenes:
-        learning[sb.name] = {
-            "training_source": sb.train_source,
-            "training_tasks": [asdict(t) for t in sb.train],
-            "rules": {name: _run_dict(runs[name][sb.name]) for name in rules},
-            "same": _run_dict(sb.learning["same"]),
-            "trained_weights": sb.matrices["aastar_trained"].weights.tolist(),
-            "same_weights": sb.matrices["aastar_same"].weights.tolist(),
-        }
-    report = {
-        "command": command,
-        "started": time.strftime("%Y-%m-%d %H:%M:%S", time.localtime(started)),
-        "wall_time_s": time.time() - started,
-        "machine": machine_info(),
-        "versions": {**versions(), "ompl_wheel": ompl_version()},
-        "options": {**asdict(options), "rules": list(options.rules)},
-        "planner_options": asdict(scenes[0].planner_options) if scenes else {},
-        "checker": {"resolution_rad": scenes[0].checker.resolution, "margin_m": scenes[0].checker.margin,
-                    "recheck_margin_m": scenes[0].contact.margin}
-        if scenes else {},
-        "seeds": {"ompl": options.seed, "training_tasks": options.seed},
-        "task_sets": {sb.name: {"file": str(sb.file), "scene": sb.scene, "tasks": [t.name for t in sb.tasks]}
-                      for sb in scenes},
-        "planners": {k: PLANNERS[k] for k in keys},
-        "rules": {name: {"label": rule_label(rule), **rule.to_dict()} for name, rule in rules.items()},
-        "chosen_rule": chosen,
+def build_report(lines: list[dict], torn: int = 0) -> dict:
+    """Return the report (options, records, summaries, targets) of the lines of a record file."""
+    from .compare import per_type, targets_issue13
+
+    head = {k: v for k, v in lines[0].items() if k != "kind"}
+    sets = {line["name"]: {k: v for k, v in line.items() if k not in ("kind", "name")}
+            for line in lines if line["kind"] == "task_set"}
+    records = [{k: v for k, v in line.items() if k != "kind"} for line in lines if line["kind"] == "plan"]
+    chosen = next((line["rule"] for line in reversed(lines) if line["kind"] == "chosen_rule"), None)
+    learning: dict = {}
+    for line in lines:
+        if line["kind"] == "training":
+            learning.setdefault(line["task_set"], {"rules": {}, "rule_weights": {}}).update(
+                training_source=line["source"], training_tasks=line["tasks"])
+        elif line["kind"] == "learning":
+            info = learning.setdefault(line["task_set"], {"rules": {}, "rule_weights": {}})
+            if line["which"] == "rule":
+                info["rules"][line["rule"]] = line["run"]
+                info["rule_weights"][line["rule"]] = line["weights"]
+            else:
+                info["same"] = line["run"]
+                info["same_weights"] = line["weights"]
+    for info in learning.values():
+        if chosen in info["rule_weights"]:
+            info["trained_weights"] = info["rule_weights"][chosen]
+    end = next((line for line in reversed(lines) if line["kind"] == "end"), None)
+    planners = head.get("planners", {})
+    budget = head["options"]["budget_s"]
+    return {
+        **head,
+        "task_sets": sets,
         "learning": learning,
+        "chosen_rule": chosen,
         "records": records,
-        "summary": summarise(records, {k: PLANNERS[k] for k in keys}),
+        "stopped": end["stopped"] if end else "killed (the record file has no end line)",
+        "wall_time_s": end["wall_time_s"] if end else max((r.get("ended_s") or 0.0 for r in records), default=0.0),
+        "torn_lines": torn,
+        "summary": summarise(records, planners),
         "targets": targets(records),
-        "targets_issue3": targets_issue3(records, options.budget_s),
+        "targets_issue3": targets_issue3(records, budget) if chosen else [],
+        "per_type": per_type(records),
+        "targets_issue13": targets_issue13(records, success_budget_s=min(30.0, budget)),
     }
-    import json
 
+
+def write_outputs(report: dict, out_dir: Path, markdown_path: Path | None = None, plots: bool = True) -> Path:
+    """Write bench.json and the plots into out_dir and the Markdown page (default out_dir/bench.md); return its path."""
+    from .plots import write_plots
+    from .report import markdown
+
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
     (out_dir / "bench.json").write_text(json.dumps(report, indent=1, default=_json_default))
-    report["plots"] = write_plots(report, out_dir)
-    (out_dir / "bench.md").write_text(markdown(report))
-    return report
+    report["plots"] = write_plots(report, out_dir) if plots and report["records"] else []
+    page = Path(markdown_path) if markdown_path is not None else out_dir / "bench.md"
+    page.parent.mkdir(parents=True, exist_ok=True)
+    page.write_text(markdown(report))
+    return page
 
 
 def _run_dict(run: LearningRun) -> dict:
@@ -631,10 +845,43 @@ def _json_default(value):
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Add the options of ``aastar bench``."""
+    from .seeds import REPORT_PAGE_SEEDS, REPORT_SEEDS, TUNE_SEEDS
+
     d = BenchOptions()
     parser.add_argument("task_files", nargs="*", type=Path,
-                        help="task-set files (scene: + tasks:); default: the bundled config/tasks/*.yaml")
+                        help="task-set files (scene: + tasks:) or folders written by 'aastar tasks generate'; "
+                             "default: the bundled config/tasks/*.yaml")
     parser.add_argument("--out", type=Path, default=Path("bench_out"), help="output folder (default: bench_out)")
+    gen = parser.add_argument_group("generated workcells")
+    gen.add_argument("--generated", action="store_true",
+                     help=f"measure generated workcells (aastar tasks generate): those of --seeds, default "
+                          f"{REPORT_PAGE_SEEDS} (report seeds {REPORT_SEEDS.start}-{REPORT_SEEDS.stop - 1}; tune "
+                          f"seeds {TUNE_SEEDS.start}-{TUNE_SEEDS.stop - 1})")
+    gen.add_argument("--seeds", help="workcell seeds, 'A-B' or 'A,B,...' (implies --generated)")
+    gen.add_argument("--workcells", type=Path,
+                     help="folder the generated workcells are written to and reused from (default: OUT/workcells)")
+    gen.add_argument("--jobs", type=int, default=min(2, os.cpu_count() or 1),
+                     help="workcells generated at a time (default 2)")
+    run_group = parser.add_argument_group("what is measured")
+    run_group.add_argument("--planners", help=f"comma-separated subset of: {', '.join(k for k in PLANNERS if k != 'node_free')} "
+                                              f"(default: all in-process planners on the bundled sets, "
+                                              f"{','.join(GENERATED_DEFAULT)} on generated workcells)")
+    run_group.add_argument("--node", action="store_true",
+                           help="also measure the planner node through its ~/plan service (the 'node' planner: a "
+                                "child process per task set; requests whose straight line is free from the "
+                                "*_free.yaml files)")
+    run_group.add_argument("--domain-id", type=int,
+                           help="ROS_DOMAIN_ID of the node and its client (default: $ROS_DOMAIN_ID, else by pid)")
+    run_group.add_argument("--time-budget", type=float, metavar="S",
+                           help="start no plan after S seconds of the run; the tables hold what was measured")
+    out = parser.add_argument_group("records and pages")
+    out.add_argument("--records", type=Path,
+                     help="record file, one JSON line per plan as it ends (default: OUT/records.jsonl; an "
+                          "existing file is moved aside to records.jsonl.N)")
+    out.add_argument("--markdown", type=Path,
+                     help="Markdown page to write (default: OUT/bench.md; the project's page is docs/benchmarks.md)")
+    out.add_argument("--from-records", type=Path, metavar="FILE",
+                     help="measure nothing: rebuild the tables and the page from a record file")
     parser.add_argument("--quick", action="store_true", help="CI-sized run: 1 repetition, short budgets, 2 rules")
     parser.add_argument("--repetitions", type=int, help=f"repetitions per planner and task (default {d.repetitions})")
     parser.add_argument("--seed", type=int, help=f"seed of OMPL and of the training tasks (default {d.seed})")
@@ -658,8 +905,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help=f"obstacle margin of the checker [m] (default {d.margin_m}, the node's)")
     parser.add_argument("--rules", help=f"comma-separated learning rules to compare (known: {', '.join(DEFAULT_RULES)})")
     parser.add_argument("--ompl-optimal", help=f"optimising OMPL planner (default {d.ompl_optimal})")
-    parser.add_argument("--planners", help=f"comma-separated subset of: {', '.join(PLANNERS)}")
-    parser.add_argument("--save-paths", action="store_true", help="store every path in bench.json")
+    parser.add_argument("--save-paths", action="store_true", help="store every path in the records")
     parser.add_argument("--no-progress", action="store_true", help="no progress bars")
 
 
@@ -669,10 +915,11 @@ def options_from_args(args) -> BenchOptions:
     overrides = {"repetitions": args.repetitions, "seed": args.seed, "budget_s": args.budget,
                  "anytime_budget_s": args.anytime_budget, "learning_steps": args.learning_steps,
                  "ompl_optimal": args.ompl_optimal, "learn_budget_s": args.learn_budget,
-                 "bfs_max_expansions": args.bfs_expansions, "astar_max_expansions": args.astar_expansions, "save_paths": True if args.save_paths else None,
+                 "bfs_max_expansions": args.bfs_expansions, "astar_max_expansions": args.astar_expansions,
+                 "save_paths": True if args.save_paths else None,
                  "train_augment": args.train_augment, "simplify_time_s": args.simplify_time,
                  "epsilon": args.epsilon, "joint_step_rad": args.joint_step,
-                 "margin_m": args.margin}
+                 "margin_m": args.margin, "time_budget_s": args.time_budget}
     if args.rules:
         names = tuple(n.strip() for n in args.rules.split(",") if n.strip())
         unknown = [n for n in names if n not in DEFAULT_RULES]
@@ -682,33 +929,117 @@ def options_from_args(args) -> BenchOptions:
     return replace(options, **{k: v for k, v in overrides.items() if v is not None})
 
 
-def run(args: argparse.Namespace) -> int:
-    """Run ``aastar bench``."""
-    options = options_from_args(args)
-    files = list(args.task_files) or bundled_task_files()
-    if not files:
-        print("aastar bench: no task files given and none bundled in config/tasks/", file=sys.stderr)
-        return 2
-    for f in files:
-        if not Path(f).is_file():
-            print(f"aastar bench: task file not found: {f}", file=sys.stderr)
-            return 2
-    planners = tuple(PLANNERS)
+class UsageError(Exception):
+    """The command line is inconsistent (exit code 2)."""
+
+
+def resolve_task_files(args, log=print) -> list[Path]:
+    """Return the measured task files: of --generated/--seeds (generated or reused), folders, files, or bundled."""
+    from .seeds import REPORT_PAGE_SEEDS, SeedRangeError, parse_seeds
+    from .workcells import GeneratorOptions, ensure_workcells, task_files
+
+    files: list[Path] = []
+    if args.generated or args.seeds:
+        try:
+            seeds = parse_seeds(args.seeds or REPORT_PAGE_SEEDS)
+        except SeedRangeError as exc:
+            raise UsageError(str(exc)) from None
+        folder = args.workcells if args.workcells is not None else Path(args.out) / "workcells"
+        files += ensure_workcells(seeds, folder, GeneratorOptions(), jobs=args.jobs, log=log)
+    for item in args.task_files:
+        item = Path(item)
+        if item.is_dir():
+            found = task_files(item)
+            if not found:
+                raise UsageError(f"no task files in folder {item} (expected tasks/*.yaml or *.yaml)")
+            files += found
+        elif item.is_file():
+            files.append(item)
+        else:
+            raise UsageError(f"task file not found: {item}")
+    if not files and not (args.generated or args.seeds):
+        files = bundled_task_files()
+        if not files:
+            raise UsageError("no task files given and none bundled in config/tasks/")
+    return files
+
+
+def choose_planners(args, files) -> tuple:
+    """Return the planner keys of the command line (see --planners and --node)."""
+    from ..robot.tasks import load_tasks
+
     if args.planners:
         planners = tuple(p.strip() for p in args.planners.split(",") if p.strip())
-        unknown = [p for p in planners if p not in PLANNERS]
+        unknown = [p for p in planners if p not in PLANNERS or p == "node_free"]
         if unknown:
-            print(f"aastar bench: unknown planner {unknown[0]!r}; known: {', '.join(PLANNERS)}", file=sys.stderr)
-            return 2
-        if "aastar_trained_anytime" in planners and "aastar_trained" not in planners:
-            planners = planners + ("aastar_trained",)
-    command = "aastar bench " + " ".join(sys.argv[2:]) if len(sys.argv) > 1 and sys.argv[1] == "bench" \
-        else "aastar bench " + " ".join(str(f) for f in args.task_files)
+            raise UsageError(f"unknown planner {unknown[0]!r}; known: "
+                             f"{', '.join(k for k in PLANNERS if k != 'node_free')}")
+    elif all(load_tasks(f).workcell for f in files):
+        planners = GENERATED_DEFAULT
+    else:
+        planners = tuple(k for k in PLANNERS if not k.startswith("node"))
+    if "aastar_trained_anytime" in planners and "aastar_trained" not in planners:
+        planners = planners + ("aastar_trained",)
+    if args.node and "node" not in planners:
+        planners = planners + ("node",)
+    return planners
+
+
+def _command_line() -> str:
+    argv = sys.argv[1:]
+    if argv and argv[0] == "bench":
+        argv = argv[1:]
+    return " ".join(["aastar bench", *argv]).strip()
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run ``aastar bench``; exit code 0 (done or time budget), 1 (planning error), 2 (usage), 130 (interrupted)."""
+    if args.from_records is not None:
+        return _from_records(args)
     try:
-        report = run_bench(files, options, args.out, command.strip(), planners, progress=not args.no_progress)
+        options = options_from_args(args)
+        files = resolve_task_files(args)
+        planners = choose_planners(args, files)
+    except UsageError as exc:
+        print(f"aastar bench: {exc}", file=sys.stderr)
+        return 2
+    except Exception as exc:  # noqa: BLE001 - a workcell that cannot be generated, a bad task file
+        print(f"aastar bench: {type(exc).__name__}: {exc}", file=sys.stderr)
+        return 1
+
+    def terminate(signum, frame):
+        raise KeyboardInterrupt
+
+    previous = signal.signal(signal.SIGTERM, terminate)
+    try:
+        report = run_bench(files, options, args.out, _command_line(), planners, progress=not args.no_progress,
+                           records_path=args.records, markdown_path=args.markdown, domain_id=args.domain_id)
     except AAStarError as exc:
         print(f"aastar bench: {exc}", file=sys.stderr)
         return 1
-    print((Path(args.out) / "bench.md").read_text())
-    print(f"wrote {args.out / 'bench.json'}, {args.out / 'bench.md'} and {len(report['plots'])} plots")
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+    page = Path(args.markdown) if args.markdown is not None else Path(args.out) / "bench.md"
+    print(page.read_text())
+    print(f"wrote {report['records_file']}, {Path(args.out) / 'bench.json'}, {page} and {len(report['plots'])} plots")
+    return 130 if report["stopped"] == "interrupted" else 0
+
+
+def _from_records(args) -> int:
+    from .records import read_records
+
+    try:
+        lines, torn = read_records(args.from_records)
+    except (OSError, ValueError) as exc:
+        print(f"aastar bench: {exc}", file=sys.stderr)
+        return 2
+    report = build_report(lines, torn)
+    page = args.markdown if args.markdown is not None else Path(args.from_records).with_name("bench.md")
+    Path(page).parent.mkdir(parents=True, exist_ok=True)
+    from .report import markdown
+
+    Path(page).write_text(markdown(report))
+    print(Path(page).read_text())
+    print(f"rebuilt {page} from {args.from_records} ({len(report['records'])} plan records"
+          + (f", {torn} torn lines left out" if torn else "") + ")")
     return 0

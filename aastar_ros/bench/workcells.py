@@ -677,6 +677,39 @@ def generate_files(seeds, out_dir: Path, options: GeneratorOptions = GeneratorOp
     return [results[s] for s in seeds]
 
 
+def ensure_workcells(seeds, folder: Path, options: GeneratorOptions = GeneratorOptions(), jobs: int = 2,
+                     log: Callable[[str], None] = print) -> list[Path]:
+    """Return the task files of `seeds` in folder, generating those missing or made by other rules or options.
+
+    A file is reused when its workcell mapping matches what generate would write for the seed (generator version,
+    proof settings, number of tasks): generation is deterministic, so it would write the same file again.
+    """
+    from ..robot.tasks import load_tasks
+
+    folder = Path(folder)
+    wanted, files = [], {}
+    proof = {"planner": "RRTConnect", "max_state_checks": options.proof_checks, "margin_m": options.margin_m,
+             "motion_check_step_rad": options.motion_check_step_rad}
+    for seed in seeds:
+        path = folder / "tasks" / f"{workcell_name(seed)}.yaml"
+        try:
+            info = load_tasks(path).workcell if path.is_file() else None
+        except Exception:  # noqa: BLE001 - an unreadable file is generated again
+            info = None
+        if (info is not None and info.get("generator") == GENERATOR_VERSION and info.get("proof") == proof
+                and len(info.get("rrtconnect_state_checks", [])) == options.tasks):
+            files[seed] = path
+        else:
+            wanted.append(seed)
+    if wanted:
+        log(f"generating {len(wanted)} workcells into {folder} ({len(seeds) - len(wanted)} reused)")
+        for entry in generate_files(wanted, folder, options, jobs=jobs, log=log):
+            if "error" in entry:
+                raise GenerationError(entry["error"])
+            files[entry["seed"]] = folder / "tasks" / f"{entry['name']}.yaml"
+    return [files[s] for s in seeds]
+
+
 def task_files(folder: Path) -> list[Path]:
     """Return the measured task files of a folder written by generate_files (or of a folder of task files)."""
     folder = Path(folder)

@@ -49,7 +49,9 @@ def test_quick_run_writes_json_markdown_and_plots(quick_report):
 def test_every_planner_has_sane_records(quick_report):
     _, report, _ = quick_report
     tasks = report["task_sets"]["tiny"]["tasks"]
-    for key in PLANNERS:
+    # The bundled-style run measures every in-process planner; the node only with --node.
+    assert list(report["planners"]) == [k for k in PLANNERS if not k.startswith("node")]
+    for key in report["planners"]:
         recs = [r for r in report["records"] if r["planner"] == key]
         assert len(recs) == len(tasks) * report["options"]["repetitions"], key
         for r in recs:
