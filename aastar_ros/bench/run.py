@@ -116,8 +116,14 @@ def bundled_task_files() -> list[Path]:
 
 
 def planner_backend(planner) -> str:
-    """Return which implementation of the search and checks `planner` (a JointSpacePlanner) runs."""
-    return str(getattr(planner, "backend", "python"))
+    """Return which search `planner` (a JointSpacePlanner) runs: "native" (compiled) or "python" (the reference).
+
+    Its options' backend ("auto" by default) is resolved the way the core resolves it for every plan.
+    """
+    from ..core.run import search_backend
+    from ..core.search import Search
+
+    return "python" if search_backend(getattr(planner.options, "backend", "python")) is Search else "native"
 
 
 # -- machine and versions ------------------------------------------------------------------------------------------
