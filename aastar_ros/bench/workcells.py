@@ -406,6 +406,9 @@ class WorkcellGenerator:
 
     def __init__(self, robot, options: GeneratorOptions = GeneratorOptions()):
         import pinocchio as pin
+        from ompl import util as ou
+
+        ou.setLogLevel(ou.LOG_ERROR)   # a proof that fails is an ordinary outcome here
 
         self.robot = robot
         self.options = options
