@@ -30,7 +30,9 @@ class NodeClient:
 
         log_dir = Path(log_dir)
         log_dir.mkdir(parents=True, exist_ok=True)
-        local_ros_defaults(log_dir)          # before rclpy.init: discovery on localhost, logs in the run folder
+        local_ros_defaults(log_dir)          # before rclpy.init: logs in the run folder
+        # The node and its client are both on this machine: discovery never needs to go further.
+        os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
         os.environ["ROS_DOMAIN_ID"] = str(int(domain_id))
         self.domain_id = int(domain_id)
         self.log_dir = log_dir

@@ -124,6 +124,35 @@ RANGE_NOTES = {
 }
 
 
+def how_made() -> list[str]:
+    """Return the section that says how the page, its workcells and its records are made (from the code's constants)."""
+    from .seeds import REPORT_PAGE_SEEDS, REPORT_SEEDS, TUNE_SEEDS
+    from .workcells import TYPES, GeneratorOptions
+
+    g = GeneratorOptions()
+    return [
+        "## How this page is made", "",
+        f"- Workcells: `aastar tasks generate --seed N --count K` (aastar_ros/bench/workcells.py). The type of seed N "
+        f"is ({', '.join(TYPES)})[N % {len(TYPES)}]; every size and distance is a fraction of the robot's reach "
+        f"(shoulder height, shoulder to tool point at q = 0). Each workcell holds {g.tasks} tasks whose straight "
+        f"joint-space line collides, start and goal valid with the node's margin and at least {g.min_joint_move} rad "
+        f"(largest joint) and {g.min_tool_move} m (tool point) apart, each solved by OMPL RRTConnect on the node's "
+        f"checker within {g.proof_checks:,} state checks, and {g.free_tasks} tasks whose straight line is free "
+        f"(`*_free.yaml`). One process per workcell, OMPL seeded with the workcell's seed and a proof bounded by "
+        f"checks, not time: a seed gives byte-identical files.",
+        f"- Seeds (aastar_ros/bench/seeds.py): every default is chosen on tune seeds {TUNE_SEEDS.start}-"
+        f"{TUNE_SEEDS.stop - 1} (`scripts/planner_sweep.py --seeds A-B` refuses any other seed); the published page "
+        f"reports report seeds {REPORT_SEEDS.start}-{REPORT_SEEDS.stop - 1}, which no choice has seen "
+        f"(`aastar bench --generated --seeds {REPORT_PAGE_SEEDS} --node --markdown docs/benchmarks.md`).",
+        "- Records: every plan appends one JSON line to the record file as it ends (bench/records.py: a `run` "
+        "header, `task_set` lines, one `plan` line per plan call or node request, an `end` line); a killed run keeps "
+        "every finished line. `aastar bench --from-records FILE --markdown PAGE` rebuilds this page from them; "
+        "`--time-budget S` starts no plan after S seconds and writes the tables of what was measured; "
+        "`--planners a,b` measures a subset.",
+        "",
+    ]
+
+
 def markdown(report: dict) -> str:
     """Return the whole page as Markdown."""
     m, v, o = report["machine"], report["versions"], report["options"]
@@ -151,8 +180,8 @@ def markdown(report: dict) -> str:
         + (" (to its last record)" if report["stopped"].startswith("killed") else "")
         + f", stopped: {report['stopped']}"
         + (f" (time budget {o['time_budget_s']:g} s)" if o.get("time_budget_s") else "")
-        + f"; {len(records)} plan records" + (f", {report['torn_lines']} torn lines left out"
-                                              if report.get("torn_lines") else "") + "  ",
+        + f"; {len(records)} plan records in `{report.get('records_file', '?')}`"
+        + (f", {report['torn_lines']} torn lines left out" if report.get("torn_lines") else "") + "  ",
         "Versions: " + ", ".join(f"{k} {val}" for k, val in v.items() if val and k != "aastar_ros"),
         "",
         f"Settings: checker resolution {report['checker'].get('resolution_rad')} rad (OMPL's longest valid segment "
@@ -199,4 +228,5 @@ def markdown(report: dict) -> str:
             src = report.get("learning", {}).get(name, {}).get("training_source")
             out += [f"## Task set {name} (scene {info['scene']}, {len(info['tasks'])} tasks"
                     + (f"; training: {src}" if src else "") + ")", "", summary_table(report, name), ""]
+    out += how_made()
     return "\n".join(out)

@@ -662,7 +662,7 @@ def run_bench(task_files, options: BenchOptions, out_dir: Path, command: str, pl
                       "workcells": format_seeds([s for s in seeds if s is not None]) or None,
                       "range": range_label(seeds)},
                planners={k: PLANNERS[k] for k in keys + (["node_free"] if with_node else [])},
-               records_file=str(records_path.resolve()),
+               records_file=str(records_path),
                rules={name: {"label": rule_label(DEFAULT_RULES[name]), **DEFAULT_RULES[name].to_dict()}
                       for name in options.rules} if learned else {})
     for sb in scenes:

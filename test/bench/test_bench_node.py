@@ -4,7 +4,7 @@ import json
 import os
 import zlib
 
-from conftest import SEEDS, aastar
+from bench_support import SEEDS, aastar
 
 
 def _domain_id() -> int:

@@ -9,7 +9,7 @@ import time
 import pytest
 
 from aastar_ros.bench.compare import pair_ratios, per_type, targets_issue13
-from conftest import ROOT, SEEDS, aastar, child_env
+from bench_support import ROOT, SEEDS, aastar, child_env
 
 BENCH = ["--repetitions", "1", "--budget", "10", "--simplify-time", "0.1", "--no-progress"]
 

@@ -7,7 +7,7 @@ import pytest
 
 from aastar_ros.bench.seeds import (REPORT_PAGE_SEEDS, REPORT_SEEDS, TUNE_SEEDS, SeedRangeError, format_seeds,
                                     parse_seeds, range_label, require_tune_seeds)
-from conftest import ROOT, child_env
+from bench_support import ROOT, child_env
 
 
 def test_tune_and_report_ranges_are_disjoint():

@@ -12,7 +12,7 @@ from aastar_ros.robot.errors import TaskError
 from aastar_ros.robot.model import RobotModel
 from aastar_ros.robot.scene import Scene, load_scene
 from aastar_ros.robot.tasks import Task, format_task_set, load_tasks
-from conftest import SEEDS, SMALL, aastar
+from bench_support import SEEDS, SMALL, aastar
 
 TINY = GeneratorOptions(tasks=1, free_tasks=1, proof_checks=50_000)
 
