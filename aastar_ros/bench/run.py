@@ -621,8 +621,9 @@ def run_bench(task_files, options: BenchOptions, out_dir: Path, command: str, pl
               domain_id: int | None = None) -> dict:
     """Run the benchmark; append records as they end; write bench.json, the Markdown page and the plots.
 
-    Return the report dict (build_report of the records). A KeyboardInterrupt stops the run after the plan in
-    progress is lost; the tables of every finished plan are still written (report["stopped"] == "interrupted").
+    Return the report dict (build_report of the records). A KeyboardInterrupt stops the run (the plan in progress
+    is lost) and an error stops it too (a node that does not start): the tables of every finished plan are still
+    written, and report["stopped"] says why ("interrupted", "failed: ...").
     """
     from tqdm import tqdm
 
@@ -716,6 +717,12 @@ def run_bench(task_files, options: BenchOptions, out_dir: Path, command: str, pl
     except KeyboardInterrupt:
         stopped = "interrupted"
         log("aastar bench: interrupted; the tables hold every finished plan")
+    except Exception as exc:  # noqa: BLE001 - keep what was measured, then say why the run ended
+        import traceback
+
+        stopped = f"failed: {type(exc).__name__}: {exc}"
+        log(f"aastar bench: the run stopped on an error; the tables hold every finished plan\n"
+            f"{traceback.format_exc()}")
     finally:
         if session is not None:
             session[1].close()
@@ -991,6 +998,11 @@ def choose_planners(args, files) -> tuple:
     return planners
 
 
+def _status(line: str) -> None:
+    """Print a status line on stderr (stdout carries the page)."""
+    print(line, file=sys.stderr, flush=True)
+
+
 def _command_line() -> str:
     argv = sys.argv[1:]
     if argv and argv[0] == "bench":
@@ -1004,7 +1016,7 @@ def run(args: argparse.Namespace) -> int:
         return _from_records(args)
     try:
         options = options_from_args(args)
-        files = resolve_task_files(args)
+        files = resolve_task_files(args, log=_status)
         planners = choose_planners(args, files)
     except UsageError as exc:
         print(f"aastar bench: {exc}", file=sys.stderr)
@@ -1019,7 +1031,8 @@ def run(args: argparse.Namespace) -> int:
     previous = signal.signal(signal.SIGTERM, terminate)
     try:
         report = run_bench(files, options, args.out, _command_line(), planners, progress=not args.no_progress,
-                           records_path=args.records, markdown_path=args.markdown, domain_id=args.domain_id)
+                           log=_status, records_path=args.records, markdown_path=args.markdown,
+                           domain_id=args.domain_id)
     except AAStarError as exc:
         print(f"aastar bench: {exc}", file=sys.stderr)
         return 1
@@ -1028,6 +1041,8 @@ def run(args: argparse.Namespace) -> int:
     page = Path(args.markdown) if args.markdown is not None else Path(args.out) / "bench.md"
     print(page.read_text())
     print(f"wrote {report['records_file']}, {Path(args.out) / 'bench.json'}, {page} and {len(report['plots'])} plots")
+    if report["stopped"].startswith("failed"):
+        return 1
     return 130 if report["stopped"] == "interrupted" else 0
 
 
