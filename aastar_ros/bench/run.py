@@ -116,14 +116,16 @@ def bundled_task_files() -> list[Path]:
 
 
 def planner_backend(planner) -> str:
-    """Return which search `planner` (a JointSpacePlanner) runs: "native" (compiled) or "python" (the reference).
+    """Return which search and which checks `planner` (a JointSpacePlanner) runs, e.g. "search native, checks native".
 
-    Its options' backend ("auto" by default) is resolved the way the core resolves it for every plan.
+    "native" is the compiled extension (aastar_native), "python" the reference. The planner's search backend
+    ("auto" by default) is resolved the way the core resolves it for every plan; the checks are its checker's.
     """
     from ..core.run import search_backend
     from ..core.search import Search
 
-    return "python" if search_backend(getattr(planner.options, "backend", "python")) is Search else "native"
+    search = "python" if search_backend(getattr(planner.options, "backend", "python")) is Search else "native"
+    return f"search {search}, checks {getattr(planner.checker, 'backend', 'python')}"
 
 
 # -- machine and versions ------------------------------------------------------------------------------------------
@@ -247,7 +249,8 @@ class SceneBench:
         self.robot = robot
         plain = load_tasks(self.file, robot)
         self.checker = CollisionChecker(robot, plain.scene(), margin=options.margin_m)
-        self.contact = CollisionChecker(robot, plain.scene())    # margin 0: the dense re-check looks for contact
+        # Margin 0: the dense re-check looks for contact; with the Python checks, whatever the planners run on.
+        self.contact = CollisionChecker(robot, plain.scene(), backend="python")
         self.taskset = load_tasks(self.file, robot, self.checker)
         self.tasks = list(self.taskset.tasks)
         self.scene = self.taskset.scene_path.stem

@@ -9,6 +9,7 @@ import time
 import pytest
 
 from aastar_ros.bench.compare import pair_ratios, per_type, targets_issue13
+from aastar_ros.core import native
 from bench_support import ROOT, SEEDS, aastar, child_env
 
 BENCH = ["--repetitions", "1", "--budget", "10", "--simplify-time", "0.1", "--no-progress"]
@@ -34,7 +35,8 @@ def test_a_run_appends_one_record_per_plan_between_a_header_and_an_end(run, work
     head = lines[0]
     assert head["planners"] == {"aastar_unit": "AA* before learning (unit matrix)", "rrtconnect": "OMPL RRTConnect"}
     assert head["seeds"]["workcells"] == f"{SEEDS[0]}-{SEEDS[1]}" and head["seeds"]["range"] == "tune"
-    assert head["backend"] in ("python", "native") and head["versions"]["aastar_ros"]
+    compiled = "native" if native.available() else "python"     # what the robot planner picks by default
+    assert head["backend"] == f"search {compiled}, checks {compiled}" and head["versions"]["aastar_ros"]
     plans = [line for line in lines if line["kind"] == "plan"]
     assert len(plans) == 2 * 2 * 2                       # 2 workcells x 2 tasks x 2 planners
     assert lines[-1]["stopped"] == "done" and lines[-1]["plans"] == len(plans)
