@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 import math
 import time
 from typing import Sequence
@@ -204,8 +205,25 @@ class CollisionChecker:
             raise SceneError(f"obstacle {obs.name!r} intersects the fixed robot link {self.robot.link_of(gid)!r} "
                              f"(penetration {-dist:.4f} m)")
 
+    def copy(self) -> "CollisionChecker":
+        """Return a checker of the same robot, scene and settings with data of its own (for another thread).
+
+        It shares the read-only geometry and copies none of the scene work (obstacles, pairs, serialisation), so
+        it costs a small part of building one; its counters start at 0.
+        """
+        twin = copy.copy(self)
+        twin._data = self._model.createData()
+        twin._gdata = geometry_data_like(self._geom, self._gdata)
+        twin._manager = twin._broad_phase()
+        twin._order_cache = {}
+        twin._native = None if self._native is None else self._native.copy()
+        twin.reset_counters()
+        return twin
+
     def with_scene(self, scene: Scene) -> "CollisionChecker":
-        """Return a new checker with the same robot and settings in `scene`."""
+        """Return a new checker with the same robot and settings in `scene` (its `copy()` for the same scene)."""
+        if scene is self.scene:
+            return self.copy()
         return CollisionChecker(self.robot, scene, margin=self.margin, resolution=self.resolution,
                                 self_margin=self.self_margin, max_displacement=self.max_displacement,
                                 backend=self.backend)

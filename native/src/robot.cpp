@@ -76,24 +76,29 @@ class Checker final : public Validity {
   Checker(const std::string& model_text, const std::string& geometry_text, const std::vector<double>& margins,
           const std::vector<double>& upper_bounds, std::vector<double> lower, std::vector<double> upper,
           std::vector<double> levers, double resolution, double max_displacement)
-      : lower_(std::move(lower)), upper_(std::move(upper)), levers_(std::move(levers)), resolution_(resolution),
-        max_displacement_(max_displacement) {
-    model_.loadFromString(model_text);
-    geometry_.loadFromString(geometry_text);
-    dof_ = int(model_.nq);
-    if (model_.nq != model_.nv || int(lower_.size()) != dof_ || int(upper_.size()) != dof_ ||
+      : margins_(margins), upper_bounds_(upper_bounds), lower_(std::move(lower)), upper_(std::move(upper)),
+        levers_(std::move(levers)), resolution_(resolution), max_displacement_(max_displacement) {
+    auto model = std::make_shared<pinocchio::Model>();
+    model->loadFromString(model_text);
+    model_ = model;
+    auto geometry = std::make_shared<pinocchio::GeometryModel>();
+    geometry->loadFromString(geometry_text);
+    geometry_ = geometry;
+    dof_ = int(model_->nq);
+    if (model_->nq != model_->nv || int(lower_.size()) != dof_ || int(upper_.size()) != dof_ ||
         int(levers_.size()) != dof_)
       throw std::invalid_argument("Checker: limits and levers need one value per joint of the model");
-    if (margins.size() != geometry_.collisionPairs.size() || upper_bounds.size() != margins.size())
+    if (margins.size() != geometry_->collisionPairs.size() || upper_bounds.size() != margins.size())
       throw std::invalid_argument("Checker: one margin and one bound per collision pair");
-    data_ = std::make_unique<pinocchio::Data>(model_);
-    gdata_ = std::make_unique<pinocchio::GeometryData>(geometry_);
-    for (size_t k = 0; k < margins.size(); ++k) {
-      gdata_->collisionRequests[k].security_margin = margins[k];
-      gdata_->collisionRequests[k].distance_upper_bound = upper_bounds[k];
-    }
-    manager_ = std::make_unique<Manager>(&model_, &geometry_, gdata_.get());
-    q_.resize(dof_);
+    make_data();
+  }
+
+  // A checker of the same model, geometry and settings with data of its own (for another thread), counters at 0.
+  Checker(const Checker& other)
+      : Validity(), model_(other.model_), geometry_(other.geometry_), margins_(other.margins_),
+        upper_bounds_(other.upper_bounds_), lower_(other.lower_), upper_(other.upper_), levers_(other.levers_),
+        resolution_(other.resolution_), max_displacement_(other.max_displacement_), dof_(other.dof_) {
+    make_data();
   }
 
   int dof() const override { return dof_; }
@@ -137,10 +142,21 @@ class Checker final : public Validity {
   double collision_time = 0.0;
 
  private:
+  void make_data() {
+    data_ = std::make_unique<pinocchio::Data>(*model_);
+    gdata_ = std::make_unique<pinocchio::GeometryData>(*geometry_);
+    for (size_t k = 0; k < margins_.size(); ++k) {
+      gdata_->collisionRequests[k].security_margin = margins_[k];
+      gdata_->collisionRequests[k].distance_upper_bound = upper_bounds_[k];
+    }
+    manager_ = std::make_unique<Manager>(model_.get(), geometry_.get(), gdata_.get());
+    q_.resize(dof_);
+  }
+
   bool collides(const double* q) {
     for (int j = 0; j < dof_; ++j) q_[j] = q[j];
     double t0 = monotonic_now();
-    bool hit = pinocchio::computeCollisions(model_, *data_, *manager_, q_, true);
+    bool hit = pinocchio::computeCollisions(*model_, *data_, *manager_, q_, true);
     collision_time += monotonic_now() - t0;
     return hit;
   }
@@ -170,11 +186,13 @@ class Checker final : public Validity {
     return &it->second;
   }
 
-  pinocchio::Model model_;
-  pinocchio::GeometryModel geometry_;
+  // Read-only once built: shared by the copies, each with its own data.
+  std::shared_ptr<const pinocchio::Model> model_;
+  std::shared_ptr<const pinocchio::GeometryModel> geometry_;
   std::unique_ptr<pinocchio::Data> data_;
   std::unique_ptr<pinocchio::GeometryData> gdata_;
   std::unique_ptr<Manager> manager_;
+  std::vector<double> margins_, upper_bounds_;
   std::vector<double> lower_, upper_, levers_;
   double resolution_, max_displacement_;
   int dof_ = 0;
@@ -294,6 +312,8 @@ NB_MODULE(_robot, mod) {
             return nb::ndarray<nb::numpy, bool, nb::ndim<1>>(out, {n}, owner);
           },
           "qs"_a)
+      .def("copy", [](const Checker& c) { return new Checker(c); }, nb::rv_policy::take_ownership,
+           "A checker of the same model and geometry with data of its own (another thread), counters at 0.")
       .def("validity_capsule",
            [](Checker& c) { return nb::capsule(static_cast<aastar::Validity*>(&c), aastar::kValidityCapsule); })
       .def_rw("state_checks", &Checker::state_checks)

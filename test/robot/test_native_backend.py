@@ -87,3 +87,17 @@ def test_every_bundled_task_plans_identically_with_both_backends(r2, task_file):
                                      r.expansions, r.state_checks, r.motion_checks, r.reference_points,
                                      r.direction, r.termination))
     assert answers["python"] == answers["native"]
+
+
+@pytest.mark.parametrize("backend", ["python", "native"])
+def test_a_copy_for_another_thread_answers_alike_with_counters_of_its_own(r2, backend):
+    scene = load_scene(config_dir() / "scenes" / "shelf.yaml")
+    checker = CollisionChecker(r2, scene, margin=SAFE_MARGIN, backend=backend)
+    qs = np.random.default_rng(11).uniform(r2.lower, r2.upper, (400, r2.dof))
+    expected = checker.states_valid(qs)
+    twin = checker.with_scene(scene)
+    assert twin is not checker and twin.backend == backend and twin.state_checks == 0
+    np.testing.assert_array_equal(twin.states_valid(qs), expected)
+    assert twin.state_checks == 400 and checker.state_checks == 400
+    bad = qs[np.argmin(expected)]
+    assert twin.explain(bad) == checker.explain(bad) is not None
