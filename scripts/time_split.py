@@ -1,18 +1,22 @@
-"""Where a plan's time goes: Coal, the checker's own Python, the workspace guide and the search loop.
+"""Where a plan's time goes: Coal, and the rest (the search, the guide, the checker's own code).
 
-Plans every bundled measured task (or the task sets given) with the robot planner's defaults and the unit
-matrix, the benchmark's checker (obstacle margin SAFE_MARGIN), after one untimed warm-up plan per task. Each
-task is planned --repeat times; the medians per task are printed, then the sums per task set:
+Plans the task sets given (files, or folders written by `aastar tasks generate`; default the bundled measured
+ones) with the robot planner's defaults and the unit matrix, the benchmark's checker (obstacle margin
+SAFE_MARGIN), after one untimed warm-up plan per task (the scene's guide grid is built once, as the node does
+when a scene is set). Each task is planned --repeat times; the medians per task are printed, then the sums per
+task set:
 
     .venv/bin/python scripts/time_split.py
-    .venv/bin/python scripts/time_split.py config/tasks/shelf.yaml --repeat 5
+    .venv/bin/python scripts/time_split.py runs/report/tasks --backend native --repeat 3
+    .venv/bin/python scripts/time_split.py config/tasks/shelf.yaml --backend python --repeat 5
 
 Columns: the whole plan (shortcut included); inside Pinocchio/Coal (the checker's own clock around each
-computeCollisions call); the checker's Python around those calls (limit tests, motion sampling: the wall clock
-of is_state_valid / is_motion_valid / is_segment_valid minus their Coal time); the workspace guide (forward
-kinematics of the tool point, voxel lookup; its grid and wavefront included when a plan builds them); and the
-rest, which is the search itself (lists, dicts, lattice keys, heuristic). The timers around the checker and the
-guide add about a microsecond per call, which the rest does not include.
+computeCollisions call, Python or compiled); outside Coal, per expansion. With --backend python the rest is split
+further: the checker's Python around those calls (limit tests, motion sampling: the wall clock of is_state_valid /
+is_motion_valid / is_segment_valid minus their Coal time), the workspace guide (forward kinematics of the tool
+point, voxel lookup; its wavefront included when a plan builds it) and the search itself (lists, dicts, lattice
+keys, heuristic); the timers add about a microsecond per call, which the search does not include. The compiled
+backend has no Python inside a search to time: its rest is one column.
 """
 
 from __future__ import annotations
@@ -23,9 +27,10 @@ import time
 from pathlib import Path
 
 from aastar_ros.bench.run import bundled_task_files
+from aastar_ros.core import AAStarError
 from aastar_ros.robot.checker import SAFE_MARGIN, CollisionChecker
 from aastar_ros.robot.model import RobotModel
-from aastar_ros.robot.planner import JointSpacePlanner
+from aastar_ros.robot.planner import JointSpacePlanner, PlannerOptions
 from aastar_ros.robot.tasks import load_tasks
 
 PARTS = ("total", "coal", "checker", "guide", "search")
@@ -81,42 +86,84 @@ def split(planner, checks: Clock, guides: Clock, task) -> dict:
             "search": total - in_checker - guide, "expansions": result.expansions}
 
 
-def row(name: str, parts: dict, expansions: int) -> str:
+def split_compiled(planner, task) -> dict:
+    """Plan once with the compiled backend; return the seconds inside Coal and of the whole plan."""
+    checker = planner.checker
+    coal0 = checker.collision_time
+    t0 = time.perf_counter()
+    result = planner.plan(task.start, task.goal)
+    total = time.perf_counter() - t0
+    coal = checker.collision_time - coal0
+    return {"total": total, "coal": coal, "rest": total - coal, "expansions": result.expansions}
+
+
+def row(name: str, parts: dict, expansions: int, names) -> str:
     total = parts["total"]
-    cells = [f"{1e3 * total:.1f}"] + [f"{1e3 * parts[p]:.1f} ({100 * parts[p] / total:.0f} %)" for p in PARTS[1:]]
+    cells = [f"{1e3 * total:.1f}"] + [f"{1e3 * parts[p]:.1f} ({100 * parts[p] / total:.0f} %)" for p in names[1:]]
     outside = (total - parts["coal"]) / max(expansions, 1) * 1e6
     return f"| {name} | " + " | ".join(cells) + f" | {expansions} | {outside:.0f} |"
 
 
+def task_files(paths) -> list[Path]:
+    """Return the task-set files of the arguments (folders: their *.yaml, free-line sets left out)."""
+    out = []
+    for path in paths:
+        if path.is_dir():
+            folder = path / "tasks" if (path / "tasks").is_dir() else path
+            out += sorted(p for p in folder.glob("*.yaml") if not p.stem.endswith("_free"))
+        else:
+            out.append(path)
+    return out
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("task_sets", nargs="*", type=Path, help="task-set files (default: the bundled measured ones)")
+    parser.add_argument("task_sets", nargs="*", type=Path,
+                        help="task-set files or workcell folders (default: the bundled measured sets)")
     parser.add_argument("--repeat", type=int, default=3, help="plans per task; medians are printed (default 3)")
+    parser.add_argument("--backend", choices=("auto", "python", "native"), default="auto",
+                        help="search and checks: compiled (native, auto when installed) or Python")
     args = parser.parse_args()
     robot = RobotModel.manutec_r2()
-    print("| task | total [ms] | Coal [ms] | checker's Python [ms] | guide [ms] | search [ms] | expansions "
-          "| µs outside Coal per expansion |")
-    print("|---|---|---|---|---|---|---|---|")
-    sums = {}
-    for path in args.task_sets or bundled_task_files():
-        checker = CollisionChecker(robot, load_tasks(path, robot).scene(), margin=SAFE_MARGIN)
-        planner = JointSpacePlanner(robot, checker)
-        checks, guides = instrument(planner)
-        scene_sum, scene_expansions = dict.fromkeys(PARTS, 0.0), 0
+    compiled = CollisionChecker(robot, backend=args.backend).backend == "native"
+    names = ("total", "coal", "rest") if compiled else PARTS
+    heads = ["Coal [ms]", "outside Coal [ms]"] if compiled else \
+        ["Coal [ms]", "checker's Python [ms]", "guide [ms]", "search [ms]"]
+    print(f"backend: {'compiled' if compiled else 'Python'}")
+    print("| task | total [ms] | " + " | ".join(heads) + " | expansions | µs outside Coal per expansion |")
+    print("|---" * (len(heads) + 4) + "|")
+    sums, per_task = {}, []
+    for path in task_files(args.task_sets) or bundled_task_files():
+        checker = CollisionChecker(robot, load_tasks(path, robot).scene(), margin=SAFE_MARGIN, backend=args.backend)
+        planner = JointSpacePlanner(robot, checker, options=PlannerOptions(backend=args.backend))
+        if not compiled:
+            checks, guides = instrument(planner)
+            once = lambda task: split(planner, checks, guides, task)  # noqa: E731
+        else:
+            once = lambda task: split_compiled(planner, task)  # noqa: E731
+        scene_sum, scene_expansions = dict.fromkeys(names, 0.0), 0
         for task in load_tasks(path, robot, checker).tasks:
-            split(planner, checks, guides, task)   # warm-up: the guide grid and the lattice are built once
-            runs = [split(planner, checks, guides, task) for _ in range(args.repeat)]
-            median = {p: statistics.median(r[p] for r in runs) for p in PARTS}
+            try:
+                once(task)   # warm-up: the guide grid and the lattice are built once
+                runs = [once(task) for _ in range(args.repeat)]
+            except AAStarError as exc:
+                print(f"| {path.stem} {task.name} | {type(exc).__name__} | " + " | ".join("" for _ in heads) + " | | |")
+                continue
+            median = {p: statistics.median(r[p] for r in runs) for p in names}
             expansions = runs[0]["expansions"]
-            print(row(f"{path.stem} {task.name}", median, expansions), flush=True)
-            for p in PARTS:
+            print(row(f"{path.stem} {task.name}", median, expansions, names), flush=True)
+            per_task.append((median["total"] - median["coal"]) / max(expansions, 1))
+            for p in names:
                 scene_sum[p] += median[p]
             scene_expansions += expansions
         sums[path.stem] = (scene_sum, scene_expansions)
     for name, (parts, expansions) in sums.items():
-        print(row(f"**{name}** (sum)", parts, expansions))
-    everything = {p: sum(parts[p] for parts, _ in sums.values()) for p in PARTS}
-    print(row("**all** (sum)", everything, sum(e for _, e in sums.values())))
+        print(row(f"**{name}** (sum)", parts, expansions, names))
+    everything = {p: sum(parts[p] for parts, _ in sums.values()) for p in names}
+    print(row("**all** (sum)", everything, sum(e for _, e in sums.values()), names))
+    if per_task:
+        print(f"median over tasks of µs outside Coal per expansion: {1e6 * statistics.median(per_task):.0f} "
+              f"({len(per_task)} tasks)")
 
 
 if __name__ == "__main__":

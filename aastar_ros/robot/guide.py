@@ -50,32 +50,58 @@ class GuideOptions:
                                  f"got {value!r}")
 
 
+def _local(obstacle, points: np.ndarray) -> np.ndarray:
+    """Return points [m, base frame] in the obstacle's frame, R^T (p - t), summed in order (as the compiled grid)."""
+    placement = obstacle.placement()
+    d = points - placement.translation
+    rot = np.asarray(placement.rotation)
+    return d[:, :1] * rot[0] + d[:, 1:2] * rot[1] + d[:, 2:3] * rot[2]
+
+
 def _inside(obstacle, points: np.ndarray, inflate: float) -> np.ndarray:
     """Return which points [m, base frame] lie inside the obstacle grown by `inflate` [m]."""
-    placement = obstacle.placement()
-    local = (points - placement.translation) @ placement.rotation  # R^T (p - t), row-wise
+    local = _local(obstacle, points)
     if obstacle.shape == "box":
         half = np.array(obstacle.params, dtype=float) / 2 + inflate
         return np.all(np.abs(local) <= half, axis=1)
     if obstacle.shape == "sphere":
-        return np.linalg.norm(local, axis=1) <= obstacle.params[0] + inflate
+        x, y, z = local.T
+        return np.sqrt(x * x + y * y + z * z) <= obstacle.params[0] + inflate
     if obstacle.shape == "cylinder":
         radius, length = obstacle.params
         return ((np.hypot(local[:, 0], local[:, 1]) <= radius + inflate)
                 & (np.abs(local[:, 2]) <= length / 2 + inflate))
-    # Meshes: their axis-aligned bounding box in the local frame (conservative for a guide).
+    lo, hi = _local_bounds(obstacle)
+    return np.all((local >= lo - inflate) & (local <= hi + inflate), axis=1)
+
+
+def _local_bounds(obstacle) -> tuple[np.ndarray, np.ndarray]:
+    """Return a mesh's axis-aligned bounding box in its own frame (conservative for a guide)."""
     geometry = obstacle.geometry()
     geometry.computeLocalAABB()
     box = geometry.aabb_local
-    lo, hi = np.array(box.min_) - inflate, np.array(box.max_) + inflate
-    return np.all((local >= lo) & (local <= hi), axis=1)
+    return np.array(box.min_, dtype=float), np.array(box.max_, dtype=float)
+
+
+def _compiled_module(backend: str):
+    """Return aastar_native._robot for backend "auto"/"native" when installed, else None."""
+    if backend == "python":
+        return None
+    try:
+        from aastar_native import _robot
+    except ImportError as exc:
+        if backend == "native":
+            raise ValueError(f"backend 'native': the compiled guide is not installed ({exc})") from exc
+        return None
+    return _robot
 
 
 class WorkspaceGrid:
     """The voxels around a robot that its tool point may cross in a scene; built once per scene."""
 
-    def __init__(self, robot: RobotModel, scene: Scene, options: GuideOptions = GuideOptions()):
+    def __init__(self, robot: RobotModel, scene: Scene, options: GuideOptions = GuideOptions(), backend: str = "auto"):
         self.robot, self.scene, self.options = robot, scene, options
+        self.compiled = _compiled_module(backend)   # the grid and the wavefronts compiled (same values), or None
         model = robot.model
         frame = options.frame if options.frame is not None else model.frames[len(model.frames) - 1].name
         self.frame_id = model.getFrameId(frame)
@@ -87,25 +113,47 @@ class WorkspaceGrid:
         self.shape = np.array([n, n, n])
         axes = [self.origin[j] + voxel * np.arange(n) for j in range(3)]
         self.centres = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
-        occupied = np.zeros(len(self.centres), dtype=bool)
-        for obstacle in scene.obstacles:
-            occupied |= _inside(obstacle, self.centres, options.clearance)
-        self.free = ~occupied.reshape(tuple(self.shape))
+        if self.compiled is not None:
+            self.free = self._compiled_free(scene, n)
+        else:
+            occupied = np.zeros(len(self.centres), dtype=bool)
+            for obstacle in scene.obstacles:
+                occupied |= _inside(obstacle, self.centres, options.clearance)
+            self.free = ~occupied.reshape(tuple(self.shape))
         self._last = n - 1
+
+    def _compiled_free(self, scene: Scene, n: int) -> np.ndarray:
+        kinds, params, rotations, translations = [], [], [], []
+        for obstacle in scene.obstacles:
+            kind = ("box", "sphere", "cylinder").index(obstacle.shape) if obstacle.shape != "mesh" else 3
+            if kind == 3:
+                lo, hi = _local_bounds(obstacle)
+                params.append([float(v) for v in np.concatenate([lo, hi])])
+            else:
+                params.append([float(v) for v in obstacle.params])
+            placement = obstacle.placement()
+            kinds.append(kind)
+            rotations.append([float(v) for v in np.asarray(placement.rotation).ravel()])
+            translations.append([float(v) for v in placement.translation])
+        free = self.compiled.free_voxels([float(v) for v in self.origin], float(self.options.voxel), n, kinds, params,
+                                         rotations, translations, float(self.options.clearance))
+        return np.asarray(free).astype(bool)
 
     _cache: "OrderedDict[tuple, WorkspaceGrid]" = OrderedDict()
     _cache_lock = threading.Lock()
 
     @classmethod
-    def for_scene(cls, robot: RobotModel, scene: Scene, options: GuideOptions = GuideOptions()) -> "WorkspaceGrid":
+    def for_scene(cls, robot: RobotModel, scene: Scene, options: GuideOptions = GuideOptions(),
+                  backend: str = "auto") -> "WorkspaceGrid":
         """Return the grid of (robot, scene, options), built once and kept for the last few scenes."""
-        key = (id(robot.model), scene.obstacles, options)
+        backend = "native" if _compiled_module(backend) is not None else "python"   # "auto" resolved: one entry
+        key = (id(robot.model), scene.obstacles, options, backend)
         with cls._cache_lock:
             grid = cls._cache.get(key)
             if grid is not None and grid.robot.model is robot.model:
                 cls._cache.move_to_end(key)
                 return grid
-        grid = cls(robot, scene, options)
+        grid = cls(robot, scene, options, backend)
         with cls._cache_lock:
             cls._cache[key] = grid
             while len(cls._cache) > 8:
@@ -156,6 +204,11 @@ class WorkspaceGuide:
         voxels); goal_points (n, 3) [m]."""
         grid = self.grid
         voxel, shape = grid.options.voxel, tuple(grid.shape)
+        if grid.compiled is not None:
+            return np.asarray(grid.compiled.wavefront(np.ascontiguousarray(grid.free, dtype=np.uint8),
+                                                      [float(v) for v in grid.origin], float(voxel),
+                                                      np.ascontiguousarray(goal_points, dtype=float),
+                                                      float(grid.options.clearance)))
         free = np.pad(grid.free, 1)   # a blocked border: neighbours never leave the grid
         radius = grid.options.clearance + 1.5 * voxel
         sources = grid.index(goal_points)
@@ -164,8 +217,8 @@ class WorkspaceGuide:
         for goal_point, source in zip(goal_points, sources):
             # A goal may sit close to a surface: free its neighbourhood so the wave can leave it.
             box = tuple(slice(max(c - reach, 0), min(c + reach + 1, n)) for c, n in zip(source, shape))
-            centres = grid.centres.reshape(shape + (3,))[box]
-            inner[box] |= np.linalg.norm(centres - goal_point, axis=-1) <= radius
+            d = grid.centres.reshape(shape + (3,))[box] - goal_point
+            inner[box] |= np.sqrt(d[..., 0] * d[..., 0] + d[..., 1] * d[..., 1] + d[..., 2] * d[..., 2]) <= radius
         # Breadth-first over the frontier's flat indices: each voxel is touched once per neighbour.
         padded = free.shape
         free = free.ravel()

@@ -174,7 +174,8 @@ class JointSpacePlanner:
         opts = opts or self.options
         if self._grid is None or self._grid.scene is not self.checker.scene or \
                 self._grid.options != opts.guide_options:
-            self._grid = WorkspaceGrid.for_scene(self.robot, self.checker.scene, opts.guide_options)
+            self._grid = WorkspaceGrid.for_scene(self.robot, self.checker.scene, opts.guide_options,
+                                                 self.checker.backend)
         mat = self.matrix.matrix if isinstance(self.matrix, LearnedMatrix) else self.matrix
         # Cost per radian of the cheapest row: the rate that converts route metres into cost.
         rate = float(np.min(mat.costs / np.abs(mat.moves).sum(axis=1)))

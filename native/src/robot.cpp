@@ -257,6 +257,125 @@ class Guide final : public GuideEval {
   Eigen::VectorXd q_;
 };
 
+// Which voxel centres of an n^3 grid lie outside every obstacle grown by `inflate` (robot/guide.py _inside).
+// kinds: 0 box (sx, sy, sz), 1 sphere (r), 2 cylinder (r, length), 3 box of local bounds (lo xyz, hi xyz).
+// rotations: 9 values row-major (local = R^T (p - t)); translations: 3 values.
+nb::ndarray<nb::numpy, uint8_t, nb::ndim<3>> free_voxels(std::vector<double> origin, double voxel, int n,
+                                                          std::vector<int> kinds, std::vector<std::vector<double>> params,
+                                                          std::vector<std::vector<double>> rotations,
+                                                          std::vector<std::vector<double>> translations, double inflate) {
+  if (origin.size() != 3 || n < 1 || params.size() != kinds.size() || rotations.size() != kinds.size() ||
+      translations.size() != kinds.size())
+    throw std::invalid_argument("free_voxels: inconsistent grid or obstacle lists");
+  size_t total = size_t(n) * n * n;
+  uint8_t* out = new uint8_t[total];
+  nb::capsule owner(out, [](void* p) noexcept { delete[] static_cast<uint8_t*>(p); });
+  std::fill(out, out + total, uint8_t(1));
+  std::vector<double> axis(n);
+  for (size_t o = 0; o < kinds.size(); ++o) {
+    const std::vector<double>& R = rotations[o];
+    const std::vector<double>& t = translations[o];
+    const std::vector<double>& prm = params[o];
+    if (R.size() != 9 || t.size() != 3) throw std::invalid_argument("free_voxels: bad placement");
+    for (size_t i = 0; i < size_t(n); ++i)
+      for (size_t j = 0; j < size_t(n); ++j)
+        for (size_t k = 0; k < size_t(n); ++k) {
+          size_t flat = (i * n + j) * n + k;
+          if (!out[flat]) continue;
+          double d[3] = {origin[0] + voxel * double(i) - t[0], origin[1] + voxel * double(j) - t[1],
+                         origin[2] + voxel * double(k) - t[2]};
+          double l[3];
+          for (int c = 0; c < 3; ++c) l[c] = d[0] * R[0 * 3 + c] + d[1] * R[1 * 3 + c] + d[2] * R[2 * 3 + c];
+          bool inside = false;
+          switch (kinds[o]) {
+            case 0:
+              inside = std::fabs(l[0]) <= prm[0] / 2 + inflate && std::fabs(l[1]) <= prm[1] / 2 + inflate &&
+                       std::fabs(l[2]) <= prm[2] / 2 + inflate;
+              break;
+            case 1:
+              inside = std::sqrt(l[0] * l[0] + l[1] * l[1] + l[2] * l[2]) <= prm[0] + inflate;
+              break;
+            case 2:
+              inside = std::hypot(l[0], l[1]) <= prm[0] + inflate && std::fabs(l[2]) <= prm[1] / 2 + inflate;
+              break;
+            case 3:
+              inside = true;
+              for (int c = 0; c < 3; ++c) inside = inside && l[c] >= prm[c] - inflate && l[c] <= prm[3 + c] + inflate;
+              break;
+            default:
+              throw std::invalid_argument("free_voxels: unknown obstacle kind");
+          }
+          if (inside) out[flat] = 0;
+        }
+  }
+  return nb::ndarray<nb::numpy, uint8_t, nb::ndim<3>>(out, {size_t(n), size_t(n), size_t(n)}, owner);
+}
+
+// Route length [m] from every voxel to the nearest goal point through free voxels, 6-connected (guide.py
+// WorkspaceGuide._wavefront): the voxels within clearance + 1.5 voxel of a goal are freed first.
+nb::ndarray<nb::numpy, double, nb::ndim<3>> wavefront(nb::ndarray<const uint8_t, nb::ndim<3>, nb::c_contig> free,
+                                                      std::vector<double> origin, double voxel, Mat goals,
+                                                      double clearance) {
+  const long n = long(free.shape(0));
+  if (free.shape(1) != size_t(n) || free.shape(2) != size_t(n) || origin.size() != 3 || goals.shape(1) != 3)
+    throw std::invalid_argument("wavefront: the grid must be n x n x n and the goals (g, 3)");
+  const long p = n + 2;   // padded by a blocked border
+  std::vector<uint8_t> pfree(size_t(p) * p * p, 0);
+  for (long i = 0; i < n; ++i)
+    for (long j = 0; j < n; ++j)
+      for (long k = 0; k < n; ++k) pfree[((i + 1) * p + (j + 1)) * p + (k + 1)] = free.data()[(i * n + j) * n + k];
+  const double radius = clearance + 1.5 * voxel;
+  const long reach = long(std::ceil(radius / voxel)) + 1;
+  std::vector<long> frontier;
+  for (size_t g = 0; g < goals.shape(0); ++g) {
+    const double* point = goals.data() + 3 * g;
+    long src[3];
+    for (int a = 0; a < 3; ++a) {
+      long v = long(std::floor((point[a] - origin[a]) / voxel + 0.5));
+      src[a] = std::min(std::max(v, 0L), n - 1);
+    }
+    for (long i = std::max(src[0] - reach, 0L); i < std::min(src[0] + reach + 1, n); ++i)
+      for (long j = std::max(src[1] - reach, 0L); j < std::min(src[1] + reach + 1, n); ++j)
+        for (long k = std::max(src[2] - reach, 0L); k < std::min(src[2] + reach + 1, n); ++k) {
+          double d0 = origin[0] + voxel * double(i) - point[0], d1 = origin[1] + voxel * double(j) - point[1],
+                 d2 = origin[2] + voxel * double(k) - point[2];
+          if (std::sqrt(d0 * d0 + d1 * d1 + d2 * d2) <= radius) pfree[((i + 1) * p + (j + 1)) * p + (k + 1)] = 1;
+        }
+    frontier.push_back(((src[0] + 1) * p + (src[1] + 1)) * p + (src[2] + 1));
+  }
+  std::sort(frontier.begin(), frontier.end());
+  frontier.erase(std::unique(frontier.begin(), frontier.end()), frontier.end());
+  std::vector<int32_t> steps(pfree.size(), -1);
+  for (long f : frontier) steps[f] = 0;
+  const long offsets[6] = {1, -1, p, -p, p * p, -p * p};
+  int32_t layers = 0;
+  std::vector<long> next;
+  while (!frontier.empty()) {
+    ++layers;
+    next.clear();
+    for (long f : frontier)
+      for (long off : offsets) {
+        long nb_ = f + off;
+        if (pfree[nb_] && steps[nb_] < 0) {
+          steps[nb_] = layers;
+          next.push_back(nb_);
+        }
+      }
+    frontier.swap(next);
+  }
+  size_t total = size_t(n) * n * n;
+  double* out = new double[total];
+  nb::capsule owner(out, [](void* q) noexcept { delete[] static_cast<double*>(q); });
+  const double unreachable = double(layers + 1) * voxel;
+  for (long i = 0; i < n; ++i)
+    for (long j = 0; j < n; ++j)
+      for (long k = 0; k < n; ++k) {
+        int32_t s_ = steps[((i + 1) * p + (j + 1)) * p + (k + 1)];
+        out[(i * n + j) * n + k] = s_ >= 0 ? double(s_) * voxel : unreachable;
+      }
+  return nb::ndarray<nb::numpy, double, nb::ndim<3>>(out, {size_t(n), size_t(n), size_t(n)}, owner);
+}
+
 void need_dof(const Checker& c, size_t n) {
   if (int(n) != c.dof()) throw std::invalid_argument("Checker: configuration of another dimension");
 }
@@ -320,6 +439,9 @@ NB_MODULE(_robot, mod) {
       .def_rw("motion_checks", &Checker::motion_checks)
       .def_rw("collision_time", &Checker::collision_time)
       .def_prop_ro("dof", &Checker::dof);
+  mod.def("free_voxels", &aastar::free_voxels, "origin"_a, "voxel"_a, "n"_a, "kinds"_a, "params"_a, "rotations"_a,
+          "translations"_a, "inflate"_a);
+  mod.def("wavefront", &aastar::wavefront, "free"_a, "origin"_a, "voxel"_a, "goals"_a, "clearance"_a);
   nb::class_<Guide>(mod, "Guide")
       .def(nb::init<const std::string&, int, std::vector<double>, double, std::vector<int>, aastar::Vec, double>(),
            "model"_a, "frame_id"_a, "origin"_a, "voxel"_a, "shape"_a, "distance"_a, "scale"_a)

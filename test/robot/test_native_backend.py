@@ -101,3 +101,27 @@ def test_a_copy_for_another_thread_answers_alike_with_counters_of_its_own(r2, ba
     assert twin.state_checks == 400 and checker.state_checks == 400
     bad = qs[np.argmin(expected)]
     assert twin.explain(bad) == checker.explain(bad) is not None
+
+
+def _every_shape_scene(folder):
+    """A scene with a box, a sphere, a cylinder and a mesh (a tetrahedron), each turned and moved."""
+    faces = [((0, 0, 0), (0.3, 0, 0), (0, 0.3, 0)), ((0, 0, 0), (0, 0, 0.3), (0.3, 0, 0)),
+             ((0, 0, 0), (0, 0.3, 0), (0, 0, 0.3)), ((0.3, 0, 0), (0, 0, 0.3), (0, 0.3, 0))]
+    lines = ["solid tetra"]
+    for face in faces:
+        lines += ["facet normal 0 0 0", "outer loop"] + [f"vertex {x} {y} {z}" for x, y, z in face] + \
+            ["endloop", "endfacet"]
+    (folder / "tetra.stl").write_text("\n".join(lines + ["endsolid tetra"]) + "\n")
+    (folder / "shapes.yaml").write_text("""obstacles:
+  - {name: block, box: {size: [0.4, 0.3, 0.2]}, pose: {xyz: [0.7, 0.1, 0.5], rpy: [0.1, 0.2, 0.3]}}
+  - {name: ball, sphere: {radius: 0.15}, pose: {xyz: [-0.5, 0.6, 0.9]}}
+  - {name: pipe, cylinder: {radius: 0.06, length: 0.9}, pose: {xyz: [0.2, -0.7, 0.6], rpy: [1.2, 0.0, 0.4]}}
+  - {name: part, mesh: {file: tetra.stl, scale: [1.5, 1.0, 2.0]}, pose: {xyz: [-0.6, -0.5, 0.4], rpy: [0, 0.5, 1.0]}}
+""")
+    return load_scene(folder / "shapes.yaml")
+
+
+@pytest.mark.parametrize("scene_file", SCENES + ["every shape"])
+def test_the_compiled_grid_and_wavefront_equal_the_python_ones(r2, scene_file, tmp_path):
+    scene = _every_shape_scene(tmp_path) if scene_file == "every shape" else \
+        load_scene(config_dir() / "scenes" / scene_file)
