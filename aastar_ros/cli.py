@@ -20,6 +20,8 @@ SUBCOMMANDS = {
     "learn": ("aastar_ros.robot.cli_learn", "learn a matrix over a task set; write the matrix file and a learning curve"),
     "demo": ("aastar_ros.node.demo", "start the planner node and send it a task set with learning on"),
     "bench": ("aastar_ros.bench.run", "benchmark Adaptive AA* against BFS, A* and OMPL on task sets"),
+    "learning-bench": ("aastar_ros.bench.learning_bench", "learn over workcells' tasks in rounds; the portfolio "
+                       "against each matrix alone"),
     "soak": ("aastar_ros.bench.soak", "soak the planner node: load of valid and invalid requests, SIGKILLs while learning"),
 }
 

@@ -270,8 +270,8 @@ def _random_row(matrix: AdaptiveMatrix, moves, costs, weights, i: int, rng, quan
     return None
 
 
-#: Expansions per turn of the learned matrix and its initial matrix in `plan_learned`'s portfolio.
-PORTFOLIO_SLICE = 50
+#: The smallest turn [expansions] of the learned matrix and its initial matrix in `plan_learned`'s portfolio.
+PORTFOLIO_SLICE = 8
 
 
 def portfolio_run(learned: LearnedMatrix | AdaptiveMatrix, start, goal, is_state_valid: Callable,
@@ -282,9 +282,10 @@ def portfolio_run(learned: LearnedMatrix | AdaptiveMatrix, start, goal, is_state
 
     Learning must never make a solvable task unsolvable, nor much slower: long learned rows can skip over the
     only narrow passage, or make a search that never runs dry but never gets there either. So when the current
-    matrix differs from the initial one, both search in turns of `slice_expansions` under one budget; the first
-    path answers, and its result's `matrix` says which matrix found it ("adaptive" or "initial"), and
-    `extra["portfolio"]` what each spent and how it ended. An unchanged matrix plans alone.
+    matrix differs from the initial one, both search in turns (`run.Portfolio`: the one that has spent less goes
+    next, turns of at least `slice_expansions`) under one budget; the first path answers, and its result's
+    `matrix` says which matrix found it ("adaptive" or "initial"), and `extra["portfolio"]` what each spent and
+    how it ended. An unchanged matrix plans alone.
     """
     if isinstance(learned, LearnedMatrix):
         current, initial = learned.matrix, learned.initial

@@ -370,30 +370,37 @@ def plan(matrix: AdaptiveMatrix, start, goal, is_state_valid, is_motion_valid,
 
 
 class Portfolio:
-    """Plans of one task with several matrices, taking turns of `slice_expansions` under one budget.
+    """Plans of one task with several matrices, taking turns under one budget.
 
-    The first run to find a path answers and alone goes on improving it (anytime); a run that exhausts its
-    search leaves the turns to the others. On any task the portfolio spends at most about
-    len(runs) * (the fastest run's expansions + slice_expansions). Same interface as PlanRun.
+    The turn goes to the run that has spent the fewest expansions (the first listed on a tie), for
+    max(slice_expansions, growth * what it has spent) expansions: the runs stay within one turn of each other, and
+    turns grow with the task, so their cost stays small. The first run to find a path answers and alone goes on
+    improving it (anytime); a run that exhausts its search leaves the turns to the others. With two runs the
+    portfolio spends at most max(2 n + slice_expansions, n (2 - growth) / (1 - growth)) expansions, n those of the
+    run that answers alone (2.33 n for growth 0.25). Same interface as PlanRun.
 
     Args:
         runs: the PlanRuns, all built with the same `clock` (one deadline and monitor) and options.
-        slice_expansions: expansions per turn (>= 1).
+        slice_expansions: the smallest turn (>= 1).
+        growth: a turn's share of what its run has spent (0 <= growth < 1).
 
     The runs share the expansion budget of their options (each counts the others' expansions against it).
     """
 
-    def __init__(self, runs: Sequence[PlanRun], slice_expansions: int, started: float | None = None):
+    def __init__(self, runs: Sequence[PlanRun], slice_expansions: int, started: float | None = None,
+                 growth: float = 0.25):
         if not runs:
             raise InvalidInputError("a portfolio needs at least one run")
         if not isinstance(slice_expansions, int) or slice_expansions < 1:
             raise InvalidInputError(f"slice_expansions must be an integer >= 1, got {slice_expansions!r}")
+        if not 0.0 <= growth < 1.0:
+            raise InvalidInputError(f"growth must be in [0, 1), got {growth!r}")
         self.runs = list(runs)
         self.slice = slice_expansions
+        self.growth = float(growth)
         self.started = time.perf_counter() if started is None else started
         self._live = [r for r in self.runs if not r.done or r.has_solution]
         self._winner = next((r for r in self.runs if r.has_solution), None)
-        self._pos = 0
         self._done, self._result, self._error = False, None, None
         self._outcome = {r.label: "running" for r in self.runs}
 
@@ -410,7 +417,7 @@ class Portfolio:
         return sum(r.expansions for r in self.runs)
 
     def progress(self, phase: str = "search") -> Progress:
-        run = self._winner or self.runs[self._pos % len(self.runs)]
+        run = self._winner or min(self._live or self.runs, key=lambda r: r.expansions)
         p = run.progress(phase)
         return Progress(time.perf_counter() - self.started, self.expansions, p.bound, p.direction, p.matrix, phase)
 
@@ -438,8 +445,8 @@ class Portfolio:
                     return False
                 self._finish()
                 continue
-            run = self._live[self._pos % len(self._live)]
-            step = self.slice
+            run = min(self._live, key=lambda r: r.expansions)   # min keeps the first of equals
+            step = max(self.slice, int(math.ceil(self.growth * run.expansions)))
             if cap is not None:
                 if cap - self.expansions <= 0:
                     return False
@@ -463,7 +470,6 @@ class Portfolio:
                 if not self._live:
                     self._fail(None)
                 continue
-            self._pos += 1
         return True
 
     def _record(self) -> dict:

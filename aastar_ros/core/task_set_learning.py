@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .errors import AAStarError, BudgetExceededError, SearchExhaustedError
-from .learning import LearnedMatrix, LearningRule
+from .learning import LearnedMatrix, LearningRule, adaptive_failed
 from .matrix import AdaptiveMatrix
 from .search import PlanResult
 
@@ -42,7 +42,8 @@ def plan_task_set(planner_for, tasks, learned) -> tuple[list[PlanResult], dict]:
     """Plan every task with the current matrix of `learned`; return the results that solved and a curve entry.
 
     The entry: "solved", "tasks", "expansions" (sum; an unsolved task counts with the expansions it spent),
-    "time" (s), "fallback" (tasks solved only by the initial matrix), "failed" (unsolved + fallback, the
+    "time" (s), "fallback" (tasks only the initial matrix could solve: the learned one exhausted its search),
+    "failed" (unsolved + fallback, the
     count LearnedMatrix.update judges a matrix by) and "score" (expansions of the solved tasks).
     """
     planner = planner_for(learned)
@@ -59,7 +60,7 @@ def plan_task_set(planner_for, tasks, learned) -> tuple[list[PlanResult], dict]:
         results.append(result)
         expansions += result.expansions
         solved += 1
-    fallback = sum(1 for r in results if r.matrix != "adaptive")
+    fallback = sum(1 for r in results if adaptive_failed(r))
     return results, {"solved": solved, "tasks": len(tasks), "expansions": expansions, "time": spent,
                      "fallback": fallback, "failed": len(tasks) - solved + fallback,
                      "score": int(sum(r.expansions for r in results))}

@@ -185,8 +185,8 @@ def test_several_goals_match_the_best_single_goal_oracle(p, which):
 
 @PROPERTY
 @given(problems(), st.integers(1, 6), st.sampled_from([SearchOptions(), SearchOptions(epsilon=3.0)]))
-def test_the_portfolio_spends_at_most_twice_the_faster_matrix_plus_a_slice(p, slice_expansions, base):
-    """Both matrices alone and in turns: the answer is the first to finish, unchanged, at <= 2 n + slice."""
+def test_the_portfolio_spends_at_most_about_twice_the_faster_matrix(p, slice_expansions, base):
+    """Both matrices alone and in turns: the answer is the first to finish, unchanged, within Portfolio's bound."""
     learned, world = build(p)
     initial = AdaptiveMatrix.unit([1.0] * p["k"])
     state = LearnedMatrix(initial=initial, matrix=learned, best=learned)
@@ -205,4 +205,5 @@ def test_the_portfolio_spends_at_most_twice_the_faster_matrix_plus_a_slice(p, sl
     winner = alone[both.matrix]
     assert np.array_equal(both.path, winner.path) and both.cost == winner.cost
     fastest = min(r.expansions for r in solved.values())
-    assert both.expansions <= 2 * fastest + slice_expansions
+    growth = 0.25
+    assert both.expansions <= max(2 * fastest + slice_expansions, fastest * (2 - growth) / (1 - growth))
