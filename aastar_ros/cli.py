@@ -21,6 +21,8 @@ SUBCOMMANDS = {
     "demo": ("aastar_ros.node.demo", "start the planner node and send it a task set with learning on"),
     "bench": ("aastar_ros.bench.run", "benchmark Adaptive AA* against BFS, A* and OMPL on task sets"),
     "tasks": ("aastar_ros.bench.tasks_cli", "generate seeded workcells and RRTConnect-proved tasks (tasks generate)"),
+    "learning-bench": ("aastar_ros.bench.learning_bench", "learn over workcells' tasks in rounds; the portfolio "
+                       "against each matrix alone"),
     "soak": ("aastar_ros.bench.soak", "soak the planner node: load of valid and invalid requests, SIGKILLs while learning"),
 }
 
