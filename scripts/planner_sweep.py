@@ -28,6 +28,7 @@ median and 90th percentile of the time ratio AA* / RRTConnect per workcell type:
     .venv/bin/python -m aastar_ros.cli tasks generate --seed 1000 --count 24 --out runs/tune
     .venv/bin/python scripts/planner_sweep.py --workcells runs/tune --epsilons 2,3,5 --guide-turns 2 --levers 0.2
     .venv/bin/python scripts/planner_sweep.py --seeds 1000-1023 --workcells runs/tune --afters 0,200,1000
+    .venv/bin/python scripts/planner_sweep.py --workcells runs/tune --joint-steps 0.1,0.15 --guides on,off
 
 --long-rows plans with fixed matrices of the unit rows plus copies of them scaled by each factor ("1" = the unit
 matrix alone, "3+5" = the 12 unit rows, 12 rows 3x as long and 12 rows 5x as long, costs scaled alike): what
@@ -123,6 +124,9 @@ def main() -> None:
     parser.add_argument("--long-rows", default="1",
                         help="comma-separated row-length sets: '+'-joined factors of copies of the unit rows "
                              "(1 = the unit matrix alone)")
+    parser.add_argument("--joint-steps", default=str(PlannerOptions().joint_step),
+                        help="comma-separated unit-matrix steps [rad] (the resolution; default the planner's)")
+    parser.add_argument("--guides", default="on", help="workspace guide: 'on', 'off' or 'on,off' (default on)")
     parser.add_argument("--suffix", default="_train", help="task-set file suffix (default _train)")
     parser.add_argument("--scenes", default="free,table,window,shelf")
     parser.add_argument("--max-expansions", type=int, default=40000)
@@ -150,7 +154,8 @@ def main() -> None:
                                       numbers(args.guide_turns, int), numbers(args.levers),
                                       numbers(args.clearances), numbers(args.voxels),
                                       numbers(args.slices, int), numbers(args.afters, int),
-                                      args.long_rows.split(",")))
+                                      args.long_rows.split(","), numbers(args.joint_steps),
+                                      [g.strip() == "on" for g in args.guides.split(",")]))
     robot = RobotModel.manutec_r2()
     total = dict.fromkeys(settings, 0.0)
     total_expansions = dict.fromkeys(settings, 0)
@@ -166,13 +171,13 @@ def main() -> None:
 
             rrt_planner = OmplJointPlanner(checker)
         for setting in settings:
-            eps, steps, turns, lever, clearance, voxel, turn, after, rows = setting
-            options = PlannerOptions(epsilon=eps, connect_steps=steps, guide_turns=turns,
+            eps, steps, turns, lever, clearance, voxel, turn, after, rows, step, guide = setting
+            options = PlannerOptions(epsilon=eps, connect_steps=steps, guide_turns=turns, joint_step=step, guide=guide,
                                      guide_options=GuideOptions(voxel=voxel, clearance=clearance, lever=lever),
                                      bidirectional=turn > 0, bidirectional_slice=max(turn, 1),
                                      bidirectional_after=after,
                                      max_expansions=args.max_expansions)
-            planner = JointSpacePlanner(robot, checker, long_rows(robot, rows), options=options)
+            planner = JointSpacePlanner(robot, checker, long_rows(robot, rows, step), options=options)
             cells, summed, expansions = [], 0.0, 0
             for task in tasks:
                 t0 = time.perf_counter()
@@ -212,9 +217,10 @@ def main() -> None:
             print(f"  {label(setting)}: " + ", ".join(parts))
 
 
-def long_rows(robot, factors: str) -> AdaptiveMatrix:
-    """Return the unit matrix's rows scaled by each '+'-joined factor, stacked ("1": the unit matrix)."""
-    unit = JointSpacePlanner.unit_matrix(robot, PlannerOptions().joint_step)
+def long_rows(robot, factors: str, step: float | None = None) -> AdaptiveMatrix:
+    """Return the unit matrix's rows (of `step` [rad], default the planner's) scaled by each '+'-joined factor,
+    stacked ("1": the unit matrix)."""
+    unit = JointSpacePlanner.unit_matrix(robot, PlannerOptions().joint_step if step is None else step)
     scales = [float(f) for f in factors.split("+")]
     if scales == [1.0]:
         return unit
@@ -226,9 +232,10 @@ def long_rows(robot, factors: str) -> AdaptiveMatrix:
 
 def label(setting) -> str:
     """Return a short name of a sweep setting."""
-    eps, steps, turns, lever, clearance, voxel, turn, after, rows = setting
+    eps, steps, turns, lever, clearance, voxel, turn, after, rows, step, guide = setting
     return (f"eps {eps:g} connect {steps:g} turns {turns} lever {lever:g} clearance {clearance:g} voxel {voxel:g} "
-            f"slice {turn} after {after}" + ("" if rows == "1" else f" rows 1+{rows}"))
+            f"slice {turn} after {after}" + ("" if rows == "1" else f" rows 1+{rows}")
+            + ("" if step == PlannerOptions().joint_step else f" step {step:g}") + ("" if guide else " guide off"))
 
 
 if __name__ == "__main__":
