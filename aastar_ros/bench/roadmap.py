@@ -16,10 +16,15 @@ one run, interleaved, on one CollisionChecker per workcell with the node's margi
   that is inside a write), and restarted. After every kill the store must open unchanged (no quarantine) and
   hold every path acknowledged so far (the nodes run without a size cap, so that no path is evicted).
 
+Workcells: the bundled ones (`--scenes`), or generated ones (`--seeds`, aastar_ros/bench/workcells.py): then
+the workcell's generated tasks are the repeated ones, the new ones (after `--solved` random tasks of the same
+workcell) and the ones the obstacle is put across.
+
 Random tasks: start and goal uniform in the joint limits, both valid states, and the straight motion between them
-invalid (a straight task is answered by the plain search's first expansion in both planners alike). Tasks come
-from `--seed`; the defaults of ExperienceOptions and RoadmapOptions were chosen on seeds 1 and 2 (see
-docs/roadmap.md), the reported runs use other seeds.
+invalid (a straight task is answered by the plain search's first expansion in both planners alike). They come
+from `--seed`, or from the generated workcell's seed. The defaults of ExperienceOptions were chosen on random
+tasks of seeds 1 and 2 in the bundled workcells and on tune-seed workcells (see docs/roadmap.md); the reported
+runs use other seeds.
 """
 
 from __future__ import annotations
@@ -74,20 +79,29 @@ def _hard(ours, theirs, limit: float = 0.1) -> str:
 
 
 class Cell:
-    """A workcell: its scene, tasks, the checker every planner shares, a contact checker for the re-check."""
+    """A workcell: its scene, tasks, the checker every planner shares, a contact checker for the re-check.
 
-    def __init__(self, name: str, robot, scene=None):
+    name: a bundled task set (config/tasks/<name>.yaml), or the name of `task_file` (a generated workcell).
+    seed: the generated workcell's seed (None: bundled), from which its random tasks are drawn too.
+    """
+
+    def __init__(self, name: str, robot, scene=None, task_file: Path | None = None, seed: int | None = None):
         from ..robot.checker import SAFE_MARGIN, CollisionChecker
         from ..robot.tasks import load_tasks
 
-        self.name, self.robot = name, robot
-        self.tasks = load_tasks(paths.config_dir() / "tasks" / f"{name}.yaml")
+        self.name, self.robot, self.seed = name, robot, seed
+        self.task_file = task_file if task_file is not None else paths.config_dir() / "tasks" / f"{name}.yaml"
+        self.tasks = load_tasks(self.task_file)
         self.scene = scene if scene is not None else self.tasks.scene()
         self.checker = CollisionChecker(robot, self.scene, margin=SAFE_MARGIN)
         self.contact = CollisionChecker(robot, self.scene)
 
     def with_scene(self, scene) -> "Cell":
-        return Cell(self.name, self.robot, scene)
+        return Cell(self.name, self.robot, scene, self.task_file, self.seed)
+
+    def random_seed(self, seed: int, part: int) -> int:
+        """Return the seed of the cell's random tasks of one section (from the workcell's seed if generated)."""
+        return 1000 * (self.seed if self.seed is not None else seed) + part
 
     def planner(self):
         from ..robot.planner import JointSpacePlanner
@@ -227,11 +241,15 @@ def run_new(cells, work: Path, args) -> list[Row]:
     rows = []
     for cell in cells:
         experience = fresh_experience(work, cell.robot, f"new_{cell.name}")
-        solved = solve_into(experience, cell, random_tasks(cell, args.solved, 1000 * args.seed + 1), args.timeout)
+        solved = solve_into(experience, cell, random_tasks(cell, args.solved, cell.random_seed(args.seed, 1)),
+                            args.timeout)
         snap = experience.store.snapshot()
         planner = cell.planner()   # the new tasks are not added: each has exactly the solved tasks behind it
         row = Row(cell.name, extra={"solved": solved, "nodes": snap.node_count, "edges": snap.edge_count})
-        for k, (s, g) in enumerate(random_tasks(cell, args.new, 1000 * args.seed + 2)):
+        # A generated workcell's own tasks (proved solvable by RRTConnect) are its new tasks.
+        new = [(np.array(t.start), np.array(t.goal)) for t in cell.tasks] if cell.seed is not None \
+            else random_tasks(cell, args.new, cell.random_seed(args.seed, 2))
+        for k, (s, g) in enumerate(new):
             order = ("ours", "theirs") if k % 2 == 0 else ("theirs", "ours")
             for who in order:
                 if who == "ours":
@@ -290,7 +308,7 @@ def run_obstacle(cells, work: Path, args) -> list[Row]:
     for cell in cells:
         experience = fresh_experience(work, cell.robot, f"obstacle_{cell.name}")
         tasks = [(np.array(t.start), np.array(t.goal)) for t in cell.tasks]
-        tasks += random_tasks(cell, max(0, args.obstacle_tasks - len(tasks)), 1000 * args.seed + 3)
+        tasks += random_tasks(cell, max(0, args.obstacle_tasks - len(tasks)), cell.random_seed(args.seed, 3))
         planner = cell.planner()
         stored = []
         for s, g in tasks:
@@ -471,7 +489,14 @@ def run_kills(work: Path, robot, args, log=print) -> KillReport:
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--sections", default="repeat,new,obstacle,kills",
                         help="comma-separated sections: repeat, new, obstacle, kills (default all)")
-    parser.add_argument("--scenes", default=",".join(SCENES), help=f"workcells (default {','.join(SCENES)})")
+    parser.add_argument("--scenes", default=",".join(SCENES),
+                        help=f"bundled workcells (default {','.join(SCENES)}); ignored with --seeds")
+    parser.add_argument("--seeds", default=None,
+                        help="generated workcells instead ('A-B' or 'A,B'; report seeds 9000-12999, see "
+                             "aastar_ros/bench/seeds.py): their tasks are repeated, are the new tasks and get the "
+                             "obstacle")
+    parser.add_argument("--workcells", default=None,
+                        help="folder of the generated workcells (reused when present; default <work dir>/workcells)")
     parser.add_argument("--seed", type=int, default=11, help="seed of the random tasks and jitters (default 11)")
     parser.add_argument("--timeout", type=float, default=10.0, help="planning budget per request [s] (default 10)")
     parser.add_argument("--jitters", type=int, default=3, help="jittered repeats of every task (default 3)")
@@ -499,7 +524,21 @@ def run(args: argparse.Namespace) -> int:
     work = Path(args.work_dir) if args.work_dir else Path(tempfile.mkdtemp(prefix="aastar_roadmap_bench_"))
     work.mkdir(parents=True, exist_ok=True)
     robot = RobotModel.manutec_r2()
-    cells = [Cell(name, robot) for name in args.scenes.split(",") if name]
+    if args.seeds:
+        from .seeds import SeedRangeError, parse_seeds, range_label
+        from .workcells import GeneratorOptions, ensure_workcells
+
+        try:
+            seeds = parse_seeds(args.seeds)
+        except SeedRangeError as exc:
+            print(f"aastar roadmap-bench: {exc}", file=sys.stderr)
+            return 2
+        folder = Path(args.workcells) if args.workcells else work / "workcells"
+        files = ensure_workcells(seeds, folder, GeneratorOptions(), log=lambda m: print(m, flush=True))
+        cells = [Cell(f.stem, robot, task_file=f, seed=seed) for seed, f in zip(seeds, files)]
+        print(f"aastar roadmap-bench: generated workcells {args.seeds} ({range_label(seeds)} seeds) in {folder}")
+    else:
+        cells = [Cell(name, robot) for name in args.scenes.split(",") if name]
     print(f"aastar roadmap-bench: seed {args.seed}, timeout {args.timeout} s, workcells "
           f"{', '.join(c.name for c in cells)}, work folder {work}", flush=True)
     out: dict = {"seed": args.seed}
@@ -521,6 +560,8 @@ def run(args: argparse.Namespace) -> int:
     if "new" in sections:
         rows = run_new(cells, work, args)
         print(f"\n### A new task with {args.solved} solved tasks behind it, against the plain search\n")
+        if args.seeds:
+            print("(the solved tasks are random tasks of the workcell; the new ones are its generated tasks)\n")
         ours = [t for r in rows for t in r.ours]
         theirs = [t for r in rows for t in r.theirs]
         table = [(r.name, f"{r.extra['solved']} ({r.extra['nodes']} nodes, {r.extra['edges']} edges)", len(r.ours),
