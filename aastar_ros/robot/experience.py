@@ -44,6 +44,9 @@ LOCAL_SLICE = 10
 class ExperienceOptions:
     """How the roadmap query takes turns with the plain search, and how it joins the roadmap (times in s).
 
+    plain_first, head_start and share were chosen on generated workcells of tune seeds
+    (docs/roadmap.md#choosing-the-turns); the other fields are first choices.
+
     plain_first: expansions of the plain search before the roadmap's first turn (2 or more: the start's expansion
         tries the straight motion to the goal, and a run paused at one expansion has not yet popped the goal it
         reached; 0: the roadmap first, after a check of the straight motion, see Experience.plan).
@@ -58,8 +61,8 @@ class ExperienceOptions:
     shortcut: straighten the roadmap path between its own points (checked motions), as the plain search does.
     """
 
-    plain_first: int = 0
-    head_start: float = 0.03
+    plain_first: int = 50
+    head_start: float = 0.01
     share: float = 0.25
     slice_expansions: int = 50
     local_expansions: int = 150

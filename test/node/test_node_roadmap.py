@@ -34,7 +34,7 @@ def contact():
 
 def sure(node):
     """Give the node's roadmap query a head start it never uses up: the answer does not depend on the machine's speed."""
-    node.experience.options = ExperienceOptions(head_start=5.0)
+    node.experience.options = ExperienceOptions(plain_first=0, head_start=5.0)
     return node
 
 

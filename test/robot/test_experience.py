@@ -24,7 +24,7 @@ def table(r2, tasks_dir):
 
 
 #: A head start no roadmap query here needs up: which planner answers does not depend on the machine's speed.
-SURE = ExperienceOptions(head_start=5.0)
+SURE = ExperienceOptions(plain_first=0, head_start=5.0)
 
 
 @pytest.fixture()
@@ -127,7 +127,7 @@ def test_the_local_planner_joins_an_end_no_straight_motion_reaches(r2, table, tm
     tasks, scene = table
     task = tasks.tasks[1]
     store = RoadmapStore(tmp_path / "r.sqlite", r2.name, r2.joint_names, log=lambda *a: None)
-    experience = Experience(store, ExperienceOptions(end_neighbors=2, head_start=5.0))
+    experience = Experience(store, ExperienceOptions(end_neighbors=2, plain_first=0, head_start=5.0))
     planner = planner_in(r2, scene)
     experience.add(experience.plan(planner, task.start, task.goal, timeout=10.0))
     start = np.array(FAR_START)
