@@ -36,8 +36,10 @@ def nodes(ros, tmp_path_factory):
     folder = tmp_path_factory.mktemp("agree")
     out = {}
     for scene in sorted({load_tasks(f).scene_path for f in TASK_FILES}):
+        # Without the roadmap: it answers tasks like the ones before it from their paths, which the command,
+        # a single search, never sees (docs/roadmap.md).
         node = ros.start_planner(namespace=f"agree_{scene.stem}", scene_file=str(scene),
-                                 matrix_file=str(folder / f"{scene.stem}.json"))
+                                 matrix_file=str(folder / f"{scene.stem}.json"), **{"roadmap.enabled": False})
         out[scene] = (node, ros.client(PlanPath, f"/agree_{scene.stem}/aastar_planner/plan"))
     return out
 
