@@ -7,11 +7,15 @@ find_package(sensor_msgs REQUIRED)
 find_package(trajectory_msgs REQUIRED)
 find_package(shape_msgs REQUIRED)
 find_package(geometry_msgs REQUIRED)
+find_package(action_msgs REQUIRED)
 
 rosidl_generate_interfaces(${PROJECT_NAME}
   "srv/PlanPath.srv"
+  "srv/PlanToPose.srv"
   "srv/SetObstacles.srv"
-  DEPENDENCIES sensor_msgs trajectory_msgs shape_msgs geometry_msgs
+  "action/PlanPath.action"
+  "action/PlanToPose.action"
+  DEPENDENCIES sensor_msgs trajectory_msgs shape_msgs geometry_msgs action_msgs
 )
 
 # The message packages from PyPI export an include directory of the machine

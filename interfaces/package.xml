@@ -3,7 +3,7 @@
 <package format="3">
   <name>aastar_interfaces</name>
   <version>0.1.0</version>
-  <description>Service definitions of the aastar_ros Adaptive Advanced A* planner.</description>
+  <description>Service and action definitions of the aastar_ros Adaptive Advanced A* planner.</description>
   <maintainer email="maintainer@aastar-ros.org">aastar_ros maintainers</maintainer>
   <license>BSD-3-Clause</license>
 
@@ -14,6 +14,7 @@
   <depend>trajectory_msgs</depend>
   <depend>shape_msgs</depend>
   <depend>geometry_msgs</depend>
+  <depend>action_msgs</depend>
 
   <exec_depend>rosidl_default_runtime</exec_depend>
 

@@ -67,7 +67,7 @@ fi
 IF_STAMP="$VENV/.aastar_interfaces.sha256"
 mapfile -t if_files < <(find "$REPO/interfaces" -type f | LC_ALL=C sort)
 if_hash="$(hash_files "${if_files[@]}")-$req_hash-$VENV"
-interfaces_import='from aastar_interfaces.srv import PlanPath, SetObstacles'
+interfaces_import='from aastar_interfaces.srv import PlanPath, PlanToPose, SetObstacles; from aastar_interfaces.action import PlanPath, PlanToPose'
 if [[ "$(cat "$IF_STAMP" 2>/dev/null)" != "$if_hash" ]] || ! "$PY" -c "$interfaces_import" >/dev/null 2>&1; then
     log "building aastar_interfaces"
     BUILD="$REPO/build/interfaces"

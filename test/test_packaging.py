@@ -25,11 +25,17 @@ PLAN_PATH_CODES = {
     "SUCCESS": 1,
     "PLANNING_FAILED": -1,
     "TIMED_OUT": -6,
+    "PREEMPTED": -7,
     "START_STATE_IN_COLLISION": -10,
     "GOAL_IN_COLLISION": -12,
-    "INVALID_ROBOT_STATE": -16,
+    "INVALID_GOAL_CONSTRAINTS": -16,
+    "INVALID_ROBOT_STATE": -17,
+    "INVALID_LINK_NAME": -18,
+    "FRAME_TRANSFORM_FAILURE": -21,
+    "ROBOT_STATE_STALE": -23,
     "START_STATE_INVALID": -26,
     "GOAL_STATE_INVALID": -27,
+    "NO_IK_SOLUTION": -31,
     "INVALID_REQUEST": -100,
     "NO_PATH_FOR_MATRIX": -101,
     "MATRIX_FILE_ERROR": -102,
@@ -84,10 +90,14 @@ def test_share_dir_is_the_repository_in_a_checkout():
 
 
 def test_plan_path_error_codes():
-    from aastar_interfaces.srv import PlanPath
+    """MoveIt's MoveItErrorCodes values, the same in both services and both actions."""
+    from aastar_interfaces import action, srv
 
-    for name, value in PLAN_PATH_CODES.items():
-        assert getattr(PlanPath.Response, name) == value, name
+    for holder in (srv.PlanPath.Response, srv.PlanToPose.Response, action.PlanPath.Result, action.PlanToPose.Result):
+        for name, value in PLAN_PATH_CODES.items():
+            assert getattr(holder, name) == value, (holder, name)
+        defined = {n for n in dir(holder) if n.isupper() and isinstance(getattr(holder, n), int)}
+        assert defined == set(PLAN_PATH_CODES), (holder, defined ^ set(PLAN_PATH_CODES))
     assert len(set(PLAN_PATH_CODES.values())) == len(PLAN_PATH_CODES)
 
 
@@ -113,7 +123,28 @@ def test_plan_path_fields():
         "epsilon": "double",
         "matrix_used": "string",
         "validity_checks": "uint32",
+        "trajectory_start": "sensor_msgs/JointState",
+        "start_source": "string",
     }
+
+
+def test_actions_carry_the_services_fields():
+    """The action goals are the service requests and the results the responses; the feedback is the same."""
+    from aastar_interfaces import action, srv
+
+    for name in ("PlanPath", "PlanToPose"):
+        act, service = getattr(action, name), getattr(srv, name)
+        assert act.Goal.get_fields_and_field_types() == service.Request.get_fields_and_field_types(), name
+        assert act.Result.get_fields_and_field_types() == service.Response.get_fields_and_field_types(), name
+        assert act.Feedback.get_fields_and_field_types() == {
+            "elapsed": "double", "expansions": "uint32", "bound": "double", "direction": "string",
+            "matrix": "string", "phase": "string"}
+    assert srv.PlanToPose.Request.get_fields_and_field_types() == {
+        "start": "sensor_msgs/JointState", "pose": "geometry_msgs/PoseStamped", "tool_frame": "string",
+        "position_tolerance": "double", "orientation_tolerance": "double", "learn": "boolean", "timeout": "double"}
+    pose_only = set(srv.PlanToPose.Response.get_fields_and_field_types()) - set(
+        srv.PlanPath.Response.get_fields_and_field_types())
+    assert pose_only == {"goal", "ik_solutions", "position_error", "orientation_error"}
 
 
 def test_set_obstacles_fields():
@@ -263,10 +294,12 @@ def test_colcon_installs_executables_where_ros2_run_looks(colcon_install):
 def test_colcon_install_space_provides_services_and_data(colcon_install, tmp_path):
     code = (
         "import aastar_ros, aastar_interfaces\n"
-        "from aastar_interfaces.srv import PlanPath, SetObstacles\n"
+        "from aastar_interfaces.srv import PlanPath, PlanToPose, SetObstacles\n"
+        "from aastar_interfaces.action import PlanPath as PlanPathAction, PlanToPose as PlanToPoseAction\n"
         "from aastar_ros import paths\n"
         "assert PlanPath.Response.NO_PATH_FOR_MATRIX == -101\n"
-        "PlanPath.Request(); SetObstacles.Request()\n"
+        "PlanPath.Request(); SetObstacles.Request(); PlanToPose.Request()\n"
+        "PlanPathAction.Goal(); PlanToPoseAction.Feedback()\n"
         "print('IFACE', aastar_interfaces.__file__)\n"
         "print('PKG', aastar_ros.__file__)\n"
         "print('SHARE', paths.share_dir())\n"
