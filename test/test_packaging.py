@@ -154,6 +154,9 @@ def test_set_obstacles_fields():
         "names": "sequence<string>",
         "primitives": "sequence<shape_msgs/SolidPrimitive>",
         "poses": "sequence<geometry_msgs/Pose>",
+        "mesh_names": "sequence<string>",
+        "meshes": "sequence<shape_msgs/Mesh>",
+        "mesh_poses": "sequence<geometry_msgs/Pose>",
         "append": "boolean",
     }
     assert SetObstacles.Response.get_fields_and_field_types() == {

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from pathlib import Path
 from typing import Sequence
 
 import numpy as np
@@ -13,6 +14,7 @@ from shape_msgs.msg import SolidPrimitive
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 from visualization_msgs.msg import Marker, MarkerArray
 
+from ..robot.errors import SceneError
 from ..robot.scene import Obstacle, Scene
 
 
@@ -117,6 +119,22 @@ def quaternion_to_rpy(x: float, y: float, z: float, w: float) -> tuple[float, fl
     return roll, pitch, yaw
 
 
+def pose_to_se3(pose: Pose):
+    """Return a geometry_msgs/Pose as a pinocchio SE3 (metres; the quaternion is normalised, never zero)."""
+    import pinocchio as pin
+
+    xyz = np.array([pose.position.x, pose.position.y, pose.position.z], dtype=float)
+    if not np.all(np.isfinite(xyz)):
+        raise ConversionError(f"position {xyz.tolist()} is not finite")
+    o = pose.orientation
+    quat = np.array([o.x, o.y, o.z, o.w], dtype=float)
+    norm = float(np.linalg.norm(quat))
+    if not (math.isfinite(norm) and norm > 1e-9):
+        raise ConversionError(f"orientation quaternion ({o.x}, {o.y}, {o.z}, {o.w}) is zero or not finite")
+    x, y, z, w = quat / norm
+    return pin.SE3(pin.Quaternion(w, x, y, z).toRotationMatrix(), xyz)
+
+
 # -- obstacles ---------------------------------------------------------------------------------------------------
 
 _PRIMITIVES = {SolidPrimitive.BOX: "BOX", SolidPrimitive.SPHERE: "SPHERE", SolidPrimitive.CYLINDER: "CYLINDER",
@@ -150,6 +168,11 @@ def obstacle_from_msg(name: str, primitive: SolidPrimitive, pose: Pose) -> Obsta
         params = (dims[SolidPrimitive.CYLINDER_RADIUS], dims[SolidPrimitive.CYLINDER_HEIGHT])
     else:
         raise ConversionError(f"{label}: primitive {kind} is not supported (use BOX, SPHERE or CYLINDER)")
+    xyz, rpy = _pose_parts(label, pose)
+    return Obstacle(name=name, shape=shape, params=params, xyz=xyz, rpy=rpy)
+
+
+def _pose_parts(label: str, pose: Pose) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
     xyz = (float(pose.position.x), float(pose.position.y), float(pose.position.z))
     if not all(math.isfinite(v) for v in xyz):
         raise ConversionError(f"{label}: position {xyz} is not finite")
@@ -158,21 +181,73 @@ def obstacle_from_msg(name: str, primitive: SolidPrimitive, pose: Pose) -> Obsta
         rpy = quaternion_to_rpy(o.x, o.y, o.z, o.w)
     except ValueError as exc:
         raise ConversionError(f"{label}: {exc}") from None
-    return Obstacle(name=name, shape=shape, params=params, xyz=xyz, rpy=rpy)
+    return xyz, rpy
 
 
-def scene_from_request(names, primitives, poses, current: Scene | None = None) -> Scene:
+def mesh_obstacle(name: str, mesh, pose: Pose, folder: Path) -> Obstacle:
+    """Convert one shape_msgs/Mesh entry (vertices [m], triangles) to a mesh Obstacle, as a scene file gives it.
+
+    The mesh is written as an STL file into `folder` (named by its content), which the checker loads the way it
+    loads a scene file's mesh and RViz shows through the markers.
+    """
+    import hashlib
+
+    import trimesh
+
+    label = f"obstacle {name!r}"
+    if not name:
+        raise ConversionError("a mesh obstacle has an empty name")
+    vertices = np.array([[p.x, p.y, p.z] for p in mesh.vertices], dtype=float).reshape(-1, 3)
+    triangles = np.array([list(t.vertex_indices) for t in mesh.triangles], dtype=np.int64).reshape(-1, 3)
+    if len(triangles) == 0:
+        raise ConversionError(f"{label}: the mesh has no triangles")
+    if not np.all(np.isfinite(vertices)):
+        raise ConversionError(f"{label}: a mesh vertex is not finite")
+    if triangles.min() < 0 or triangles.max() >= len(vertices):
+        bad = int(np.flatnonzero((triangles < 0).any(axis=1) | (triangles >= len(vertices)).any(axis=1))[0])
+        raise ConversionError(f"{label}: triangle {bad} indexes vertex {triangles[bad].tolist()}, but the mesh has "
+                              f"{len(vertices)} vertices")
+    areas = np.linalg.norm(np.cross(vertices[triangles[:, 1]] - vertices[triangles[:, 0]],
+                                    vertices[triangles[:, 2]] - vertices[triangles[:, 0]]), axis=1)
+    if not np.any(areas > 1e-12):
+        raise ConversionError(f"{label}: every triangle of the mesh has zero area")
+    xyz, rpy = _pose_parts(label, pose)
+    digest = hashlib.sha256(vertices.tobytes() + triangles.tobytes()).hexdigest()[:16]
+    folder.mkdir(parents=True, exist_ok=True)
+    path = folder / f"mesh_{digest}.stl"
+    if not path.is_file():
+        tmp = path.with_suffix(".stl.tmp")
+        trimesh.Trimesh(vertices=vertices, faces=triangles, process=False).export(str(tmp), file_type="stl")
+        tmp.replace(path)
+    obstacle = Obstacle(name=name, shape="mesh", params=(str(path), 1.0, 1.0, 1.0), xyz=xyz, rpy=rpy)
+    try:
+        obstacle.geometry()
+    except SceneError as exc:
+        raise ConversionError(str(exc)) from None
+    return obstacle
+
+
+def scene_from_request(names, primitives, poses, current: Scene | None = None, mesh_names=(), meshes=(),
+                       mesh_poses=(), mesh_folder: Path | None = None) -> Scene:
     """Build the scene of a SetObstacles request; with `current`, append to its obstacles."""
     if not (len(names) == len(primitives) == len(poses)):
         raise ConversionError(f"names, primitives and poses must have one entry per obstacle, got "
                               f"{len(names)}, {len(primitives)} and {len(poses)}")
+    if not (len(mesh_names) == len(meshes) == len(mesh_poses)):
+        raise ConversionError(f"mesh_names, meshes and mesh_poses must have one entry per mesh obstacle, got "
+                              f"{len(mesh_names)}, {len(meshes)} and {len(mesh_poses)}")
+    if meshes and mesh_folder is None:
+        raise ConversionError("mesh obstacles need a folder for their mesh files")
     obstacles = list(current.obstacles) if current is not None else []
     seen = {o.name for o in obstacles}
-    for name, primitive, pose in zip(names, primitives, poses):
+    entries = [(n, lambda p=p, q=q, n=n: obstacle_from_msg(n, p, q)) for n, p, q in zip(names, primitives, poses)]
+    entries += [(n, lambda m=m, q=q, n=n: mesh_obstacle(n, m, q, mesh_folder))
+                for n, m, q in zip(mesh_names, meshes, mesh_poses)]
+    for name, build in entries:
         if name in seen:
             raise ConversionError(f"obstacle {name!r}: the name is already used")
         seen.add(name)
-        obstacles.append(obstacle_from_msg(name, primitive, pose))
+        obstacles.append(build())
     return Scene(tuple(obstacles))
 
 

@@ -24,6 +24,10 @@ from ..core import (AdaptiveMatrix, LearnedMatrix, LearningRule, MatrixFileError
                     save_matrix)
 
 
+class MatrixStoreClosed(OSError):
+    """The store was closed (the node is shutting down): no more learning steps are saved."""
+
+
 def default_matrix_file(robot_name: str) -> Path:
     """Return $ROS_HOME/aastar_ros/<robot>_matrix.json ($ROS_HOME defaults to ~/.ros)."""
     home = os.environ.get("ROS_HOME") or os.path.join(os.path.expanduser("~"), ".ros")
@@ -74,6 +78,7 @@ class MatrixStore:
         self.lock_path = self.path.with_name(self.path.name + ".lock")
         self.owner_path = self.path.with_name(self.path.name + ".owner")
         self._mutex = threading.Lock()
+        self._closed = False
         self.quarantined: list[Path] = []
         self._owner_fd = os.open(self.owner_path, os.O_RDWR | os.O_CREAT, 0o644)
         try:
@@ -100,10 +105,12 @@ class MatrixStore:
             os.close(fd)   # closing releases the flock
 
     def close(self) -> None:
-        """Release the owner lock."""
-        if self._owner_fd is not None:
-            os.close(self._owner_fd)
-            self._owner_fd = None
+        """Wait for an update being saved, refuse later ones (MatrixStoreClosed) and release the owner lock."""
+        with self._mutex:
+            self._closed = True
+            if self._owner_fd is not None:
+                os.close(self._owner_fd)
+                self._owner_fd = None
 
     def _remove_orphans(self, min_age_s: float = 30.0) -> None:
         """Delete temporary files of saves that a crash interrupted (the caller holds the file lock).
@@ -172,9 +179,16 @@ class MatrixStore:
     def update(self, result: PlanResult) -> LearnedMatrix:
         """Apply one learning step from `result`, save atomically, and return the new state.
 
-        Raises OSError if the file cannot be written; the step is kept in memory then.
+        Raises OSError if the file cannot be written; the step is kept in memory then. MatrixStoreClosed (an
+        OSError) after close(): nothing is applied.
         """
-        with self._mutex, self._file_lock():
+        with self._mutex:
+            if self._closed:
+                raise MatrixStoreClosed(f"the matrix store of {self.path} is closed")
+            return self._update(result)
+
+    def _update(self, result: PlanResult) -> LearnedMatrix:
+        with self._file_lock():
             self._refresh()
             self._learned = self._learned.update(result)
             save_matrix(self.path, self._learned)
@@ -184,6 +198,8 @@ class MatrixStore:
     def reset(self) -> Path | None:
         """Go back to the initial matrix and save it; return the backup copy of the old file (or None)."""
         with self._mutex, self._file_lock():
+            if self._closed:
+                raise MatrixStoreClosed(f"the matrix store of {self.path} is closed")
             backup = None
             if self.path.exists():
                 backup = _aside(self.path, "backup")
