@@ -2,12 +2,28 @@
 # Use: aastar_planner --ros-args --params-file config/aastar_planner.yaml
 aastar_planner:
   ros__parameters:
-    urdf_file: ""                 # empty = bundled urdf/manutec_r2.urdf
-    srdf_file: ""                 # empty = the SRDF next to the bundled URDF; "none" = no SRDF
+    robot_description: ""         # the URDF as text (launch files pass it); empty = the robot_description topic
+    robot_description_semantic: ""  # the SRDF as text; empty = the robot_description_semantic topic
+    robot_description_timeout: 0.5  # s, wait for a publisher of those topics (0 = do not look)
+    urdf_file: ""                 # neither of the above: this file; empty = bundled urdf/manutec_r2.urdf
+    srdf_file: ""                 # empty = the SRDF next to the URDF (or the bundled one); "none" = no SRDF
     scene_file: "table.yaml"      # bare names are looked up in config/scenes/
     joint_limits_file: ""         # empty = config/joint_limits.yaml (velocity, acceleration)
     matrix_file: ""               # empty = $ROS_HOME/aastar_ros/<robot>_matrix.json ($ROS_HOME: ~/.ros)
-    frame_id: "base_link"
+    frame_id: "base_link"           # the robot's root frame: trajectories, markers, pose goals
+    joint_state_max_age: 1.0      # s, oldest joint state a request without a start plans from
+    tool_frame: ""                # pose goals and ~/planned_path; empty = the URDF's last link
+    ik:
+      position_tolerance: 0.001   # m, default of pose goals
+      orientation_tolerance: 0.01 # rad, default of pose goals
+      random_seeds: 24
+      max_solutions: 8            # distinct IK solutions searched for at once
+      distinct: 0.1               # rad, closer solutions count as one
+      timeout: 1.0                # s, within the request's budget
+    max_concurrent_goals: 2       # action goals planned at once; more are rejected (the log says why)
+    feedback_rate: 5.0            # Hz, action feedback while planning
+    markers:
+      robot_poses: 4              # robot poses drawn along each plan on ~/planned_path
     resolution: 0.1               # rad, step of the initial unit matrix rows
     motion_check_step: 0.05       # rad, collision checks along a motion
     margin: 0.011                 # m, safety distance to obstacles (> half the 2 cm sample displacement)

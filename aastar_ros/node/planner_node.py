@@ -1,4 +1,4 @@
-"""The aastar_planner node: Adaptive AA* joint-space planning for the manutec r2 as ROS 2 services.
+"""The aastar_planner node: Adaptive AA* joint-space planning for the manutec r2 as ROS 2 services and actions.
 
 A thin adapter: messages are turned into numpy at the edge, the robot layer plans, the trajectory module
 times the path, and the result goes back into messages. Every failure becomes an error code and a message.
@@ -7,54 +7,91 @@ times the path, and the result goes back into messages. Every failure becomes an
 from __future__ import annotations
 
 import math
-import signal
 import os
+import shutil
+import signal
 import sys
+import tempfile
 import threading
 import time
 import traceback
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
+import numpy as np
 import rclpy
 from rcl_interfaces.msg import ParameterDescriptor, ParameterType
+from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
 from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+from rclpy.signals import SignalHandlerOptions
+from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
 from visualization_msgs.msg import MarkerArray
 
-from aastar_interfaces.srv import PlanPath, SetObstacles
+from aastar_interfaces.action import PlanPath as PlanPathAction
+from aastar_interfaces.action import PlanToPose as PlanToPoseAction
+from aastar_interfaces.srv import PlanPath, PlanToPose, SetObstacles
 
 from .. import paths
 from ..core import (AAStarError, BudgetExceededError, InvalidGoalError, InvalidInputError, InvalidStartError,
-                    LearningRule, SearchExhaustedError)
+                    LearningRule, PlanCanceledError, SearchExhaustedError)
 from ..robot.checker import SAFE_MARGIN, CollisionChecker
 from ..robot.errors import RobotError, SceneError
-from ..robot.model import RobotModel
 from ..robot.guide import GuideOptions, WorkspaceGrid
+from ..robot.ik import IKOptions, IKSolver, pose_error
+from ..robot.model import RobotModel
 from ..robot.planner import JointSpacePlanner, PlannerOptions
 from ..robot.scene import Scene, load_scene
-from . import conversions
-from .matrix_store import MatrixStore, default_matrix_file
+from . import conversions, robot_source
+from .jobs import Job
+from .joint_states import JointStateCache, StaleStateError
+from .markers import path_markers
+from .matrix_store import MatrixStore, MatrixStoreClosed, default_matrix_file
 from .trajectory import TrajectoryError, TrajectoryOptions, load_joint_limits, time_parameterize
 
 NODE_NAME = "aastar_planner"
 R = PlanPath.Response
+#: IK solutions kept per tool frame as seeds of later pose goals.
+IK_MEMORY = 16
 
 # name: (default, description). The same defaults are in config/aastar_planner.yaml; a test keeps them equal.
 PARAMETERS = {
-    "urdf_file": ("", "Robot URDF; empty = the bundled manutec r2 (urdf/manutec_r2.urdf)."),
-    "srdf_file": ("", "SRDF with the disabled self-collision pairs; empty = the bundled one next to the "
-                      "bundled URDF, 'none' = no SRDF."),
+    "robot_description": ("", "The robot's URDF as text, as launch files pass it; empty = the latched "
+                              "robot_description topic (robot_state_publisher), else urdf_file."),
+    "robot_description_semantic": ("", "The SRDF as text; empty = the latched robot_description_semantic topic, "
+                                       "else srdf_file."),
+    "robot_description_timeout": (0.5, "Seconds start-up waits for a publisher of the robot_description topics "
+                                       "when the parameters are empty (a publisher seen gets 10 s more to deliver); "
+                                       "0 = do not look at the topics."),
+    "urdf_file": ("", "Robot URDF used when neither robot_description nor its topic gives one; empty = the bundled "
+                      "manutec r2 (urdf/manutec_r2.urdf)."),
+    "srdf_file": ("", "SRDF (disabled self-collision pairs) used when neither robot_description_semantic nor its "
+                      "topic gives one; empty = the SRDF next to the URDF file, or the bundled one for the bundled "
+                      "robot; 'none' = no SRDF."),
     "scene_file": ("table.yaml", "Obstacle scene (YAML); a bare name is looked up in config/scenes/."),
     "joint_limits_file": ("", "ROS joint_limits YAML with velocity and acceleration limits; "
                               "empty = config/joint_limits.yaml."),
     "matrix_file": ("", "Learned matrix file; empty = $ROS_HOME/aastar_ros/<robot>_matrix.json "
                         "($ROS_HOME defaults to ~/.ros)."),
-    "frame_id": ("base_link", "Frame of the trajectory header and of the scene markers."),
+    "frame_id": ("base_link", "Frame of the trajectory header and of the markers: the robot's root (planning) frame."),
+    "joint_state_max_age": (1.0, "Oldest joint state [s] a request without a start plans from; an older one, or "
+                                 "none, gives ROBOT_STATE_STALE."),
+    "tool_frame": ("", "Link that pose goals place and ~/planned_path draws; empty = the URDF's last link."),
+    "ik.position_tolerance": (0.001, "Default position tolerance [m] of pose goals (a request's 0)."),
+    "ik.orientation_tolerance": (0.01, "Default orientation tolerance [rad] of pose goals (a request's 0)."),
+    "ik.random_seeds": (24, "Random seeds of the inverse kinematics after the current state, the start and the "
+                            "solutions found before."),
+    "ik.max_solutions": (8, "Most distinct IK solutions handed to the search as goals."),
+    "ik.distinct": (0.1, "IK solutions closer than this [rad, inf-norm] count as one."),
+    "ik.timeout": (1.0, "Budget [s] of the inverse kinematics of one request (within the request's timeout)."),
+    "max_concurrent_goals": (2, "Action goals (plan_path and plan_to_pose together) planned at once; a goal beyond "
+                                "it is rejected and the log says why."),
+    "feedback_rate": (5.0, "Action feedback messages per second while a goal plans [Hz]."),
+    "markers.robot_poses": (4, "Robot poses drawn on ~/planned_path along each plan (start and goal included)."),
     "resolution": (0.1, "Step of the initial unit matrix rows [rad]."),
     "motion_check_step": (0.05, "Largest joint step [rad, inf-norm] between collision checks along a motion."),
     "margin": (SAFE_MARGIN, "Safety distance [m] kept between the robot and obstacles; above half the checker's "
@@ -127,6 +164,14 @@ class ConfigError(ValueError):
     """A parameter value is unusable; the message names the parameter."""
 
 
+class _Refused(Exception):
+    """A request is answered with an error code before any planning; carries the code and the message."""
+
+    def __init__(self, code: int, message: str):
+        super().__init__(message)
+        self.code = code
+
+
 @dataclass(frozen=True)
 class World:
     """A scene and the checker built for it; swapped as a whole, so a plan always sees one consistent world."""
@@ -146,7 +191,8 @@ def _resolve(value: str, folder: Path, what: str) -> Path:
 
 
 class PlannerNode(Node):
-    """Serve ~/plan, ~/set_obstacles and ~/reset_matrix; publish ~/trajectory and ~/scene_markers."""
+    """Serve ~/plan, ~/plan_to_pose, ~/set_obstacles and ~/reset_matrix, the actions ~/plan_path and
+    ~/plan_to_pose; subscribe to joint_states; publish ~/trajectory, ~/scene_markers and ~/planned_path."""
 
     def __init__(self, **kwargs):
         super().__init__(NODE_NAME, **kwargs)
@@ -155,16 +201,10 @@ class PlannerNode(Node):
                 description=description, type=_TYPES[type(default)], read_only=True))
         p = {name: self.get_parameter(name).value for name in PARAMETERS}
         self.params = p
+        # Set by request_stop() (SIGINT, SIGTERM, destroy_node): every plan in flight stops at its next check.
+        self.stopping = threading.Event()
 
-        urdf = _resolve(p["urdf_file"], paths.urdf_dir(), "urdf_file") if p["urdf_file"] \
-            else paths.urdf_dir() / "manutec_r2.urdf"
-        if p["srdf_file"] == "none":
-            srdf = None
-        elif p["srdf_file"]:
-            srdf = _resolve(p["srdf_file"], paths.urdf_dir(), "srdf_file")
-        else:
-            srdf = urdf.with_suffix(".srdf") if urdf.with_suffix(".srdf").is_file() else None
-        self.robot = RobotModel.from_urdf(urdf, srdf)
+        self.robot, self.robot_source = self._load_robot(p)
         self.names = self.robot.joint_names
         limits_file = _resolve(p["joint_limits_file"], paths.config_dir(), "joint_limits_file") \
             if p["joint_limits_file"] else paths.config_dir() / "joint_limits.yaml"
@@ -189,6 +229,23 @@ class PlannerNode(Node):
             raise ConfigError(f"bidirectional_after must be >= 0 expansions, got {p['bidirectional_after']}")
         if not (p["timeout"] > 0 and math.isfinite(p["timeout"])):
             raise ConfigError(f"timeout must be > 0 s, got {p['timeout']}")
+        if not (p["joint_state_max_age"] > 0):
+            raise ConfigError(f"joint_state_max_age must be > 0 s, got {p['joint_state_max_age']}")
+        if p["max_concurrent_goals"] < 1:
+            raise ConfigError(f"max_concurrent_goals must be >= 1, got {p['max_concurrent_goals']}")
+        if not (p["feedback_rate"] > 0 and math.isfinite(p["feedback_rate"])):
+            raise ConfigError(f"feedback_rate must be a finite rate > 0 Hz, got {p['feedback_rate']}")
+        self.tool_frame = p["tool_frame"] or self.robot.tip_link
+        if not self.robot.model.existFrame(self.tool_frame):
+            raise ConfigError(f"tool_frame {self.tool_frame!r} is not a link of robot {self.robot.name!r} "
+                              f"(links: {', '.join(self.robot.link_names())})")
+        try:
+            self.ik_options = IKOptions(position_tolerance=p["ik.position_tolerance"],
+                                        orientation_tolerance=p["ik.orientation_tolerance"],
+                                        random_seeds=p["ik.random_seeds"], max_solutions=p["ik.max_solutions"],
+                                        distinct=p["ik.distinct"], timeout=p["ik.timeout"])
+        except ValueError as exc:
+            raise ConfigError(f"ik parameters: {exc}") from None
         self.planner_options = PlannerOptions(
             joint_step=p["resolution"], epsilon=p["epsilon"], final_epsilon=p["final_epsilon"],
             anytime=p["anytime"], timeout=p["timeout"],
@@ -205,6 +262,7 @@ class PlannerNode(Node):
         checker = CollisionChecker(self.robot, scene, margin=p["margin"], resolution=p["motion_check_step"])
         self._world = World(scene, checker)
         self._world_lock = threading.Lock()
+        self._mesh_dir = Path(tempfile.mkdtemp(prefix="aastar_meshes_"))
         self._warm_guide(scene)
 
         rule = LearningRule(increment=p["learning.increment"],
@@ -216,19 +274,43 @@ class PlannerNode(Node):
         initial = JointSpacePlanner.unit_matrix(self.robot, p["resolution"])
         self.store = MatrixStore(self.matrix_file, initial, rule, log=self._log)
 
+        # Plans in flight (services and actions), so that a shutdown can wait until they have answered.
+        self._in_flight = 0
+        self._idle = threading.Condition()
+        self._goals = 0
+        self._goal_lock = threading.Lock()
+        self._ik_memory: dict[str, list] = {}     # tool frame -> recent IK solutions (seeds of later requests)
+        self._ik_lock = threading.Lock()
+        #: Threads the executor needs: every goal plans in one, services and admin calls keep a few more.
+        self.executor_threads = p["max_concurrent_goals"] + 4
+
         # Plans run side by side; obstacle and matrix changes get their own group so a long plan never blocks them.
         self._plan_group = ReentrantCallbackGroup()
         self._admin_group = MutuallyExclusiveCallbackGroup()
+        self._state_group = MutuallyExclusiveCallbackGroup()
+        self.joint_states = JointStateCache(self.names, self.get_clock().now, self._warn_joint_states)
+        self.create_subscription(JointState, "joint_states", self.joint_states.on_message, qos_profile_sensor_data,
+                                 callback_group=self._state_group)
         self.trajectory_pub = self.create_publisher(
             JointTrajectory, "~/trajectory",
             QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE))
-        self.marker_pub = self.create_publisher(
-            MarkerArray, "~/scene_markers",
-            QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL))
+        latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        self.marker_pub = self.create_publisher(MarkerArray, "~/scene_markers", latched)
+        self.path_marker_pub = self.create_publisher(MarkerArray, "~/planned_path", latched)
         self.create_service(PlanPath, "~/plan", self._on_plan, callback_group=self._plan_group)
+        self.create_service(PlanToPose, "~/plan_to_pose", self._on_plan_to_pose, callback_group=self._plan_group)
         self.create_service(SetObstacles, "~/set_obstacles", self._on_set_obstacles,
                             callback_group=self._admin_group)
         self.create_service(Trigger, "~/reset_matrix", self._on_reset_matrix, callback_group=self._admin_group)
+        self._action_servers = [
+            ActionServer(self, PlanPathAction, "~/plan_path", self._execute_plan_path,
+                         goal_callback=lambda goal: self._on_goal("plan_path"), cancel_callback=self._on_cancel,
+                         callback_group=self._plan_group),
+            ActionServer(self, PlanToPoseAction, "~/plan_to_pose", self._execute_plan_to_pose,
+                         goal_callback=lambda goal: self._on_goal("plan_to_pose"), cancel_callback=self._on_cancel,
+                         callback_group=self._plan_group),
+        ]
         self._publish_markers()
         # Import and exercise toppra now, so the first request does not pay for it (about a second).
         try:
@@ -237,8 +319,24 @@ class PlannerNode(Node):
         except TrajectoryError:
             pass   # only the warm-up; strict settings may refuse even this short move
         self.get_logger().info(
-            f"ready: robot {self.robot.name} ({', '.join(self.names)}), scene {scene_path} "
-            f"({len(scene.obstacles)} obstacles), matrix {self.matrix_file} at learning step {self.store.learned.step}")
+            f"ready: robot {self.robot.name} ({', '.join(self.names)}; tool frame {self.tool_frame}), "
+            f"{self.robot_source}, scene {scene_path} ({len(scene.obstacles)} obstacles), matrix {self.matrix_file} "
+            f"at learning step {self.store.learned.step}")
+
+    def _load_robot(self, p: dict) -> tuple[RobotModel, str]:
+        """Build the robot from robot_description (parameter, topic), urdf_file or the bundled r2; log the source."""
+        topics = []
+        if not p["robot_description"]:
+            topics.append(robot_source.URDF_TOPIC)
+        if not p["robot_description_semantic"]:
+            topics.append(robot_source.SRDF_TOPIC)
+        received = robot_source.latched_strings(self, topics, p["robot_description_timeout"])
+        urdf, srdf = robot_source.choose(p["robot_description"], p["robot_description_semantic"], received,
+                                         p["urdf_file"], p["srdf_file"])
+        robot = robot_source.load_robot(urdf, srdf)
+        source = f"URDF from {urdf.source}, SRDF from {srdf.source}"
+        self.get_logger().info(f"robot {robot.name!r}: {source}")
+        return robot, source
 
     def _log(self, level: str, message: str) -> None:
         # rclpy refuses one call site logging at different severities: one call per level.
@@ -250,23 +348,110 @@ class PlannerNode(Node):
         else:
             logger.info(message)
 
+    def _warn_joint_states(self, message: str) -> None:
+        self.get_logger().warning(message)
+
+    # -- stopping ----------------------------------------------------------------------------------------------------
+
+    def request_stop(self) -> None:
+        """Make every plan in flight stop at its next check (within the search's monitor period) and refuse new ones.
+
+        Safe to call from a signal handler: it only sets an event.
+        """
+        self.stopping.set()
+
+    def wait_idle(self, timeout_s: float) -> bool:
+        """Wait until no plan is in flight; return False when some still run after `timeout_s`."""
+        end = time.monotonic() + timeout_s
+        with self._idle:
+            while self._in_flight:
+                left = end - time.monotonic()
+                if left <= 0:
+                    return False
+                self._idle.wait(left)
+        return True
+
     def destroy_node(self):
+        self.request_stop()
+        self.wait_idle(1.0)
+        for server in self._action_servers:
+            server.destroy()
         self.store.close()
+        shutil.rmtree(self._mesh_dir, ignore_errors=True)
         return super().destroy_node()
 
     @property
     def world(self) -> World:
         return self._world
 
-    # -- ~/plan ------------------------------------------------------------------------------------------------------
+    # -- services and actions ----------------------------------------------------------------------------------------
 
     def _on_plan(self, request: PlanPath.Request, response: PlanPath.Response) -> PlanPath.Response:
+        return self._serve(Job(self.stopping), request, response, pose=False)
+
+    def _on_plan_to_pose(self, request: PlanToPose.Request, response: PlanToPose.Response) -> PlanToPose.Response:
+        return self._serve(Job(self.stopping), request, response, pose=True)
+
+    def _on_goal(self, action: str) -> GoalResponse:
+        limit = self.params["max_concurrent_goals"]
+        with self._goal_lock:
+            if self.stopping.is_set():
+                reason = "the node is shutting down"
+            elif self._goals >= limit:
+                reason = (f"{self._goals} goal{'s are' if self._goals > 1 else ' is'} planning already "
+                          f"(max_concurrent_goals {limit})")
+            else:
+                self._goals += 1
+                return GoalResponse.ACCEPT
+        # The action protocol carries no reason for a rejection: the log says it.
+        self.get_logger().warning(f"{action}: goal rejected: {reason}")
+        return GoalResponse.REJECT
+
+    def _on_cancel(self, goal_handle) -> CancelResponse:
+        return CancelResponse.ACCEPT
+
+    def _execute_plan_path(self, goal_handle):
+        return self._execute(goal_handle, PlanPathAction, pose=False)
+
+    def _execute_plan_to_pose(self, goal_handle):
+        return self._execute(goal_handle, PlanToPoseAction, pose=True)
+
+    def _execute(self, goal_handle, action_type, pose: bool):
+        result = action_type.Result()
         try:
-            self._plan(request, response)
+            job = Job(self.stopping, goal_handle, action_type.Feedback, self.params["feedback_rate"])
+            self._serve(job, goal_handle.request, result, pose)
+        finally:
+            with self._goal_lock:
+                self._goals -= 1
+        if result.error_code == R.PREEMPTED and goal_handle.is_cancel_requested:
+            goal_handle.canceled()
+        elif result.error_code == R.SUCCESS:
+            goal_handle.succeed()
+        else:
+            goal_handle.abort()
+        return result
+
+    # -- one plan, for all four entry points --------------------------------------------------------------------------
+
+    def _serve(self, job: Job, request, response, pose: bool):
+        """Plan one request into `response` (a service response or an action result); never raise."""
+        started = time.perf_counter()
+        with self._idle:
+            self._in_flight += 1
+        try:
+            self._plan(job, request, response, pose, started)
+        except _Refused as refused:
+            self._fail(response, refused.code, str(refused))
         except Exception as exc:  # noqa: BLE001 - the service edge: never let an exception escape
             self.get_logger().error(f"plan failed unexpectedly: {traceback.format_exc()}")
             response.error_code = R.PLANNING_FAILED
             response.message = f"internal error: {type(exc).__name__}: {exc}"
+        finally:
+            with self._idle:
+                self._in_flight -= 1
+                self._idle.notify_all()
+        response.planning_time = time.perf_counter() - started
         response.learning_step = max(response.learning_step, 0)
         return response
 
@@ -276,51 +461,100 @@ class PlannerNode(Node):
         response.learning_step = self.store.learned.step
         return response
 
-    def _plan(self, request: PlanPath.Request, response: PlanPath.Response) -> None:
-        started = time.perf_counter()
+    def _budget(self, request) -> float:
         timeout = float(request.timeout)
         if not math.isfinite(timeout) or timeout < 0:
-            return self._fail(response, R.INVALID_REQUEST,
-                              f"timeout must be 0 (the node's default, {self.planner_options.timeout} s) or a finite "
-                              f"number of seconds > 0, got {timeout}")
+            raise _Refused(R.INVALID_REQUEST,
+                           f"timeout must be 0 (the node's default, {self.planner_options.timeout} s) or a finite "
+                           f"number of seconds > 0, got {timeout}")
         if timeout > self.params["max_timeout"]:
-            return self._fail(response, R.INVALID_REQUEST,
-                              f"timeout {timeout} s is above the node's max_timeout {self.params['max_timeout']} s")
-        if timeout == 0:
-            timeout = self.planner_options.timeout
-        try:
-            start = conversions.joint_vector(request.start, self.names, "start")
-            goal = conversions.joint_vector(request.goal, self.names, "goal")
-        except conversions.ConversionError as exc:
-            return self._fail(response, R.INVALID_ROBOT_STATE, str(exc))
-        for what, q, code in (("start", start, R.START_STATE_INVALID), ("goal", goal, R.GOAL_STATE_INVALID)):
-            why = self.robot.limit_violation(q)
-            if why:
-                return self._fail(response, code, f"{what} is outside the joint limits: {why}")
+            raise _Refused(R.INVALID_REQUEST,
+                           f"timeout {timeout} s is above the node's max_timeout {self.params['max_timeout']} s")
+        return timeout if timeout > 0 else self.planner_options.timeout
 
+    def _start_of(self, state, response):
+        """Return the start [rad]: the request's, or the latest joint state when it names no joint."""
+        if len(state.name) == 0:
+            if len(state.position):
+                raise _Refused(R.INVALID_ROBOT_STATE, f"start: {len(state.position)} positions but no joint names "
+                                                      "(no names at all plans from the current joint state)")
+            try:
+                current = self.joint_states.current(self.params["joint_state_max_age"])
+            except StaleStateError as exc:
+                raise _Refused(R.ROBOT_STATE_STALE, str(exc)) from None
+            start, source = current.q, "joint_states"
+            response.trajectory_start = conversions.joint_state(self.names, start)
+            response.trajectory_start.header.stamp = current.stamp_msg
+        else:
+            try:
+                start = conversions.joint_vector(state, self.names, "start")
+            except conversions.ConversionError as exc:
+                raise _Refused(R.INVALID_ROBOT_STATE, str(exc)) from None
+            source = "request"
+            response.trajectory_start = conversions.joint_state(self.names, start)
+        response.start_source = source
+        why = self.robot.limit_violation(start)
+        if why:
+            raise _Refused(R.START_STATE_INVALID, f"start ({source}) is outside the joint limits: {why}")
+        return start
+
+    def _plan(self, job: Job, request, response, pose: bool, started: float) -> None:
+        timeout = self._budget(request)
+        deadline = started + timeout
+        goal = None
+        if not pose:
+            # The request's own fields first: a malformed request is refused before the robot's state is looked at.
+            try:
+                goal = conversions.joint_vector(request.goal, self.names, "goal")
+            except conversions.ConversionError as exc:
+                raise _Refused(R.INVALID_ROBOT_STATE, str(exc)) from None
+        else:
+            target, frame, tool, tolerances = self._pose_goal(request)
+        start = self._start_of(request.start, response)
         world = self.world   # one consistent scene for the whole request
         # Each request gets its own checker: Pinocchio/Coal data are not shared between threads.
         checker = world.checker.with_scene(world.scene)
+        if not pose:
+            why = self.robot.limit_violation(goal)
+            if why:
+                raise _Refused(R.GOAL_STATE_INVALID, f"goal is outside the joint limits: {why}")
+            goals = goal
+        else:
+            job.set_phase("ik")
+            # A pose in a robot link's frame is taken where that link is at the start (this node has no TF).
+            placement = target if frame is None else self.robot.frame_placement(start, frame) * target
+            solutions = self._solve_ik(job, placement, tool, tolerances, start, checker, deadline)
+            goals = np.array([s.q for s in solutions])
+        reason = job.stop_reason()
+        if reason:
+            raise _Refused(R.PREEMPTED, f"canceled before the search: {reason}; nothing learned")
+
         learned = self.store.learned
         planner = JointSpacePlanner(self.robot, checker, learned, self.planner_options)
+        job.set_phase("search")
+        searched_from = time.perf_counter()
         try:
-            result = planner.plan(start, goal, timeout=timeout)
+            result = planner.plan(start, goals, monitor=job.monitor,
+                                  timeout=max(1e-9, deadline - time.perf_counter()))
+        except PlanCanceledError as exc:
+            self._fill_stats(response, exc.stats)
+            raise _Refused(R.PREEMPTED, f"canceled after {exc.stats.get('expansions', 0)} expansions: "
+                                        f"{job.stop_reason() or 'stopped'}; nothing learned") from None
         except InvalidStartError as exc:
-            return self._fail(response, R.START_STATE_IN_COLLISION, str(exc))
+            raise _Refused(R.START_STATE_IN_COLLISION, str(exc)) from None
         except InvalidGoalError as exc:
-            return self._fail(response, R.GOAL_IN_COLLISION, str(exc))
+            raise _Refused(R.GOAL_IN_COLLISION, str(exc)) from None
         except BudgetExceededError as exc:
             self._fill_stats(response, exc.stats)
-            return self._fail(response, R.TIMED_OUT, f"no path found within the budget ({exc})")
+            raise _Refused(R.TIMED_OUT, f"no path found within the budget ({exc})") from None
         except SearchExhaustedError as exc:
             self._fill_stats(response, exc.stats)
-            return self._fail(response, R.NO_PATH_FOR_MATRIX,
-                              f"no path exists for this matrix and resolution {self.planner_options.joint_step} rad "
-                              f"({exc})")
+            raise _Refused(R.NO_PATH_FOR_MATRIX, f"no path exists for this matrix and resolution "
+                                                 f"{self.planner_options.joint_step} rad ({exc})") from None
         except (InvalidInputError, RobotError) as exc:
-            return self._fail(response, R.INVALID_REQUEST, str(exc))
+            raise _Refused(R.INVALID_REQUEST, str(exc)) from None
         except AAStarError as exc:
-            return self._fail(response, R.PLANNING_FAILED, f"{type(exc).__name__}: {exc}")
+            raise _Refused(R.PLANNING_FAILED, f"{type(exc).__name__}: {exc}") from None
 
         response.expansions = int(result.expansions)
         response.reference_points = int(result.reference_points)
@@ -329,37 +563,52 @@ class PlannerNode(Node):
         response.epsilon = float(result.epsilon)
         response.matrix_used = result.matrix
         response.validity_checks = int(result.state_checks + result.motion_checks)
+        if pose:
+            reached = goals[result.goal_index]     # the search ends at the solution it reaches first
+            response.goal = conversions.joint_state(self.names, reached)
+            response.ik_solutions = len(goals)
+            response.position_error, response.orientation_error = pose_error(
+                self.robot.frame_placement(reached, tool), placement)
 
         searched = time.perf_counter()
+        job.set_phase("timing")
         try:
             traj = time_parameterize(result.final_path, self.limits, checker.is_state_valid, checker.explain,
                                      self.trajectory_options)
         except TrajectoryError as exc:
-            response.planning_time = time.perf_counter() - started
-            return self._fail(response, R.PLANNING_FAILED, f"path found but refused: {exc}")
+            raise _Refused(R.PLANNING_FAILED, f"path found but refused: {exc}") from None
+        reason = job.stop_reason()
+        if reason:
+            raise _Refused(R.PREEMPTED, f"canceled while timing the trajectory: {reason}; nothing learned")
         response.trajectory = conversions.trajectory_msg(
             self.names, traj.times, traj.positions, traj.velocities, self.get_clock().now().to_msg(),
             self.params["frame_id"])
 
         step = learned.step
         code, message = R.SUCCESS, f"planned {result.path_points} points, trajectory {traj.duration:.3f} s"
+        if pose:
+            message += (f", tool frame {tool!r} within {response.position_error:.4f} m / "
+                        f"{response.orientation_error:.4f} rad of the pose ({len(goals)} IK solution"
+                        f"{'s' if len(goals) > 1 else ''} searched for)")
         if request.learn and self.params["learning.enabled"]:
             try:
                 step = self.store.update(result).step
                 message += f", learning step {step} saved to {self.matrix_file}"
+            except MatrixStoreClosed:
+                raise _Refused(R.PREEMPTED, "the node is shutting down; nothing learned") from None
             except OSError as exc:
                 step = self.store.learned.step
                 code = R.MATRIX_FILE_ERROR
                 message += f", but the learned matrix could not be saved to {self.matrix_file}: {exc}"
         elif request.learn:
             message += " (learning is disabled: learning.enabled is false)"
-        response.planning_time = time.perf_counter() - started
         response.learning_step = step
         response.error_code = code
         response.message = message
         self.trajectory_pub.publish(response.trajectory)
+        self._publish_path(traj.positions)
         self.get_logger().info(
-            f"plan: {names_code(code)}, search {searched - started:.3f} s ({result.expansions} expansions, "
+            f"plan: {names_code(code)}, search {searched - searched_from:.3f} s ({result.expansions} expansions, "
             f"{result.path_points} points), trajectory {time.perf_counter() - searched:.3f} s "
             f"(attempt {traj.attempts}, {len(traj.times)} points, {traj.duration:.2f} s long), step {step}")
 
@@ -369,6 +618,67 @@ class PlannerNode(Node):
         response.reference_points = int(stats.get("reference_points", 0))
         response.validity_checks = int(stats.get("state_checks", 0) + stats.get("motion_checks", 0))
 
+    # -- pose goals --------------------------------------------------------------------------------------------------
+
+    def _pose_goal(self, request):
+        """Return (target pose, the robot link it is given in or None for the planning frame, tool frame,
+        IKOptions) of a PlanToPose request."""
+        tool = request.tool_frame or self.tool_frame
+        if not self.robot.model.existFrame(tool):
+            raise _Refused(R.INVALID_LINK_NAME, f"tool_frame {tool!r} is not a link of robot {self.robot.name!r} "
+                                                f"(links: {', '.join(self.robot.link_names())})")
+        try:
+            target = conversions.pose_to_se3(request.pose.pose)
+        except conversions.ConversionError as exc:
+            raise _Refused(R.INVALID_GOAL_CONSTRAINTS, f"pose: {exc}") from None
+        tolerances = {}
+        for field, name in (("position_tolerance", "position_tolerance"),
+                            ("orientation_tolerance", "orientation_tolerance")):
+            value = float(getattr(request, field))
+            if not math.isfinite(value) or value < 0:
+                raise _Refused(R.INVALID_GOAL_CONSTRAINTS, f"{field} must be 0 (the node's ik.{name}) or a finite "
+                                                           f"tolerance > 0, got {value}")
+            if value > 0:
+                tolerances[name] = value
+        frame = request.pose.header.frame_id.lstrip("/")
+        links = self.robot.link_names()
+        if frame in ("", self.params["frame_id"], links[0]):
+            frame = None
+        elif frame not in links:
+            raise _Refused(R.FRAME_TRANSFORM_FAILURE,
+                           f"pose frame {request.pose.header.frame_id!r} is neither the planning frame "
+                           f"{self.params['frame_id']!r} nor a link of robot {self.robot.name!r} "
+                           f"({', '.join(links)}); the node resolves no other frames (it has no TF)")
+        return target, frame, tool, replace(self.ik_options, **tolerances)
+
+    def _solve_ik(self, job: Job, placement, tool: str, options: IKOptions, start, checker, deadline: float):
+        """Return the distinct valid IK solutions of the pose, or refuse with NO_IK_SOLUTION and the residual."""
+        seeds = []
+        try:
+            seeds.append(("current state", self.joint_states.current(self.params["joint_state_max_age"]).q))
+        except StaleStateError:
+            pass
+        seeds.append(("start", start))
+        with self._ik_lock:
+            seeds += [(f"stored solution #{k + 1}", q) for k, q in enumerate(self._ik_memory.get(tool, []))]
+        options = replace(options, timeout=max(1e-3, min(options.timeout, deadline - time.perf_counter())))
+        solver = IKSolver(self.robot, tool)
+        found = solver.solve(placement, seeds, options, explain=checker.explain, rng=np.random.default_rng(0),
+                             stop=job.should_stop)
+        reason = job.stop_reason()
+        if reason:
+            raise _Refused(R.PREEMPTED, f"canceled during inverse kinematics: {reason}; nothing learned")
+        if not found.solutions:
+            raise _Refused(R.NO_IK_SOLUTION, f"no IK solution for tool frame {tool!r}: "
+                                             f"{found.describe_failure(options)}")
+        with self._ik_lock:
+            memory = self._ik_memory.setdefault(tool, [])
+            for s in found.solutions:
+                if not any(float(np.max(np.abs(s.q - q))) < options.distinct for q in memory):
+                    memory.append(s.q)
+            del memory[:-IK_MEMORY]
+        return found.solutions
+
     # -- ~/set_obstacles ---------------------------------------------------------------------------------------------
 
     def _on_set_obstacles(self, request: SetObstacles.Request, response: SetObstacles.Response):
@@ -376,14 +686,17 @@ class PlannerNode(Node):
             with self._world_lock:
                 current = self.world
                 scene = conversions.scene_from_request(request.names, request.primitives, request.poses,
-                                                       current.scene if request.append else None)
+                                                       current.scene if request.append else None,
+                                                       request.mesh_names, request.meshes, request.mesh_poses,
+                                                       self._mesh_dir)
                 checker = current.checker.with_scene(scene)
                 self._world = World(scene, checker, current.version + 1)
             self._publish_markers()
             self._warm_guide(scene)
+            added = len(request.names) + len(request.mesh_names)
             response.success = True
             response.message = (f"{len(scene.obstacles)} obstacles now "
-                                f"({'added' if request.append else 'replaced with'} {len(request.names)})")
+                                f"({'added' if request.append else 'replaced with'} {added})")
             self.get_logger().info(response.message)
         except (conversions.ConversionError, SceneError, ValueError) as exc:
             response.success = False
@@ -405,6 +718,11 @@ class PlannerNode(Node):
         self.marker_pub.publish(conversions.scene_markers(self.world.scene, self.params["frame_id"],
                                                           self.get_clock().now().to_msg()))
 
+    def _publish_path(self, positions) -> None:
+        self.path_marker_pub.publish(path_markers(self.robot, positions, self.tool_frame, self.params["frame_id"],
+                                                  self.get_clock().now().to_msg(),
+                                                  self.params["markers.robot_poses"]))
+
     # -- ~/reset_matrix ----------------------------------------------------------------------------------------------
 
     def _on_reset_matrix(self, request: Trigger.Request, response: Trigger.Response):
@@ -425,30 +743,63 @@ class PlannerNode(Node):
 
 
 def main(args=None) -> int:
-    """Run the node until Ctrl-C or shutdown."""
+    """Run the node until SIGINT or SIGTERM; stop within a second, also while plans run."""
     from .ros_env import local_ros_defaults
 
     local_ros_defaults()
-    # A process started in the background inherits SIGINT ignored; Ctrl-C and `kill -INT` must still stop it.
-    signal.signal(signal.SIGINT, signal.default_int_handler)
-    rclpy.init(args=args)
-    node = None
+    # Our own handlers for both signals (rclpy's would shut the context down under the running plans): the first
+    # signal cancels every plan in flight and ends the spin loop, which then shuts down in order.
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    stop = threading.Event()
+    state = {"node": None}
+
+    def on_signal(signum, frame):
+        stop.set()
+        if state["node"] is None:
+            raise KeyboardInterrupt   # still starting up: abandon the start-up
+        state["node"].request_stop()
+
+    signal.signal(signal.SIGINT, on_signal)
+    signal.signal(signal.SIGTERM, on_signal)
     code = 0
+    executor = None
     try:
-        node = PlannerNode()
-        executor = MultiThreadedExecutor(num_threads=4)
-        executor.add_node(node)
-        executor.spin()
+        state["node"] = PlannerNode()
+        executor = MultiThreadedExecutor(num_threads=state["node"].executor_threads)
+        executor.add_node(state["node"])
+        while not stop.is_set() and rclpy.ok():
+            executor.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except (ConfigError, RobotError, SceneError, ValueError, OSError) as exc:
         print(f"{NODE_NAME}: cannot start: {exc}", file=sys.stderr)
         code = 1
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return code
+    return _shut_down(state["node"], executor, code)
+
+
+def _shut_down(node: PlannerNode | None, executor, code: int) -> int:
+    """Cancel what runs, let it answer, close the matrix file, shut ROS down and leave the process.
+
+    Leaves with os._exit: the interpreter's own teardown (freeing Pinocchio and Coal objects, joining the executor's
+    threads) took 0.5-0.9 s and does nothing for the node, and a plan inside a call that checks no flag (trajectory
+    timing) would hold it longer. Everything that matters is done by then: plans answered, the matrix file closed
+    (every save is atomic), ROS logs flushed by the context's shutdown.
+    """
+    idle = True
+    if node is not None:
+        node.request_stop()
+        idle = node.wait_idle(0.5)        # plans see the flag within the search's monitor period
+        node.store.close()                # waits for a learning step being saved; later ones are refused
+    if executor is not None:
+        executor.shutdown(timeout_sec=0.2)
+    if node is not None and idle:
+        node.destroy_node()
+    rclpy.try_shutdown()
+    if not idle:
+        print(f"{NODE_NAME}: a plan was still running when the node stopped; it was abandoned", file=sys.stderr)
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(code)
 
 
 if __name__ == "__main__":

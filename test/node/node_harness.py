@@ -112,3 +112,81 @@ def wait_for(predicate, timeout: float = 5.0, period: float = 0.02) -> bool:
             return True
         time.sleep(period)
     return bool(predicate())
+
+
+def pose_request(robot, q, frame: str = "load_point", start=EASY_START, timeout: float = 5.0, names=JOINTS,
+                 header_frame: str = "base_link", **fields):
+    """Build a PlanToPose request for the pose of `frame` at configuration q [rad] (its forward kinematics)."""
+    import pinocchio as pin
+
+    from aastar_interfaces.srv import PlanToPose
+
+    from aastar_ros.node.conversions import joint_state
+
+    target = robot.frame_placement(q, frame)
+    request = PlanToPose.Request(start=joint_state(names, start) if start is not None else joint_state((), ()),
+                                 timeout=float(timeout), **fields)
+    request.pose.header.frame_id = header_frame
+    p = request.pose.pose
+    p.position.x, p.position.y, p.position.z = (float(v) for v in target.translation)
+    quat = pin.Quaternion(target.rotation)
+    p.orientation.x, p.orientation.y, p.orientation.z, p.orientation.w = quat.x, quat.y, quat.z, quat.w
+    return request
+
+
+class ActionCall:
+    """One action goal sent through an rclpy ActionClient: its feedback, its status and its result."""
+
+    def __init__(self, client, goal, timeout: float = 10.0):
+        self.feedback = []          # (monotonic time, Feedback)
+        self.sent = time.monotonic()
+        done = threading.Event()
+        future = client.send_goal_async(goal, feedback_callback=lambda m: self.feedback.append(
+            (time.monotonic(), m.feedback)))
+        future.add_done_callback(lambda _: done.set())
+        assert done.wait(timeout), "no goal response"
+        self.handle = future.result()
+        self.accepted = self.handle.accepted
+        self._result = None
+        self._done = threading.Event()
+        if self.accepted:
+            self._result_future = self.handle.get_result_async()
+            self._result_future.add_done_callback(self._on_result)
+
+    def _on_result(self, future):
+        self.finished = time.monotonic()
+        self._result = future.result()
+        self._done.set()
+
+    def cancel(self, timeout: float = 5.0):
+        """Send a cancel request; return the monotonic time it was sent."""
+        sent = time.monotonic()
+        done = threading.Event()
+        future = self.handle.cancel_goal_async()
+        future.add_done_callback(lambda _: done.set())
+        assert done.wait(timeout), "no cancel response"
+        return sent
+
+    def result(self, timeout: float = 60.0):
+        """Return (status, result) once the goal has ended."""
+        assert self._done.wait(timeout), f"no result within {timeout} s"
+        return self._result.status, self._result.result
+
+
+class LogWatch:
+    """Collect the /rosout messages of one node (rcl_interfaces/Log) through a real subscription."""
+
+    def __init__(self, ros, node_name: str):
+        from rcl_interfaces.msg import Log
+        from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+
+        self.lines = []
+        qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        sub = ros.client_node.create_subscription(
+            Log, "/rosout", lambda m: self.lines.append((m.level, m.name, m.msg)) if m.name.endswith(node_name)
+            else None, qos)
+        ros.keep(sub)
+
+    def matching(self, text: str, level: int | None = None):
+        return [m for lv, _n, m in list(self.lines) if text in m and (level is None or lv == level)]

@@ -137,7 +137,11 @@ CASES = [
     ("length mismatch", dict(start_positions=EASY_START[:4]), R.INVALID_ROBOT_STATE, ["6 joint names", "4 positions"]),
     ("NaN", dict(goal=(0.6, math.nan, 1.0, 0.0, 0.8, 0.0)), R.INVALID_ROBOT_STATE, ["joint_2", "nan"]),
     ("infinity", dict(start=(0.0, 0.3, 1.2, -math.inf, 0.5, 0.0)), R.INVALID_ROBOT_STATE, ["joint_4", "inf"]),
-    ("empty start", dict(start_names=(), start=()), R.INVALID_ROBOT_STATE, ["missing"]),
+    ("empty goal", dict(goal_names=(), goal=()), R.INVALID_ROBOT_STATE, ["goal", "missing"]),
+    # An empty start means the current state: none was published on this module's domain.
+    ("empty start, no joint state", dict(start_names=(), start=()), R.ROBOT_STATE_STALE, ["no joint state"]),
+    ("start positions without names", dict(start_names=(), start=EASY_START[:0], start_positions=EASY_START),
+     R.INVALID_ROBOT_STATE, ["no joint names"]),
     ("start above limit", dict(start=(0.0, 0.3, 1.2, 0.0, 2.5, 0.0)), R.START_STATE_INVALID,
      ["joint_5", "upper limit", "1.920"]),
     ("goal below limit", dict(goal=(-3.1, 0.5, 1.0, 0.0, 0.8, 0.0)), R.GOAL_STATE_INVALID,

@@ -1,0 +1,92 @@
+"""The robot's current state from the joint_states topic, for requests that leave the start empty."""
+
+from __future__ import annotations
+
+import math
+import threading
+from dataclasses import dataclass
+from typing import Callable, Sequence
+
+import numpy as np
+
+#: Seconds between two warnings about joint states the node ignores.
+WARN_PERIOD_S = 5.0
+
+
+class StaleStateError(Exception):
+    """No usable joint state was received, or the latest is older than allowed; the text says which."""
+
+
+@dataclass(frozen=True)
+class CurrentState:
+    """The planned joints' positions [rad] of one joint state message and its time [s, node clock]."""
+
+    q: np.ndarray
+    stamp_s: float
+    stamp_msg: object      # builtin_interfaces/Time of the message (or of its reception when it had none)
+
+
+class JointStateCache:
+    """Keep the latest joint state that carries every planned joint; ignore others with a throttled warning.
+
+    warn(text) is called at most once per WARN_PERIOD_S for each kind of ignored message.
+    """
+
+    def __init__(self, names: Sequence[str], now: Callable[[], object], warn: Callable[[str], None]):
+        self.names = tuple(names)
+        self._now = now          # returns an rclpy Time
+        self._warn = warn
+        self._lock = threading.Lock()
+        self._latest: CurrentState | None = None
+        self._warned: dict[str, float] = {}
+        self.received = 0
+        self.ignored = 0
+
+    def _throttled(self, kind: str, text: str) -> None:
+        now = self._now().nanoseconds * 1e-9
+        if now - self._warned.get(kind, -math.inf) >= WARN_PERIOD_S:
+            self._warned[kind] = now
+            self._warn(text)
+
+    def on_message(self, msg) -> None:
+        """Store `msg` (sensor_msgs/JointState) if it gives finite positions of every planned joint."""
+        self.received += 1
+        names, positions = list(msg.name), list(msg.position)
+        index = {name: i for i, name in enumerate(names)}
+        missing = [n for n in self.names if n not in index]
+        if missing:
+            self.ignored += 1
+            self._throttled("missing", f"ignoring joint states without the planned joint{'s' if len(missing) > 1 else ''} "
+                                       f"{', '.join(missing)} (they name {', '.join(names) or 'no joint'})")
+            return
+        if len(positions) != len(names):
+            self.ignored += 1
+            self._throttled("length", f"ignoring joint states with {len(names)} names but {len(positions)} positions")
+            return
+        q = np.array([positions[index[n]] for n in self.names], dtype=float)
+        if not np.all(np.isfinite(q)):
+            self.ignored += 1
+            bad = [n for n, v in zip(self.names, q) if not math.isfinite(v)]
+            self._throttled("finite", f"ignoring joint states with non-finite positions of {', '.join(bad)}")
+            return
+        stamp = msg.header.stamp
+        if stamp.sec == 0 and stamp.nanosec == 0:
+            stamp = self._now().to_msg()      # an unstamped publisher: the time it arrived
+        state = CurrentState(q, stamp.sec + stamp.nanosec * 1e-9, stamp)
+        with self._lock:
+            self._latest = state
+
+    def current(self, max_age_s: float) -> CurrentState:
+        """Return the latest joint state, or raise StaleStateError when there is none or it is too old."""
+        with self._lock:
+            state = self._latest
+        if state is None:
+            heard = (f"{self.received} received, {self.ignored} ignored (see the warnings)" if self.received
+                     else "none received")
+            raise StaleStateError(f"the request has no start and no joint state of every planned joint arrived on "
+                                  f"joint_states yet ({heard})")
+        age = self._now().nanoseconds * 1e-9 - state.stamp_s
+        if age > max_age_s:
+            raise StaleStateError(f"the request has no start and the latest joint state is {age:.2f} s old, older "
+                                  f"than joint_state_max_age {max_age_s:g} s")
+        return state
