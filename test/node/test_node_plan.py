@@ -255,3 +255,27 @@ def test_a_path_found_from_the_goal_is_sent_from_the_start(ros, tmp_path):
     np.testing.assert_array_equal(pos[0], task.start)
     np.testing.assert_array_equal(pos[-1], task.goal)
     _assert_replays_collision_free(response.trajectory, CollisionChecker(robot, tasks.scene()))
+
+
+def test_the_action_result_is_the_service_answer(ros, planner):
+    """~/plan_path takes the request as its goal and gives the response as its result: the same plan."""
+    from action_msgs.msg import GoalStatus
+    from rclpy.action import ActionClient
+
+    from aastar_interfaces.action import PlanPath as PlanPathAction
+    from node_harness import ActionCall
+
+    node, client = planner
+    request = plan_request(start=(-1.0, 0.2, 1.5, 0.5, 0.5, 0.5), goal=(1.2, 0.6, 0.8, -0.5, 1.0, -0.5))
+    answer = ros.call(client, request)
+    action = ActionClient(ros.client_node, PlanPathAction, "/aastar_planner/plan_path")
+    ros.keep(action)
+    assert action.wait_for_server(timeout_sec=10.0)
+    goal = PlanPathAction.Goal(**{f: getattr(request, f) for f in PlanPathAction.Goal.get_fields_and_field_types()})
+    call = ActionCall(action, goal)
+    status, result = call.result()
+    assert answer.error_code == R.SUCCESS and status == GoalStatus.STATUS_SUCCEEDED, (answer.message, result.message)
+    for field in ("error_code", "expansions", "reference_points", "path_points", "path_cost", "epsilon",
+                  "matrix_used", "validity_checks", "learning_step", "start_source"):
+        assert getattr(result, field) == getattr(answer, field), field
+    assert [p.positions for p in result.trajectory.points] == [p.positions for p in answer.trajectory.points]
