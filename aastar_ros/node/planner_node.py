@@ -711,8 +711,13 @@ class PlannerNode(Node):
         """Build the scene's workspace grid in the background, so no plan request waits for it (~1 s)."""
         if not self.planner_options.guide:
             return
-        threading.Thread(target=WorkspaceGrid.for_scene, name="aastar-guide-grid", daemon=True,
-                         args=(self.robot, scene, self.planner_options.guide_options)).start()
+        def build():
+            try:
+                WorkspaceGrid.for_scene(self.robot, scene, self.planner_options.guide_options)
+            except Exception:  # noqa: BLE001 - only a warm-up: a plan builds the grid itself (and reports) if needed
+                pass
+
+        threading.Thread(target=build, name="aastar-guide-grid", daemon=True).start()
 
     def _publish_markers(self) -> None:
         self.marker_pub.publish(conversions.scene_markers(self.world.scene, self.params["frame_id"],
