@@ -4,7 +4,8 @@
 matched, but the server's response writer may not yet have matched the client's response reader, and a
 response sent then is dropped, leaving the call waiting for ever. The same happens after a server restart,
 while the dead server's endpoints linger in discovery. ``connect`` therefore waits until a harmless probe
-(a request with a NaN start, answered at once without planning) comes back. Every helper here expects an
+(a request with a NaN start, answered at once without planning) comes back; ``connect_action`` does the same
+for an action (its goal and result services), with a goal of a NaN timeout. Every helper here expects an
 executor spinning the client's node in another thread.
 """
 
@@ -95,4 +96,69 @@ def connect(client, timeout: float = 60.0, alive: Callable[[], str | None] | Non
         if time.monotonic() - t0 > timeout:
             raise TimeoutError(f"no answer from {client.srv_name} within {timeout:.0f} s")
         if client.wait_for_service(timeout_sec=0.2) and call(client, request, probe_timeout) is not None:
+            return time.monotonic() - t0
+
+
+def action_client(node, action_type, name: str, **kwargs):
+    """Return an rclpy ActionClient that never loses a goal, cancel or result response (ros2/rclpy#1123).
+
+    rclpy's ActionClient sends a request and only then records its sequence number; a response that an executor
+    thread takes in between is dropped, and the future never completes (seen here: a goal response lost about
+    once in a few hundred goals sent to the node from another process). This client holds a lock from each send
+    until it is recorded, and the executor's handling of a response waits for that lock.
+    """
+    from rclpy.action import ActionClient
+
+    class _Client(ActionClient):
+        def __init__(self, *args, **kw):
+            self._send_lock = threading.Lock()
+            super().__init__(*args, **kw)
+
+        def send_goal_async(self, *args, **kw):
+            with self._send_lock:
+                return super().send_goal_async(*args, **kw)
+
+        def _cancel_goal_async(self, *args, **kw):
+            with self._send_lock:
+                return super()._cancel_goal_async(*args, **kw)
+
+        def _get_result_async(self, *args, **kw):
+            with self._send_lock:
+                return super()._get_result_async(*args, **kw)
+
+        async def execute(self, taken_data):
+            with self._send_lock:   # a send in progress records its sequence number first
+                pass
+            await super().execute(taken_data)
+
+    return _Client(node, action_type, name, **kwargs)
+
+
+def action_probe_goal(action_type):
+    """A goal the node answers at once (NaN timeout: accepted, then aborted with INVALID_REQUEST): it changes nothing."""
+    return action_type.Goal(timeout=math.nan)
+
+
+def connect_action(client, probe_goal, timeout: float = 60.0, probe_timeout: float = 2.0) -> float:
+    """Wait until the action server answers `probe_goal` (goal response and result); return the seconds waited.
+
+    client: an rclpy ActionClient; probe_goal: a goal that changes nothing (action_probe_goal). Raises TimeoutError.
+    """
+    t0 = time.monotonic()
+    while True:
+        if time.monotonic() - t0 > timeout:
+            raise TimeoutError(f"no answer from action {client._action_name} within {timeout:.0f} s")
+        if not client.wait_for_server(timeout_sec=0.2):
+            continue
+        sent = threading.Event()
+        future = client.send_goal_async(probe_goal)
+        future.add_done_callback(lambda _: sent.set())
+        if not sent.wait(probe_timeout):
+            continue
+        handle = future.result()
+        if not handle.accepted:
+            return time.monotonic() - t0
+        finished = threading.Event()
+        handle.get_result_async().add_done_callback(lambda _: finished.set())
+        if finished.wait(probe_timeout):
             return time.monotonic() - t0

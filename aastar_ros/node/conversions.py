@@ -127,11 +127,11 @@ def pose_to_se3(pose: Pose):
     if not np.all(np.isfinite(xyz)):
         raise ConversionError(f"position {xyz.tolist()} is not finite")
     o = pose.orientation
-    quat = np.array([o.x, o.y, o.z, o.w], dtype=float)
-    norm = float(np.linalg.norm(quat))
+    values = (float(o.x), float(o.y), float(o.z), float(o.w))
+    norm = math.hypot(*values) if all(math.isfinite(v) for v in values) else math.nan   # hypot: no overflow
     if not (math.isfinite(norm) and norm > 1e-9):
         raise ConversionError(f"orientation quaternion ({o.x}, {o.y}, {o.z}, {o.w}) is zero or not finite")
-    x, y, z, w = quat / norm
+    x, y, z, w = (v / norm for v in values)
     return pin.SE3(pin.Quaternion(w, x, y, z).toRotationMatrix(), xyz)
 
 

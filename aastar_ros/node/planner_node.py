@@ -236,7 +236,7 @@ class PlannerNode(Node):
         if not (p["feedback_rate"] > 0 and math.isfinite(p["feedback_rate"])):
             raise ConfigError(f"feedback_rate must be a finite rate > 0 Hz, got {p['feedback_rate']}")
         self.tool_frame = p["tool_frame"] or self.robot.tip_link
-        if not self.robot.model.existFrame(self.tool_frame):
+        if self.tool_frame not in self.robot.link_names():
             raise ConfigError(f"tool_frame {self.tool_frame!r} is not a link of robot {self.robot.name!r} "
                               f"(links: {', '.join(self.robot.link_names())})")
         try:
@@ -624,7 +624,7 @@ class PlannerNode(Node):
         """Return (target pose, the robot link it is given in or None for the planning frame, tool frame,
         IKOptions) of a PlanToPose request."""
         tool = request.tool_frame or self.tool_frame
-        if not self.robot.model.existFrame(tool):
+        if tool not in self.robot.link_names():
             raise _Refused(R.INVALID_LINK_NAME, f"tool_frame {tool!r} is not a link of robot {self.robot.name!r} "
                                                 f"(links: {', '.join(self.robot.link_names())})")
         try:

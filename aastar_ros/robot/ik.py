@@ -141,6 +141,12 @@ class IKSolver:
         q = np.clip(np.asarray(q0, dtype=float), lower, upper)
         lam2 = options.damping ** 2
         history: list[float] = []
+        with np.errstate(all="ignore"):   # a target beyond float range overflows; its residual reports it
+            return self._descend(q, target, options, any_orientation, lam2, history)
+
+    def _descend(self, q, target, options, any_orientation, lam2, history):
+        model, data, fid = self._model, self._data, self._fid
+        lower, upper = self.robot.lower, self.robot.upper
         for _ in range(options.max_iterations):
             pin.framesForwardKinematics(model, data, q)
             current = data.oMf[fid]
@@ -164,7 +170,10 @@ class IKSolver:
             biggest = float(np.max(np.abs(dq)))
             if biggest > options.max_step:
                 dq *= options.max_step / biggest
-            q = np.clip(q + dq, lower, upper)
+            stepped = np.clip(q + dq, lower, upper)
+            if not np.all(np.isfinite(stepped)):
+                break    # a target far beyond float range: no step is defined, the residual says so
+            q = stepped
         distance, angle = pose_error(self.placement(q), target)
         return q, distance, angle
 
@@ -203,7 +212,8 @@ class IKSolver:
             if closest is None or score < closest.position_error + (
                     0.0 if any_orientation else closest.orientation_error * 0.1):
                 closest = attempt
-            if distance > options.position_tolerance or (not any_orientation and angle > options.orientation_tolerance):
+            within = distance <= options.position_tolerance and (any_orientation or angle <= options.orientation_tolerance)
+            if not within:    # (NaN errors of an overflowing target are never within)
                 continue
             converged += 1
             if any(float(np.max(np.abs(q - s.q))) < options.distinct for s in solutions):

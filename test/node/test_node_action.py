@@ -11,7 +11,7 @@ import time
 import numpy as np
 import pytest
 from action_msgs.msg import GoalStatus
-from rclpy.action import ActionClient
+from aastar_ros.node.client import action_client
 
 from aastar_interfaces.action import PlanPath as PlanPathAction
 from aastar_interfaces.srv import PlanPath
@@ -38,7 +38,7 @@ def shelf(ros, tmp_path_factory):
     logs = LogWatch(ros, "aastar_planner")
     node = ros.start_planner(namespace="act", scene_file="shelf.yaml", anytime=True, max_concurrent_goals=2,
                              feedback_rate=5.0, matrix_file=str(matrix))
-    action = ActionClient(ros.client_node, PlanPathAction, "/act/aastar_planner/plan_path")
+    action = action_client(ros.client_node, PlanPathAction, "/act/aastar_planner/plan_path")
     assert action.wait_for_server(timeout_sec=10.0)
     ros.keep(action)
     return node, action, ros.client(PlanPath, "/act/aastar_planner/plan"), matrix, logs

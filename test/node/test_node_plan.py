@@ -260,7 +260,7 @@ def test_a_path_found_from_the_goal_is_sent_from_the_start(ros, tmp_path):
 def test_the_action_result_is_the_service_answer(ros, planner):
     """~/plan_path takes the request as its goal and gives the response as its result: the same plan."""
     from action_msgs.msg import GoalStatus
-    from rclpy.action import ActionClient
+    from aastar_ros.node.client import action_client
 
     from aastar_interfaces.action import PlanPath as PlanPathAction
     from node_harness import ActionCall
@@ -268,7 +268,7 @@ def test_the_action_result_is_the_service_answer(ros, planner):
     node, client = planner
     request = plan_request(start=(-1.0, 0.2, 1.5, 0.5, 0.5, 0.5), goal=(1.2, 0.6, 0.8, -0.5, 1.0, -0.5))
     answer = ros.call(client, request)
-    action = ActionClient(ros.client_node, PlanPathAction, "/aastar_planner/plan_path")
+    action = action_client(ros.client_node, PlanPathAction, "/aastar_planner/plan_path")
     ros.keep(action)
     assert action.wait_for_server(timeout_sec=10.0)
     goal = PlanPathAction.Goal(**{f: getattr(request, f) for f in PlanPathAction.Goal.get_fields_and_field_types()})

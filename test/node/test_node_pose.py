@@ -8,7 +8,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 from action_msgs.msg import GoalStatus
-from rclpy.action import ActionClient
+from aastar_ros.node.client import action_client
 
 from aastar_interfaces.action import PlanToPose as PlanToPoseAction
 from aastar_interfaces.srv import PlanToPose
@@ -63,7 +63,7 @@ def test_a_pose_goal_is_reached_within_tolerance_and_every_ik_solution_is_a_goal
 
 def test_the_action_variant_reports_the_ik_phase_first(ros, planner, robot):
     node, _client = planner
-    action = ActionClient(ros.client_node, PlanToPoseAction, "/pose/aastar_planner/plan_to_pose")
+    action = action_client(ros.client_node, PlanToPoseAction, "/pose/aastar_planner/plan_to_pose")
     ros.keep(action)
     assert action.wait_for_server(timeout_sec=10.0)
     q = (-0.5, 0.4, 1.3, 0.0, 0.6, 0.3)
