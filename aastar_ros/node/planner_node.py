@@ -793,7 +793,15 @@ def _shut_down(node: PlannerNode | None, executor, code: int) -> int:
     idle = True
     if node is not None:
         node.request_stop()
-        idle = node.wait_idle(0.5)        # plans see the flag within the search's monitor period
+        # Plans see the flag within the search's monitor period. The executor keeps turning meanwhile and a little
+        # after: an action's result goes out from a task of the executor once its goal has ended.
+        end = time.monotonic() + 0.5
+        while executor is not None and time.monotonic() < end and not node.wait_idle(0.0):
+            executor.spin_once(timeout_sec=0.01)
+        idle = node.wait_idle(max(0.0, end - time.monotonic()))
+        flush = time.monotonic() + 0.1
+        while executor is not None and time.monotonic() < flush:
+            executor.spin_once(timeout_sec=0.01)
         node.store.close()                # waits for a learning step being saved; later ones are refused
     if executor is not None:
         executor.shutdown(timeout_sec=0.2)

@@ -6,7 +6,7 @@ import pytest
 
 # Offsets from the run's domain: the node tests take 0..36 (by module name) and the packaging test 41.
 _OFFSETS = {"test_fuzz_plan": 45, "test_crash_safety": 46, "test_concurrency": 47, "test_scene_swap": 48,
-            "test_trajectory_validator": 49}
+            "test_trajectory_validator": 49, "test_stop_signals": 50}
 
 
 @pytest.fixture(scope="module")
