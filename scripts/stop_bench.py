@@ -28,7 +28,7 @@ os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
 from aastar_interfaces.action import PlanPath as PlanPathAction  # noqa: E402
 from aastar_ros import paths  # noqa: E402
 from aastar_ros.node.client import action_client, action_probe_goal, call, connect_action  # noqa: E402
-from aastar_ros.node.soak import Clients, NodeChild, load_mix, plan_request  # noqa: E402
+from aastar_ros.bench.soak import Clients, NodeChild, load_mix, plan_request  # noqa: E402
 from aastar_ros.robot.tasks import load_tasks  # noqa: E402
 
 HARD = next(t for t in load_tasks(paths.config_dir() / "tasks" / "shelf.yaml").tasks if t.name == "low_to_upper_front")

@@ -20,7 +20,7 @@ from aastar_interfaces.srv import PlanPath
 from aastar_ros import paths
 from aastar_ros.core import load_matrix
 from aastar_ros.node.client import action_client, action_probe_goal, call, connect_action
-from aastar_ros.node.soak import Clients, NodeChild, load_mix, matrix_problems, plan_request
+from aastar_ros.bench.soak import Clients, NodeChild, load_mix, matrix_problems, plan_request
 from aastar_ros.robot.tasks import load_tasks
 
 R = PlanPath.Response
