@@ -22,6 +22,8 @@ SRDF_TOPIC = "robot_description_semantic"
 BUNDLED_URDF = "manutec_r2.urdf"
 #: How long a publisher that was seen may take to deliver its latched message [s].
 DELIVERY_TIMEOUT_S = 10.0
+#: How long a topic without a publisher is still waited for once another topic has delivered [s].
+DISCOVERY_GRACE_S = 0.3
 
 
 @dataclass(frozen=True)
@@ -36,8 +38,9 @@ class Description:
 def latched_strings(node, topics: list[str], timeout_s: float) -> dict[str, str]:
     """Return the latched std_msgs/String message of each topic that delivers one.
 
-    Wait up to `timeout_s` for the topics' publishers to show up; a topic whose publisher was seen by then gets up
-    to DELIVERY_TIMEOUT_S for its message. The node must not be spun by an executor yet.
+    Wait up to `timeout_s` for the topics' publishers to show up (DISCOVERY_GRACE_S once another topic has
+    delivered); a topic whose publisher was seen by then gets up to DELIVERY_TIMEOUT_S for its message. The node
+    must not be spun by an executor yet.
     """
     from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
     from std_msgs.msg import String
@@ -48,7 +51,7 @@ def latched_strings(node, topics: list[str], timeout_s: float) -> dict[str, str]
     subs = {topic: node.create_subscription(String, topic, lambda _msg: None, qos) for topic in topics}
     got: dict[str, str] = {}
     try:
-        started = time.monotonic()
+        started, first = time.monotonic(), None
         waiting = set(topics)
         while waiting:
             for topic in list(waiting):
@@ -58,8 +61,12 @@ def latched_strings(node, topics: list[str], timeout_s: float) -> dict[str, str]
                     got[topic] = taken[0].data
                     waiting.discard(topic)
             elapsed = time.monotonic() - started
-            if elapsed > timeout_s:
-                # Topics nobody publishes are given up; a seen publisher gets time to deliver.
+            if got and first is None:
+                first = elapsed
+            # Topics nobody publishes are given up after timeout_s, or DISCOVERY_GRACE_S after another topic
+            # delivered (its publisher was found: the other one's would have been too); a seen publisher gets
+            # time to deliver.
+            if elapsed > timeout_s or (first is not None and elapsed > first + DISCOVERY_GRACE_S):
                 waiting = {t for t in waiting if node.count_publishers(subs[t].topic_name) > 0}
                 if elapsed > timeout_s + DELIVERY_TIMEOUT_S:
                     break

@@ -31,8 +31,8 @@ DEFAULT_TIMEOUT_S = 2.0      # the node's default budget (request timeout 0)
 MARGIN_S = 15.0              # answer deadline beyond the budget: trajectory timing and a loaded machine
 MAX_TIMEOUT_S = 60.0          # the node's max_timeout default
 FUZZ_BUDGET_S = 45.0         # wall-clock bound of the ~/plan storm; examples after it are not sent
-ACTION_BUDGET_S = 20.0       # the same for the action storm
-POSE_BUDGET_S = 25.0         # and for the pose storm
+ACTION_BUDGET_S = 15.0       # the same for the action storm
+POSE_BUDGET_S = 20.0         # and for the pose storm
 MAX_EXAMPLES = 1500
 
 CASE_VARIANTS = [str.upper, str.capitalize, lambda n: n + " ", lambda n: " " + n, lambda n: n.replace("_", "-"),

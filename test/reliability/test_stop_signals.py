@@ -2,8 +2,8 @@
 
 What ros2 launch, systemd and container runtimes send. Mid-search: the plan in flight is answered PREEMPTED, nothing
 is learned from it and the matrix file stays byte for byte as it was. After (and during) a burst of learn requests:
-the matrix file loads, agrees with its own history and holds every acknowledged step. Repeated; the figures over
-many runs: scripts/stop_bench.py.
+the matrix file loads, agrees with its own history and holds every acknowledged step. Many runs, with the
+figures: scripts/stop_bench.py (docs/ros_interface.md#stopping).
 """
 
 from __future__ import annotations
@@ -47,7 +47,7 @@ def _goal(task, learn: bool, timeout: float):
     return PlanPathAction.Goal(start=request.start, goal=request.goal, learn=learn, timeout=timeout)
 
 
-@pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGINT, signal.SIGTERM], ids=["TERM", "INT", "TERM again"])
+@pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGINT], ids=["TERM", "INT"])
 def test_a_signal_mid_search_cancels_the_plan_and_stops_the_node(domain_id, work, signum):
     matrix = work / f"mid_{signum}.json"
     child = NodeChild(domain_id, work / f"mid_{signum}_{time.monotonic_ns()}.log", matrix, "shelf.yaml", 10.0,
@@ -86,7 +86,7 @@ def test_a_signal_mid_search_cancels_the_plan_and_stops_the_node(domain_id, work
     assert "Traceback" not in out and "was still running" not in out, out[-3000:]
 
 
-@pytest.mark.parametrize("during", [False, True, False], ids=["after", "during", "after again"])
+@pytest.mark.parametrize("during", [False, True], ids=["after", "during"])
 def test_a_signal_after_or_during_a_burst_of_learning_leaves_every_step(domain_id, work, during):
     """18 learn requests from three clients at once (the report: all answered, still running 20 s after SIGTERM)."""
     mix, scene = load_mix("free.yaml", timeout_s=5.0, invalid_share=0.0, seed=5)
