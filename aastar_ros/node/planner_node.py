@@ -520,6 +520,9 @@ class PlannerNode(Node):
                 raise _Refused(R.GOAL_STATE_INVALID, f"goal is outside the joint limits: {why}")
             goals = goal
         else:
+            why = checker.explain(start)
+            if why:   # before the inverse kinematics, which would take its time for nothing
+                raise _Refused(R.START_STATE_IN_COLLISION, f"start is not a valid state: {why}")
             job.set_phase("ik")
             # A pose in a robot link's frame is taken where that link is at the start (this node has no TF).
             placement = target if frame is None else self.robot.frame_placement(start, frame) * target

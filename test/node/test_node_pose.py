@@ -145,6 +145,8 @@ CASES = [
      ["no joint state"]),
     ("start out of limits", lambda r: pose_request(r, EASY_GOAL, start=(0.0, 0.3, 1.2, 0.0, 2.5, 0.0)),
      R.START_STATE_INVALID, ["joint_5", "upper limit"]),
+    ("start in collision", lambda r: pose_request(r, EASY_GOAL, start=(0.0, 1.9, 1.5, 0.0, 0.0, 0.0)),
+     R.START_STATE_IN_COLLISION, ["link_4", "floor"]),
 ]
 
 

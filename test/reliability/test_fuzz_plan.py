@@ -379,7 +379,7 @@ def pose_codes(oracle, start, frame, tool, position, quaternion, tolerances, tim
     if codes:
         return frozenset(codes)
     if not oracle.margin_checker.is_state_valid(q):
-        return frozenset({R.START_STATE_IN_COLLISION, R.NO_IK_SOLUTION})
+        return frozenset({R.START_STATE_IN_COLLISION})
     return frozenset({R.SUCCESS, R.NO_IK_SOLUTION, R.TIMED_OUT, R.NO_PATH_FOR_MATRIX, R.PLANNING_FAILED})
 
 
