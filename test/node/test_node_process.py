@@ -28,7 +28,8 @@ SCRIPT = Path(sys.executable).with_name("aastar_planner")
 class Child:
     """One aastar_planner process on the harness's domain; its output goes to a file."""
 
-    def __init__(self, ros, tmp_path: Path, matrix: Path, name: str = "aastar_planner", namespace: str = ""):
+    def __init__(self, ros, tmp_path: Path, matrix: Path, name: str = "aastar_planner", namespace: str = "",
+                 extra: tuple[str, ...] = ()):
         assert SCRIPT.is_file(), f"{SCRIPT} missing: the console script is not installed"
         self.log = tmp_path / f"{namespace or 'root'}_{time.monotonic_ns()}.log"
         env = {k: v for k, v in os.environ.items() if k != "_ROS_WHEELS_BOOTSTRAP_COMPLETE"}
@@ -37,6 +38,7 @@ class Child:
                 "-p", "scene_file:=free.yaml", "-p", f"matrix_file:={matrix}"]
         if namespace:
             args += ["-r", f"__ns:=/{namespace}"]
+        args += list(extra)
         self._out = open(self.log, "w")
         self.proc = subprocess.Popen(args, env=env, stdout=self._out, stderr=subprocess.STDOUT)
         self.prefix = f"/{namespace}" if namespace else ""
@@ -149,3 +151,22 @@ def test_two_nodes_sharing_a_file_lose_no_update(ros, tmp_path):
     assert "shared with another running process" in second.output()
     assert "shared with another" not in first.output()
     assert codes == [0, 0]
+
+
+def test_a_urdf_that_cannot_be_planned_for_stops_start_up_with_a_message(ros, tmp_path):
+    """The console script exits 1 and says which element of the robot is at fault."""
+    from aastar_ros.robot.model import MANUTEC_URDF
+
+    urdf = tmp_path / "broken.urdf"
+    urdf.write_text(MANUTEC_URDF.read_text().replace('<joint name="joint_4" type="revolute">',
+                                                     '<joint name="joint_4" type="continuous">'))
+    child = Child(ros, tmp_path, tmp_path / "m.json", extra=("-p", f"urdf_file:={urdf}",
+                                                             "-p", "robot_description_timeout:=0.0"))
+    try:
+        code = child.proc.wait(60)
+    finally:
+        if child.proc.poll() is None:
+            child.proc.kill()
+    out = child.output()
+    assert code == 1, out
+    assert f"aastar_planner: cannot start: {urdf}: joint 'joint_4' on the arm's chain is continuous" in out, out
