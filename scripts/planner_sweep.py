@@ -147,6 +147,7 @@ def main() -> None:
         seed_ompl(1)
         ompl = OmplOptions("rrtconnect", time_limit_s=args.rrtconnect_budget, simplify_time_s=0.0)
     ratios = {}   # (setting, workcell type) -> AA* time / RRTConnect time per task
+    check_ratios = {}   # the same for state checks (Coal calls): the machine's speed does not enter them
     def numbers(text, kind=float):
         return [kind(v) for v in text.split(",")]
 
@@ -180,6 +181,7 @@ def main() -> None:
             planner = JointSpacePlanner(robot, checker, long_rows(robot, rows, step), options=options)
             cells, summed, expansions = [], 0.0, 0
             for task in tasks:
+                checker.reset_counters()
                 t0 = time.perf_counter()
                 solved = None
                 try:
@@ -190,12 +192,15 @@ def main() -> None:
                 except AAStarError as exc:
                     cell = f"failed ({type(exc).__name__})"
                 summed += time.perf_counter() - t0
+                checks = checker.state_checks
                 if rrt_planner is not None:
                     rrt = rrt_planner.plan(np.array(task.start), np.array(task.goal), ompl)
                     if rrt.success:
                         cell += f", RRTConnect {1e3 * rrt.time:.0f} ms"
                         ratios.setdefault((setting, scene), []).append(
                             None if solved is None else solved / rrt.time)
+                        check_ratios.setdefault((setting, scene), []).append(
+                            None if solved is None else checks / max(1, rrt.state_checks))
                 cells.append(f"{task.name}: {cell}")
             total[setting] += summed
             total_expansions[setting] += expansions
@@ -203,14 +208,17 @@ def main() -> None:
                   + " | ".join(cells), flush=True)
     print("total [ms, expansions of the solved tasks]: "
           + ", ".join(f"{label(setting)}: {1e3 * v:.0f}, {total_expansions[setting]}" for setting, v in total.items()))
-    if ratios:
-        print("AA* planning time / RRTConnect solve time per task, median and 90th percentile per workcell type "
+    for table, what in ((ratios, "planning time / RRTConnect solve time"),
+                        (check_ratios, "state checks / RRTConnect's state checks")):
+        if not table:
+            continue
+        print(f"AA* {what} per task, median and 90th percentile per workcell type "
               "(a task AA* did not solve counts as infinitely slow):")
-        kinds = sorted({kind for _, kind in ratios})
+        kinds = sorted({kind for _, kind in table})
         for setting in settings:
             parts = []
             for kind in kinds + ["all"]:
-                values = [np.inf if v is None else v for (s, k), vs in ratios.items()
+                values = [np.inf if v is None else v for (s, k), vs in table.items()
                           if s == setting and (kind == "all" or k == kind) for v in vs]
                 if values:
                     parts.append(f"{kind} {np.median(values):.2f}x / {np.percentile(values, 90):.2f}x")
