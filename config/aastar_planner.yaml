@@ -24,10 +24,10 @@ aastar_planner:
     feedback_rate: 5.0            # Hz, action feedback while planning
     markers:
       robot_poses: 4              # robot poses drawn along each plan on ~/planned_path
-    resolution: 0.1               # rad, step of the initial unit matrix rows
+    resolution: 0.3               # rad, step of the initial unit matrix rows
     motion_check_step: 0.05       # rad, collision checks along a motion
     margin: 0.011                 # m, safety distance to obstacles (> half the 2 cm sample displacement)
-    epsilon: 3.0                  # heuristic inflation of the first solution
+    epsilon: 6.0                  # heuristic inflation of the first solution
     final_epsilon: 1.0            # anytime target
     anytime: false
     timeout: 10.0                 # s, default planning budget (request timeout 0)
@@ -40,7 +40,7 @@ aastar_planner:
     goal_connect_steps: 0.0       # goal region in steps per joint; 0 = every expanded point tries the goal
     bidirectional: true           # a search from the goal takes turns with the forward one; the first path answers
     bidirectional_slice: 100      # expansions per turn
-    bidirectional_after: 1000     # expansions of the forward search alone before the search from the goal starts
+    bidirectional_after: 0        # expansions of the forward search alone before the search from the goal starts
     shortcut: true                # straighten the found path between its own points (checked) before timing it
     learning:
       enabled: true

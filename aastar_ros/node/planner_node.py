@@ -58,6 +58,9 @@ R = PlanPath.Response
 #: IK solutions kept per tool frame as seeds of later pose goals.
 IK_MEMORY = 16
 
+#: The robot planner's defaults, which the planning parameters' defaults are.
+_DEFAULTS = PlannerOptions()
+
 # name: (default, description). The same defaults are in config/aastar_planner.yaml; a test keeps them equal.
 PARAMETERS = {
     "robot_description": ("", "The robot's URDF as text, as launch files pass it; empty = the latched "
@@ -92,12 +95,12 @@ PARAMETERS = {
                                 "it is rejected and the log says why."),
     "feedback_rate": (5.0, "Action feedback messages per second while a goal plans [Hz]."),
     "markers.robot_poses": (4, "Robot poses drawn on ~/planned_path along each plan (start and goal included)."),
-    "resolution": (0.1, "Step of the initial unit matrix rows [rad]."),
+    "resolution": (_DEFAULTS.joint_step, "Step of the initial unit matrix rows [rad]."),
     "motion_check_step": (0.05, "Largest joint step [rad, inf-norm] between collision checks along a motion."),
     "margin": (SAFE_MARGIN, "Safety distance [m] kept between the robot and obstacles; above half the checker's "
                             "2 cm displacement bound per motion sample, every checked motion is collision-free in "
                             "between."),
-    "epsilon": (3.0, "Starting heuristic inflation f = g + epsilon * h (>= 1)."),
+    "epsilon": (_DEFAULTS.epsilon, "Starting heuristic inflation f = g + epsilon * h (>= 1)."),
     "final_epsilon": (1.0, "Anytime target inflation (>= 1, <= epsilon)."),
     "anytime": (False, "Keep improving after the first solution until final_epsilon or the timeout."),
     "timeout": (10.0, "Default planning budget [s] when a request gives timeout 0."),
@@ -117,7 +120,7 @@ PARAMETERS = {
     "bidirectional": (True, "Also search from the goal (rows reversed), in turns with the forward search; the first "
                             "to find a path answers."),
     "bidirectional_slice": (100, "Expansions per turn of the two searches (>= 1)."),
-    "bidirectional_after": (1000, "Expansions the search from the start makes alone before the search from the goal "
+    "bidirectional_after": (_DEFAULTS.bidirectional_after, "Expansions the search from the start makes alone before the search from the goal "
                                   "starts (>= 0): tasks it solves within them cost nothing extra."),
     "shortcut": (True, "Straighten the found path between its own points where the motion check allows, before "
                        "timing it (deterministic; path_points and path_cost stay the search's)."),

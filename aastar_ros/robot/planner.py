@@ -49,8 +49,8 @@ class PlannerOptions:
     portfolio_slice: expansions per turn of a learned matrix and its initial matrix (core.learning.portfolio_run).
     """
 
-    joint_step: float = 0.1
-    epsilon: float = 3.0
+    joint_step: float = 0.3
+    epsilon: float = 6.0
     final_epsilon: float = 1.0
     epsilon_step: float = 0.5
     anytime: bool = False
@@ -63,7 +63,7 @@ class PlannerOptions:
     connect_steps: float = math.inf
     bidirectional: bool = True
     bidirectional_slice: int = 100
-    bidirectional_after: int = 1000
+    bidirectional_after: int = 0
     shortcut: bool = True
     shortcut_rounds: int = 0
     anytime_shortcut_rounds: int = 2

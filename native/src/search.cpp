@@ -528,14 +528,18 @@ class Search {
   Stop budget_hit() {
     if (pause_at >= 0 && expansions >= pause_at) return Stop::Pause;
     if (limit_at >= 0 && expansions >= limit_at) return Stop::MaxExpansions;
-    if (has_deadline_ || has_poll_) {
-      double now = monotonic_now();
-      if (has_deadline_ && now >= deadline_) return Stop::Timeout;
-      if (has_poll_ && now >= next_poll_) {
-        next_poll_ = now + period_;
-        nb::gil_scoped_acquire gil;
-        if (!truthy(poll_())) return Stop::Canceled;
-      }
+    double now = monotonic_now();
+    if (has_deadline_ && now >= deadline_) return Stop::Timeout;
+    if (has_poll_ && now >= next_poll_) {
+      next_poll_ = now + period_;
+      nb::gil_scoped_acquire gil;
+      if (!truthy(poll_())) return Stop::Canceled;
+    }
+    if (now >= next_signals_) {
+      // Python runs signal handlers only between bytecodes: give them their turn (Ctrl-C, a SIGTERM handler).
+      next_signals_ = now + kSignalPeriod;
+      nb::gil_scoped_acquire gil;
+      if (PyErr_CheckSignals() != 0) throw nb::python_error();
     }
     return Stop::None;
   }
@@ -679,7 +683,8 @@ class Search {
   // clock (read at each improve call)
   nb::object clock_, poll_;
   bool has_deadline_ = false, has_poll_ = false;
-  double deadline_ = 0.0, period_ = 0.02, next_poll_ = 0.0;
+  double deadline_ = 0.0, period_ = 0.02, next_poll_ = 0.0, next_signals_ = 0.0;
+  static constexpr double kSignalPeriod = 0.02;   // s between two chances for Python's signal handlers
   // nodes
   std::vector<int64_t> keys_;
   std::vector<double> g_, guide_val_;

@@ -111,3 +111,4 @@ def test_a_goal_ringed_by_walls_is_exhausted_alike():
     assert _answer("python", *args)[0] == "SearchExhaustedError"
     assert _answer("python", *args) == _answer("native", *args)
     assert not math.isnan(_answer("native", *args)[1]["expansions"])
+

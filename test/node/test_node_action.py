@@ -33,10 +33,11 @@ def _goal(start, goal, learn=False, timeout=5.0):
 
 @pytest.fixture(scope="module")
 def shelf(ros, tmp_path_factory):
-    """An anytime node in the shelf: every plan improves its bound until epsilon 1 or the budget."""
+    """An anytime node in the shelf on the fine lattice (0.1 rad): every plan improves its bound until epsilon 1 or
+    the budget."""
     matrix = tmp_path_factory.mktemp("action") / "matrix.json"
     logs = LogWatch(ros, "aastar_planner")
-    node = ros.start_planner(namespace="act", scene_file="shelf.yaml", anytime=True, max_concurrent_goals=2,
+    node = ros.start_planner(namespace="act", scene_file="shelf.yaml", anytime=True, max_concurrent_goals=2, resolution=0.1,
                              feedback_rate=5.0, matrix_file=str(matrix))
     action = action_client(ros.client_node, PlanPathAction, "/act/aastar_planner/plan_path")
     assert action.wait_for_server(timeout_sec=10.0)

@@ -173,6 +173,7 @@ def test_node_still_plans_after_the_errors(planner):
 
 def test_goal_region_parameter_reaches_the_planner_and_is_validated(ros, planner, tmp_path):
     from aastar_ros.node.planner_node import ConfigError
+    from aastar_ros.robot.planner import PlannerOptions
 
     default, _client = planner
     assert math.isinf(default.planner_options.connect_steps)       # 0.0 = every expanded point tries the goal
@@ -180,7 +181,7 @@ def test_goal_region_parameter_reaches_the_planner_and_is_validated(ros, planner
     assert default.planner_options.guide_options.lever == 0.2
     assert default.planner_options.search_options().bidirectional is True
     assert default.planner_options.search_options().bidirectional_slice == 100
-    assert default.planner_options.search_options().bidirectional_after == 1000
+    assert default.planner_options.search_options().bidirectional_after == PlannerOptions().bidirectional_after
     node = ros.start_planner(namespace="region", scene_file="free.yaml", goal_connect_steps=2.0,
                              guide_lever=0.35, bidirectional=False, bidirectional_slice=25, bidirectional_after=0,
                              matrix_file=str(tmp_path / "region.json"))
@@ -208,9 +209,9 @@ def test_goal_region_parameter_reaches_the_planner_and_is_validated(ros, planner
 
 
 def test_a_path_found_from_the_goal_is_sent_from_the_start(ros, tmp_path):
-    """With the search from the goal taking turns from the first expansion, window through_from_right is answered
-    by it (the same plan in-process says so); the node's trajectory still starts exactly at the start, ends exactly
-    at the goal and replays collision-free."""
+    """With the search from the goal taking turns from the first expansion on the fine lattice of 0.1 rad, window
+    through_from_right is answered by it (the same plan in-process says so); the node's trajectory still starts
+    exactly at the start, ends exactly at the goal and replays collision-free."""
     from aastar_ros.robot.checker import SAFE_MARGIN
     from aastar_ros.robot.planner import JointSpacePlanner, PlannerOptions
     from aastar_ros.robot.tasks import load_tasks
@@ -219,11 +220,11 @@ def test_a_path_found_from_the_goal_is_sent_from_the_start(ros, tmp_path):
     task = next(t for t in tasks if t.name == "through_from_right")
     robot = RobotModel.manutec_r2()
     checker = CollisionChecker(robot, tasks.scene(), margin=SAFE_MARGIN)
-    expected = JointSpacePlanner(robot, checker, options=PlannerOptions(bidirectional_after=0, timeout=10.0)).plan(
-        task.start, task.goal)
+    fine = PlannerOptions(bidirectional_after=0, timeout=10.0, joint_step=0.1, epsilon=3.0)
+    expected = JointSpacePlanner(robot, checker, options=fine).plan(task.start, task.goal)
     assert expected.direction == "reverse"
-    node = ros.start_planner(namespace="both", scene_file="window.yaml", bidirectional_after=0,
-                             matrix_file=str(tmp_path / "both.json"))
+    node = ros.start_planner(namespace="both", scene_file="window.yaml", bidirectional_after=0, resolution=0.1,
+                             epsilon=3.0, matrix_file=str(tmp_path / "both.json"))
     try:
         client = ros.client(PlanPath, "/both/aastar_planner/plan")
         response = ros.call(client, plan_request(start=tuple(task.start), goal=tuple(task.goal), timeout=10.0))

@@ -152,12 +152,13 @@ def test_set_obstacles_changes_the_answer_and_markers_follow(ros, learner):
 
 def test_long_plan_does_not_block_other_services(ros, tmp_path):
     """While a long plan runs, set_obstacles and a second, short plan are answered."""
-    node = ros.start_planner("slow", scene_file="shelf.yaml", epsilon=1.0, matrix_file=str(tmp_path / "m.json"))
+    node = ros.start_planner("slow", scene_file="shelf.yaml", epsilon=1.0, resolution=0.1,
+                             matrix_file=str(tmp_path / "m.json"))
     try:
         plan = ros.client(PlanPath, "/slow/aastar_planner/plan")
         set_obstacles = ros.client(SetObstacles, "/slow/aastar_planner/set_obstacles")
         done = threading.Event()
-        # Exact A* (epsilon 1) between shelf compartments: runs into its 2 s budget.
+        # Exact A* (epsilon 1) on the fine lattice (0.1 rad) between shelf compartments: runs into its 2 s budget.
         hard = next(t for t in load_tasks(paths.config_dir() / "tasks" / "shelf.yaml").tasks
                     if t.name == "low_to_upper_front")
         future = plan.call_async(plan_request(start=hard.start, goal=hard.goal, timeout=2.0))

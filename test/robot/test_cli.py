@@ -185,13 +185,15 @@ def test_help_explains_options_with_units(command, units, capsys):
 def test_direction_options_reach_the_planner():
     import argparse
 
+    from aastar_ros.robot.planner import PlannerOptions
+
     from aastar_ros.robot import cli_plan
 
     parser = argparse.ArgumentParser()
     cli_plan.add_arguments(parser)
     default = cli_plan.planner_options(parser.parse_args(["--scene", "free"])).search_options()
     assert default.bidirectional is True and default.bidirectional_slice == 100
-    assert default.bidirectional_after == 1000
+    assert default.bidirectional_after == PlannerOptions().bidirectional_after
     chosen = cli_plan.planner_options(parser.parse_args(["--scene", "free", "--forward-only", "--bidirectional-slice",
                                                          "40", "--bidirectional-after", "0"])).search_options()
     assert chosen.bidirectional is False and chosen.bidirectional_slice == 40 and chosen.bidirectional_after == 0

@@ -179,6 +179,9 @@ IN_FRONT = [0.42, -0.48, 2.2, 1.97, 0.62, -2.72]           # tool ~ (0.59, 0.41,
 BEHIND_NEAR = [0.08, 0.28, 1.2, 2.88, -1.39, 2.08]         # tool ~ (0.93, 0.01, 0.71)
 
 
+#: The fine lattice these guide tests were written on: 0.1 rad rows, epsilon 3, the forward search alone first.
+FINE = dict(joint_step=0.1, epsilon=3.0, bidirectional_after=1000)
+
 @pytest.fixture(scope="module")
 def window(r2, scenes_dir):
     scene = load_scene(scenes_dir / "window.yaml")
@@ -249,12 +252,14 @@ def window_tasks(r2, tasks_dir):
 
 @pytest.fixture(scope="module")
 def window_results(r2, window_tasks):
-    """Plan every window task with the guide on and off; return {(guide, task name): (planner, result)}."""
+    """Plan every window task with the guide on and off on the fine lattice (0.1 rad, epsilon 3, the forward search
+    alone for 1000 expansions), where through_from_front needs fewer expansions than guide_after and
+    through_from_left more; return {(guide, task name): (planner, result)}."""
     scene = window_tasks.scene()
     out = {}
     for guide in (True, False):
         planner = JointSpacePlanner(r2, CollisionChecker(r2, scene, margin=PLAN_MARGIN),
-                                    options=PlannerOptions(timeout=30.0, guide=guide))
+                                    options=PlannerOptions(timeout=30.0, guide=guide, **FINE))
         for task in window_tasks:
             out[guide, task.name] = (planner, planner.plan(np.array(task.start), np.array(task.goal)))
     return out
@@ -292,7 +297,7 @@ def test_the_guide_changes_only_searches_that_outlast_guide_after(window_results
 def test_a_guide_after_beyond_the_search_never_builds_the_grid(r2, window_tasks, window_results):
     task = window_tasks.tasks[0]
     planner = JointSpacePlanner(r2, CollisionChecker(r2, window_tasks.scene(), margin=PLAN_MARGIN),
-                                options=PlannerOptions(timeout=30.0, guide=True, guide_after=10**9))
+                                options=PlannerOptions(timeout=30.0, guide=True, guide_after=10**9, **FINE))
     result = planner.plan(np.array(task.start), np.array(task.goal))
     _p, unguided = window_results[False, task.name]
     assert result.path.tolist() == unguided.path.tolist() and result.expansions == unguided.expansions

@@ -125,3 +125,36 @@ def _every_shape_scene(folder):
 def test_the_compiled_grid_and_wavefront_equal_the_python_ones(r2, scene_file, tmp_path):
     scene = _every_shape_scene(tmp_path) if scene_file == "every shape" else \
         load_scene(config_dir() / "scenes" / scene_file)
+
+
+def test_a_signal_handler_runs_while_the_compiled_search_runs(r2):
+    """Python runs signal handlers between bytecodes only; the compiled search with the compiled checks runs no
+    Python, so it gives them a turn every 20 ms: a handler that raises (Ctrl-C, a SIGTERM handler) stops it."""
+    import signal
+    import threading
+    import time
+
+    from aastar_ros.core import AAStarError
+
+    def handler(signum, frame):
+        raise KeyboardInterrupt
+
+    tasks = load_tasks(config_dir() / "tasks" / "shelf.yaml", r2)
+    task = next(t for t in tasks if t.name == "low_to_upper_front")
+    checker = CollisionChecker(r2, tasks.scene(), margin=SAFE_MARGIN, backend="native")
+    exact = PlannerOptions(epsilon=1.0, joint_step=0.1, guide=False, bidirectional=False, timeout=30.0)
+    planner = JointSpacePlanner(r2, checker, options=exact)
+    previous = signal.signal(signal.SIGUSR1, handler)
+    timer = threading.Timer(0.3, lambda: signal.pthread_kill(threading.main_thread().ident, signal.SIGUSR1))
+    started = time.perf_counter()
+    timer.start()
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            try:
+                planner.plan(task.start, task.goal)
+            except AAStarError as exc:   # the search ended before the signal: the test would prove nothing
+                pytest.fail(f"the exact search ended first: {exc}")
+    finally:
+        timer.cancel()
+        signal.signal(signal.SIGUSR1, previous)
+    assert time.perf_counter() - started < 3.0

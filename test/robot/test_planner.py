@@ -61,7 +61,7 @@ def test_a_one_step_goal_region_plans_free_space_on_the_lattice(r2, tasks_dir):
     result = planner.plan(task.start, task.goal)
     assert result.path_points >= 3 and result.expansions > 1
     # The last step starts within one step of the goal in every joint.
-    assert np.all(np.abs(result.path[-1] - result.path[-2]) <= 0.1 + 1e-9)
+    assert np.all(np.abs(result.path[-1] - result.path[-2]) <= planner.options.joint_step + 1e-9)
 
 
 def test_invalid_start_or_goal_is_explained(r2, scenes_dir):
@@ -134,21 +134,23 @@ def test_a_shortcut_within_the_budget_is_marked_complete(r2, tasks_dir):
 
 
 def test_the_search_from_the_goal_answers_with_a_path_from_the_start(r2, tasks_dir):
-    """Both directions from the first expansion: on window through_from_right the search from the goal finds a path
-    first; the answer runs from the start to the goal, passes the dense re-check and takes fewer expansions than
-    forward alone. With the default head start of the forward search (1000 expansions) the forward one answers."""
+    """Both directions from the first expansion on the fine lattice (0.1 rad, epsilon 3): on window
+    through_from_right the search from the goal finds a path first; the answer runs from the start to the goal,
+    passes the dense re-check and takes fewer expansions than forward alone. With a head start of the forward search
+    of 1000 expansions the forward one answers, exactly as alone."""
     ts = load_tasks(tasks_dir / "window.yaml", r2)
     task = next(t for t in ts if t.name == "through_from_right")
     start, goal = np.array(task.start), np.array(task.goal)
-    both = _plan_and_verify(r2, ts.scene(), start, goal, bidirectional_after=0)
+    fine = dict(joint_step=0.1, epsilon=3.0)
+    both = _plan_and_verify(r2, ts.scene(), start, goal, bidirectional_after=0, **fine)
     assert both.direction == "reverse" and both.rows[0] == CONNECT
-    forward = _plan_and_verify(r2, ts.scene(), start, goal, bidirectional=False)
+    forward = _plan_and_verify(r2, ts.scene(), start, goal, bidirectional=False, **fine)
     assert forward.direction == "forward" and forward.rows[-1] == CONNECT
     assert both.expansions < forward.expansions
     assert sum(both.extra["expansions_by_direction"]) == both.expansions
-    default = _plan_and_verify(r2, ts.scene(), start, goal)
-    np.testing.assert_array_equal(default.path, forward.path)
-    assert default.direction == "forward" and default.extra["expansions_by_direction"] == [forward.expansions, 0]
+    ahead = _plan_and_verify(r2, ts.scene(), start, goal, bidirectional_after=1000, **fine)
+    np.testing.assert_array_equal(ahead.path, forward.path)
+    assert ahead.direction == "forward" and ahead.extra["expansions_by_direction"] == [forward.expansions, 0]
 
 
 def test_several_goals_drop_the_invalid_ones_and_end_at_one_reached(r2, tasks_dir):
@@ -191,7 +193,8 @@ def test_a_planner_run_in_slices_answers_as_one_plan_and_a_monitor_can_stop_it(r
         return False
 
     slow = JointSpacePlanner(r2, CollisionChecker(r2, scene, margin=PLAN_MARGIN),
-                             options=PlannerOptions(timeout=20.0, epsilon=1.0, guide=False, bidirectional=False))
+                             options=PlannerOptions(timeout=20.0, epsilon=1.0, guide=False, bidirectional=False,
+                                                    joint_step=0.1))
     with pytest.raises(PlanCanceledError):
         slow.plan(task.start, task.goal, monitor=stop_at_once)
     assert phases == ["search"]
