@@ -307,8 +307,9 @@ class RoadmapStore:
         width = 8 * self.dof
         for node_id, blob, uses, last_used in conn.execute("SELECT id, q, uses, last_used FROM nodes"):
             if not isinstance(blob, bytes) or len(blob) != width:
-                raise RoadmapStoreError(self.path, f"node {node_id}: q has {len(blob) if isinstance(blob, bytes) else blob!r} "
-                                                   f"bytes, expected {width} ({self.dof} float64)")
+                size = len(blob) if isinstance(blob, bytes) else repr(blob)
+                raise RoadmapStoreError(self.path, f"node {node_id}: q has {size} bytes, expected {width} "
+                                                   f"({self.dof} float64)")
             q = np.frombuffer(blob, dtype="<f8").copy()
             if not np.all(np.isfinite(q)):
                 raise RoadmapStoreError(self.path, f"node {node_id}: q has a non-finite value")

@@ -117,7 +117,11 @@ CASES = [
     ("length mismatch", dict(start_positions=EASY_START[:4]), R.INVALID_ROBOT_STATE, ["6 joint names", "4 positions"]),
     ("NaN", dict(goal=(0.6, math.nan, 1.0, 0.0, 0.8, 0.0)), R.INVALID_ROBOT_STATE, ["joint_2", "nan"]),
     ("infinity", dict(start=(0.0, 0.3, 1.2, -math.inf, 0.5, 0.0)), R.INVALID_ROBOT_STATE, ["joint_4", "inf"]),
-    ("empty start", dict(start_names=(), start=()), R.INVALID_ROBOT_STATE, ["missing"]),
+    ("empty goal", dict(goal_names=(), goal=()), R.INVALID_ROBOT_STATE, ["goal", "missing"]),
+    # An empty start means the current state: none was published on this module's domain.
+    ("empty start, no joint state", dict(start_names=(), start=()), R.ROBOT_STATE_STALE, ["no joint state"]),
+    ("start positions without names", dict(start_names=(), start=EASY_START[:0], start_positions=EASY_START),
+     R.INVALID_ROBOT_STATE, ["no joint names"]),
     ("start above limit", dict(start=(0.0, 0.3, 1.2, 0.0, 2.5, 0.0)), R.START_STATE_INVALID,
      ["joint_5", "upper limit", "1.920"]),
     ("goal below limit", dict(goal=(-3.1, 0.5, 1.0, 0.0, 0.8, 0.0)), R.GOAL_STATE_INVALID,
@@ -169,6 +173,7 @@ def test_node_still_plans_after_the_errors(planner):
 
 def test_goal_region_parameter_reaches_the_planner_and_is_validated(ros, planner, tmp_path):
     from aastar_ros.node.planner_node import ConfigError
+    from aastar_ros.robot.planner import PlannerOptions
 
     default, _client = planner
     assert math.isinf(default.planner_options.connect_steps)       # 0.0 = every expanded point tries the goal
@@ -176,7 +181,7 @@ def test_goal_region_parameter_reaches_the_planner_and_is_validated(ros, planner
     assert default.planner_options.guide_options.lever == 0.2
     assert default.planner_options.search_options().bidirectional is True
     assert default.planner_options.search_options().bidirectional_slice == 100
-    assert default.planner_options.search_options().bidirectional_after == 1000
+    assert default.planner_options.search_options().bidirectional_after == PlannerOptions().bidirectional_after
     node = ros.start_planner(namespace="region", scene_file="free.yaml", goal_connect_steps=2.0,
                              guide_lever=0.35, bidirectional=False, bidirectional_slice=25, bidirectional_after=0,
                              matrix_file=str(tmp_path / "region.json"))
@@ -204,9 +209,9 @@ def test_goal_region_parameter_reaches_the_planner_and_is_validated(ros, planner
 
 
 def test_a_path_found_from_the_goal_is_sent_from_the_start(ros, tmp_path):
-    """With the search from the goal taking turns from the first expansion, window through_from_right is answered
-    by it (the same plan in-process says so); the node's trajectory still starts exactly at the start, ends exactly
-    at the goal and replays collision-free."""
+    """With the search from the goal taking turns from the first expansion on the fine lattice of 0.1 rad, window
+    through_from_right is answered by it (the same plan in-process says so); the node's trajectory still starts
+    exactly at the start, ends exactly at the goal and replays collision-free."""
     from aastar_ros.robot.checker import SAFE_MARGIN
     from aastar_ros.robot.planner import JointSpacePlanner, PlannerOptions
     from aastar_ros.robot.tasks import load_tasks
@@ -215,11 +220,11 @@ def test_a_path_found_from_the_goal_is_sent_from_the_start(ros, tmp_path):
     task = next(t for t in tasks if t.name == "through_from_right")
     robot = RobotModel.manutec_r2()
     checker = CollisionChecker(robot, tasks.scene(), margin=SAFE_MARGIN)
-    expected = JointSpacePlanner(robot, checker, options=PlannerOptions(bidirectional_after=0, timeout=10.0)).plan(
-        task.start, task.goal)
+    fine = PlannerOptions(bidirectional_after=0, timeout=10.0, joint_step=0.1, epsilon=3.0)
+    expected = JointSpacePlanner(robot, checker, options=fine).plan(task.start, task.goal)
     assert expected.direction == "reverse"
-    node = ros.start_planner(namespace="both", scene_file="window.yaml", bidirectional_after=0,
-                             matrix_file=str(tmp_path / "both.json"))
+    node = ros.start_planner(namespace="both", scene_file="window.yaml", bidirectional_after=0, resolution=0.1,
+                             epsilon=3.0, matrix_file=str(tmp_path / "both.json"))
     try:
         client = ros.client(PlanPath, "/both/aastar_planner/plan")
         response = ros.call(client, plan_request(start=tuple(task.start), goal=tuple(task.goal), timeout=10.0))
@@ -231,3 +236,27 @@ def test_a_path_found_from_the_goal_is_sent_from_the_start(ros, tmp_path):
     np.testing.assert_array_equal(pos[0], task.start)
     np.testing.assert_array_equal(pos[-1], task.goal)
     _assert_replays_collision_free(response.trajectory, CollisionChecker(robot, tasks.scene()))
+
+
+def test_the_action_result_is_the_service_answer(ros, planner):
+    """~/plan_path takes the request as its goal and gives the response as its result: the same plan."""
+    from action_msgs.msg import GoalStatus
+    from aastar_ros.node.client import action_client
+
+    from aastar_interfaces.action import PlanPath as PlanPathAction
+    from node_harness import ActionCall
+
+    node, client = planner
+    request = plan_request(start=(-1.0, 0.2, 1.5, 0.5, 0.5, 0.5), goal=(1.2, 0.6, 0.8, -0.5, 1.0, -0.5))
+    answer = ros.call(client, request)
+    action = action_client(ros.client_node, PlanPathAction, "/aastar_planner/plan_path")
+    ros.keep(action)
+    assert action.wait_for_server(timeout_sec=10.0)
+    goal = PlanPathAction.Goal(**{f: getattr(request, f) for f in PlanPathAction.Goal.get_fields_and_field_types()})
+    call = ActionCall(action, goal)
+    status, result = call.result()
+    assert answer.error_code == R.SUCCESS and status == GoalStatus.STATUS_SUCCEEDED, (answer.message, result.message)
+    for field in ("error_code", "expansions", "reference_points", "path_points", "path_cost", "epsilon",
+                  "matrix_used", "validity_checks", "learning_step", "start_source"):
+        assert getattr(result, field) == getattr(answer, field), field
+    assert [p.positions for p in result.trajectory.points] == [p.positions for p in answer.trajectory.points]

@@ -1,4 +1,5 @@
-"""The roadmap through the node over DDS: answered again from it, its markers, ~/reset_roadmap, a restart, a bad file."""
+"""The roadmap through the node over DDS: answered again from it, its markers, ~/reset_roadmap, a restart, a bad
+file."""
 
 from __future__ import annotations
 
@@ -33,7 +34,7 @@ def contact():
 
 
 def sure(node):
-    """Give the node's roadmap query a head start it never uses up: the answer does not depend on the machine's speed."""
+    """Give the node's roadmap query a head start it never uses up: who answers does not depend on the machine."""
     node.experience.options = ExperienceOptions(plain_first=0, head_start=5.0)
     return node
 
