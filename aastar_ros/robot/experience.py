@@ -424,7 +424,7 @@ class Experience:
                         return self._answered(query, run, began)
                     if monitor is not None and monitor(replace(run.progress(), phase="roadmap")) is False:
                         raise PlanCanceledError(f"canceled in the roadmap query after {query.time:.3f} s",
-                                                run.run.stats())
+                                                {"expansions": int(run.expansions)})
             if query is None or query.finished:
                 done = run.advance(None)
                 continue

@@ -37,8 +37,10 @@ def shelf(ros, tmp_path_factory):
     the budget."""
     matrix = tmp_path_factory.mktemp("action") / "matrix.json"
     logs = LogWatch(ros, "aastar_planner")
+    # Without the roadmap: it would answer the tasks asked before from their paths, with no search to follow,
+    # cancel or learn from (docs/roadmap.md).
     node = ros.start_planner(namespace="act", scene_file="shelf.yaml", anytime=True, max_concurrent_goals=2, resolution=0.1,
-                             feedback_rate=5.0, matrix_file=str(matrix))
+                             feedback_rate=5.0, matrix_file=str(matrix), **{"roadmap.enabled": False})
     action = action_client(ros.client_node, PlanPathAction, "/act/aastar_planner/plan_path")
     assert action.wait_for_server(timeout_sec=10.0)
     ros.keep(action)
