@@ -160,15 +160,16 @@ def test_several_goals_match_the_best_single_goal_oracle(p, which):
         with pytest.raises(InvalidGoalError):
             plan(*args, opts)
         return
-    if math.isinf(min(best)):
+    # The oracles are of the forward lattice; a search from a goal walks the lattice anchored at that goal, whose
+    # points differ, so it may reach the start where the forward one cannot, at a cost of its own lattice.
+    if math.isinf(min(best)) and not opts.bidirectional:
         with pytest.raises(SearchExhaustedError):
             plan(*args, opts)
         return
     try:
         result = plan(*args, opts)
     except SearchExhaustedError:
-        # Only the exact forward search must see every goal; the searches from goals are limited to their own.
-        assert opts.bidirectional, "a search over every goal ran dry although one is reachable"
+        assert opts.bidirectional or math.isinf(min(best)), "a search over every goal ran dry although one is reachable"
         return
     reached = result.goal_index
     check_path(result, matrix, p["start"], goals[reached], world.cell_free, world.is_motion_valid, q, None, region)
@@ -176,8 +177,6 @@ def test_several_goals_match_the_best_single_goal_oracle(p, which):
         assert result.cost <= result.epsilon * min(best) * (1 + 1e-9) + 1e-9
         if opts.epsilon == 1.0 or opts.anytime:
             assert math.isclose(result.cost, min(best), rel_tol=1e-9, abs_tol=1e-9)
-    else:
-        assert result.cost <= result.epsilon * best[reached] * (1 + 1e-9) + 1e-9
 
 
 # -- the portfolio ----------------------------------------------------------------------------------------------
