@@ -35,9 +35,8 @@ aastar_planner:
     velocity_scaling: 0.5
     acceleration_scaling: 0.5
     trajectory:
-      verify_step: 0.0125         # rad, checks along the interpolated trajectory
-      limit_tolerance: 0.02
-      headroom: 0.95
-      rate_retries: 2
-      stop_at_corners: true
-      max_attempts: 4
+      max_deviation: 0.011        # m, farthest a robot point of a blended corner strays from the checked path; 0 = stop
+      verify_step: 0.0125         # rad, checks along the interpolated trajectory (and <= 2 cm robot travel between)
+      limit_tolerance: 0.01       # relative velocity/acceleration excess the check accepts (rounding only)
+      blend_retries: 1            # smaller blends (a quarter of the deviation) at a corner whose blend fails the check
+      stop_at_corners: true       # then stop at that corner; false = refuse the trajectory

@@ -37,9 +37,9 @@ from ..robot.model import RobotModel
 from ..robot.guide import GuideOptions, WorkspaceGrid
 from ..robot.planner import JointSpacePlanner, PlannerOptions
 from ..robot.scene import Scene, load_scene
+from ..robot.trajectory import TrajectoryError, TrajectoryOptions, load_joint_limits, time_parameterize
 from . import conversions
 from .matrix_store import MatrixStore, default_matrix_file
-from .trajectory import TrajectoryError, TrajectoryOptions, load_joint_limits, time_parameterize
 
 NODE_NAME = "aastar_planner"
 R = PlanPath.Response
@@ -91,28 +91,26 @@ PARAMETERS = {
     "learning.max_weight": (10.0, "Upper limit of any weight; 0 = no limit."),
     "velocity_scaling": (0.5, "Factor (0, 1] on the joint velocity limits used for timing."),
     "acceleration_scaling": (0.5, "Factor (0, 1] on the joint acceleration limits used for timing."),
-    "trajectory.verify_step": (0.0125, "Largest joint step [rad, inf-norm] between states checked along the "
-                                       "interpolated trajectory (finer than motion_check_step)."),
-    "trajectory.limit_tolerance": (0.02, "Relative velocity/acceleration excess accepted by the check."),
-    "trajectory.headroom": (0.95, "Factor on the limits handed to toppra, so the interpolated motion stays within them."),
-    "trajectory.rate_retries": (2, "Retries of one geometric path with 15 % less headroom after a velocity or "
-                                   "acceleration excess."),
-    "trajectory.stop_at_corners": (True, "Last resort when no smooth trajectory passes the check: straight lines, "
-                                         "at rest at each corner of the path."),
-    "trajectory.max_attempts": (4, "Smooth geometric paths tried (spline through corners, every point, denser) "
-                                  "before the last resort: straight lines, at rest at each corner."),
+    "trajectory.max_deviation": (TrajectoryOptions().max_deviation_m,
+                                 "Largest distance [m] any robot point of a blended corner strays from the checked "
+                                 "path (bounded through the checker's lever arms); 0 = stop at every corner."),
+    "trajectory.verify_step": (TrajectoryOptions().verify_step_rad,
+                               "Largest joint step [rad, inf-norm] between states checked along the interpolated "
+                               "trajectory (finer than motion_check_step); no robot point moves more than the "
+                               "checker's max_displacement (2 cm) between them either."),
+    "trajectory.limit_tolerance": (TrajectoryOptions().limit_tolerance,
+                                   "Relative velocity/acceleration excess accepted by the check (rounding only: the "
+                                   "trajectory meets its limits exactly)."),
+    "trajectory.blend_retries": (TrajectoryOptions().blend_retries,
+                                 "Smaller blends (a quarter of the deviation each) tried at a corner whose blend "
+                                 "fails the check."),
+    "trajectory.stop_at_corners": (TrajectoryOptions().stop_at_corners,
+                                   "After those, stop at such a corner (the motion then follows the checked path "
+                                   "there); false = refuse the trajectory."),
 }
 
 _TYPES = {bool: ParameterType.PARAMETER_BOOL, int: ParameterType.PARAMETER_INTEGER,
           float: ParameterType.PARAMETER_DOUBLE, str: ParameterType.PARAMETER_STRING}
-
-
-def np_path_for_warmup(robot: RobotModel):
-    """Return a short straight path at the middle of the joint ranges."""
-    import numpy as np
-
-    mid = (robot.lower + robot.upper) / 2
-    return np.vstack([mid, mid + 0.01])
 
 
 def names_code(code: int) -> str:
@@ -173,12 +171,14 @@ class PlannerNode(Node):
         if p["trajectory.verify_step"] >= p["motion_check_step"]:
             raise ConfigError(f"trajectory.verify_step ({p['trajectory.verify_step']} rad) must be finer than "
                               f"motion_check_step ({p['motion_check_step']} rad)")
-        self.trajectory_options = TrajectoryOptions(verify_step_rad=p["trajectory.verify_step"],
-                                                    limit_tolerance=p["trajectory.limit_tolerance"],
-                                                    max_attempts=p["trajectory.max_attempts"],
-                                                    headroom=p["trajectory.headroom"],
-                                                    rate_retries=p["trajectory.rate_retries"],
-                                                    stop_at_corners=p["trajectory.stop_at_corners"])
+        try:
+            self.trajectory_options = TrajectoryOptions(max_deviation_m=p["trajectory.max_deviation"],
+                                                        verify_step_rad=p["trajectory.verify_step"],
+                                                        limit_tolerance=p["trajectory.limit_tolerance"],
+                                                        blend_retries=p["trajectory.blend_retries"],
+                                                        stop_at_corners=p["trajectory.stop_at_corners"])
+        except ValueError as exc:
+            raise ConfigError(f"trajectory parameters: {exc}") from None
         if not p["goal_connect_steps"] >= 0:
             raise ConfigError(f"goal_connect_steps must be >= 0 (0 = every point), got {p['goal_connect_steps']}")
         if not (p["guide_lever"] > 0 and math.isfinite(p["guide_lever"])):
@@ -230,12 +230,6 @@ class PlannerNode(Node):
                             callback_group=self._admin_group)
         self.create_service(Trigger, "~/reset_matrix", self._on_reset_matrix, callback_group=self._admin_group)
         self._publish_markers()
-        # Import and exercise toppra now, so the first request does not pay for it (about a second).
-        try:
-            time_parameterize(np_path_for_warmup(self.robot), self.limits, lambda q: True, lambda q: None,
-                              self.trajectory_options)
-        except TrajectoryError:
-            pass   # only the warm-up; strict settings may refuse even this short move
         self.get_logger().info(
             f"ready: robot {self.robot.name} ({', '.join(self.names)}), scene {scene_path} "
             f"({len(scene.obstacles)} obstacles), matrix {self.matrix_file} at learning step {self.store.learned.step}")
@@ -332,8 +326,7 @@ class PlannerNode(Node):
 
         searched = time.perf_counter()
         try:
-            traj = time_parameterize(result.final_path, self.limits, checker.is_state_valid, checker.explain,
-                                     self.trajectory_options)
+            traj = time_parameterize(result.final_path, self.limits, checker, self.trajectory_options)
         except TrajectoryError as exc:
             response.planning_time = time.perf_counter() - started
             return self._fail(response, R.PLANNING_FAILED, f"path found but refused: {exc}")

@@ -167,6 +167,11 @@ class CollisionChecker:
         return CollisionChecker(self.robot, scene, margin=self.margin, resolution=self.resolution,
                                 self_margin=self.self_margin, max_displacement=self.max_displacement)
 
+    def without_margin(self) -> "CollisionChecker":
+        """Return a checker of the same robot, scene and sampling that refuses contact only (both margins 0)."""
+        return CollisionChecker(self.robot, self.scene, margin=0.0, resolution=self.resolution, self_margin=0.0,
+                                max_displacement=self.max_displacement)
+
 
     # -- counters ---------------------------------------------------------------------------------------------------
 

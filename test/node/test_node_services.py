@@ -194,15 +194,16 @@ def test_no_path_for_matrix(ros, tmp_path):
 
 
 def test_planning_failed_when_no_trajectory_passes_the_check(ros, tmp_path):
-    """Limits at full value, no tolerance, no retries: toppra's grid-point limits are exceeded in between."""
-    node = ros.start_planner("strict", scene_file="free.yaml", matrix_file=str(tmp_path / "m.json"),
-                             **{"trajectory.max_attempts": 1, "trajectory.stop_at_corners": False,
-                                "trajectory.headroom": 1.0, "trajectory.rate_retries": 0,
-                                "trajectory.limit_tolerance": 0.0})
+    """Blends allowed to stray 1 m, no smaller blend, no stop: around the table's box they cut through it."""
+    task = load_tasks(paths.config_dir() / "tasks" / "table.yaml").tasks[0]
+    node = ros.start_planner("strict", scene_file="table.yaml", matrix_file=str(tmp_path / "m.json"),
+                             **{"trajectory.max_deviation": 1.0, "trajectory.blend_retries": 0,
+                                "trajectory.stop_at_corners": False})
     try:
-        response = ros.call(ros.client(PlanPath, "/strict/aastar_planner/plan"), plan_request(learn=True))
+        response = ros.call(ros.client(PlanPath, "/strict/aastar_planner/plan"),
+                            plan_request(start=task.start, goal=task.goal, learn=True))
         assert response.error_code == R.PLANNING_FAILED, response.message
-        assert "exceeds its limit" in response.message and "joint_" in response.message
+        assert "passes an invalid state" in response.message and "obstacle" in response.message
         assert len(response.trajectory.points) == 0
         assert response.learning_step == 0, "a refused plan must not be learned from"
     finally:

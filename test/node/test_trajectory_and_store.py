@@ -15,12 +15,12 @@ from aastar_ros import paths
 from aastar_ros.core import (AdaptiveMatrix, LearnedMatrix, LearningRule, PlanResult, load_matrix, save_matrix)
 from aastar_ros.node import conversions
 from aastar_ros.node.matrix_store import MatrixStore
-from aastar_ros.node.trajectory import (LimitsFileError, Trajectory, TrajectoryError, TrajectoryOptions, interpolate,
-                                        load_joint_limits, time_parameterize, verify_trajectory)
-from aastar_ros.robot.checker import CollisionChecker
+from aastar_ros.robot.checker import SAFE_MARGIN, CollisionChecker
 from aastar_ros.robot.model import RobotModel
 from aastar_ros.robot.planner import JointSpacePlanner
 from aastar_ros.robot.scene import load_scene
+from aastar_ros.robot.trajectory import (LimitsFileError, Trajectory, TrajectoryError, TrajectoryOptions,
+                                         load_joint_limits, replay, time_parameterize, verify_trajectory)
 
 JOINTS = tuple(f"joint_{i}" for i in range(1, 7))
 
@@ -49,16 +49,17 @@ def free(robot):
 # -- trajectories ------------------------------------------------------------------------------------------------
 
 
-def test_planned_path_becomes_a_verified_trajectory(robot, limits, table):
+def test_planned_path_becomes_a_verified_trajectory(robot, limits):
+    table = CollisionChecker(robot, load_scene(paths.config_dir() / "scenes" / "table.yaml"), margin=SAFE_MARGIN)
     start, goal = (-0.37, 0.12, 1.77, 0.98, 0.71, 0.63), (0.38, -0.24, 2.3, 0.61, -0.15, 1.19)
     result = JointSpacePlanner(robot, table).plan(start, goal)
-    traj = time_parameterize(result.path, limits, table.is_state_valid, table.explain)
+    traj = time_parameterize(result.final_path, limits, table)
     assert tuple(traj.positions[0]) == start and tuple(traj.positions[-1]) == goal
     assert np.all(traj.velocities[0] == 0) and np.all(traj.velocities[-1] == 0)
-    pos, vel, acc = interpolate(traj, 0.005)
-    assert np.all(np.abs(vel) <= limits.velocity * 1.02)
-    assert np.all(np.abs(acc) <= limits.acceleration * 1.02)
-    assert all(table.explain(q) is None for q in pos[::3])
+    rep = replay(traj, 0.005)
+    assert np.all(rep.velocity_peak <= limits.velocity * 1.001)
+    assert np.all(rep.acceleration_peak <= limits.acceleration * 1.001)
+    assert all(table.explain(q) is None for q in rep.positions[::3])
     # No joint can cover its distance faster than at its velocity limit.
     bound = float(np.max(np.abs(np.array(goal) - np.array(start)) / limits.velocity))
     assert traj.duration >= bound
@@ -68,7 +69,7 @@ def test_verifier_refuses_a_trajectory_too_fast(limits, free):
     q0 = np.array([0.0, 0.3, 1.2, 0.0, 0.5, 0.0])
     q1 = q0 + np.array([1.0, 0, 0, 0, 0, 0])
     traj = Trajectory(np.array([0.0, 0.2]), np.vstack([q0, q1]), np.zeros((2, 6)))   # 5 rad/s average
-    report = verify_trajectory(traj, limits, free.is_state_valid, free.explain, TrajectoryOptions())
+    report = verify_trajectory(traj, limits, free)
     assert not report.ok and "joint_1" in report.reason and "exceeds its limit" in report.reason
 
 
@@ -80,23 +81,31 @@ def test_verifier_refuses_a_trajectory_through_an_obstacle(robot, limits):
     assert checker.explain(mid) and checker.explain(q0) is None
     # Ends valid and slow, but the middle point dips into the floor.
     traj = Trajectory(np.array([0.0, 10.0, 20.0]), np.vstack([q0, mid, q1]), np.zeros((3, 6)))
-    report = verify_trajectory(traj, limits, checker.is_state_valid, checker.explain, TrajectoryOptions())
+    report = verify_trajectory(traj, limits, checker)
     assert not report.ok and "floor" in report.reason and report.kind == "collision"
+    assert set(report.bad_intervals.tolist()) == {0, 1} and not checker.states_valid(report.bad_states).any()
 
 
 def test_verifier_refuses_a_moving_last_point(limits, free):
     q0 = np.array([0.0, 0.3, 1.2, 0.0, 0.5, 0.0])
     traj = Trajectory(np.array([0.0, 1.0]), np.vstack([q0, q0 + 0.01]), np.vstack([np.zeros(6), np.full(6, 0.01)]))
-    report = verify_trajectory(traj, limits, free.is_state_valid, free.explain, TrajectoryOptions())
+    report = verify_trajectory(traj, limits, free)
     assert not report.ok and "rest" in report.reason
 
 
-def test_refusal_names_every_attempt(robot, limits, free):
-    strict = TrajectoryOptions(max_attempts=1, stop_at_corners=False, headroom=1.0, rate_retries=0,
-                               limit_tolerance=0.0)
-    path = np.array([[0.0, 0.3, 1.2, 0.0, 0.5, 0.0], [0.6, 0.3, 1.2, 0.0, 0.5, 0.0], [0.6, 0.5, 1.0, 0.0, 0.8, 0.0]])
-    with pytest.raises(TrajectoryError, match="spline through 3 waypoints, headroom 1.00"):
-        time_parameterize(path, limits, free.is_state_valid, free.explain, strict)
+def test_refusal_names_the_attempt_and_the_bodies(robot, limits, free):
+    """A path whose corner is in the floor: no blend helps, the refusal says where and which bodies."""
+    path = np.array([[0.0, 0.0, 0.0, 0.0, 0.0, 0.0], [0.0, 2.0, 0.0, 0.0, 0.0, 0.0], [0.0, 1.95, 0.0, 0.0, 0.0, 0.0]])
+    with pytest.raises(TrajectoryError, match="attempt 1 \\(1 corners, 0 at rest\\): cubic interpolation passes an "
+                                              "invalid state between points .*floor.*the planned path itself fails"):
+        time_parameterize(path, limits, free)
+
+
+def test_options_refuse_impossible_values():
+    for bad in (dict(max_deviation_m=-0.001), dict(max_deviation_m=math.inf), dict(verify_step_rad=0.0),
+                dict(limit_tolerance=0.5), dict(blend_retries=-1), dict(blend_retries=1.5)):
+        with pytest.raises(ValueError, match=next(iter(bad))):
+            TrajectoryOptions(**bad)
 
 
 def test_joint_limits_file_errors_name_the_joint(robot, tmp_path):

@@ -7,7 +7,7 @@ import numpy as np
 from aastar_ros import paths
 from aastar_ros.node.conversions import trajectory_arrays
 from aastar_ros.node.planner_node import PARAMETERS
-from aastar_ros.node.trajectory import Trajectory, TrajectoryOptions, load_joint_limits, verify_trajectory
+from aastar_ros.robot.trajectory import Trajectory, TrajectoryOptions, load_joint_limits, verify_trajectory
 from aastar_ros.robot.checker import CollisionChecker
 from aastar_ros.robot.model import RobotModel
 from aastar_ros.robot.scene import load_scene
@@ -47,6 +47,6 @@ class Oracle:
             return f"first point {positions[0]} is not the start {start}"
         if goal is not None and not np.array_equal(positions[-1], np.asarray(goal, float)):
             return f"last point {positions[-1]} is not the goal {goal}"
-        report = verify_trajectory(Trajectory(times, positions, velocities), self.limits, self.checker.is_state_valid,
-                                   self.checker.explain, TrajectoryOptions())
+        report = verify_trajectory(Trajectory(times, positions, velocities), self.limits, self.checker,
+                                   TrajectoryOptions())
         return None if report.ok else report.reason

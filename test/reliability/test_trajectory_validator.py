@@ -1,4 +1,4 @@
-"""The validator every outgoing trajectory passes (node/trajectory.py) refuses deliberately bad trajectories."""
+"""The validator every outgoing trajectory passes (robot/trajectory.py) refuses deliberately bad trajectories."""
 
 from __future__ import annotations
 
@@ -7,8 +7,8 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from aastar_ros.node.trajectory import (Trajectory, TrajectoryError, TrajectoryOptions, time_parameterize,
-                                        verify_trajectory)
+from aastar_ros.robot.trajectory import (Trajectory, TrajectoryError, TrajectoryOptions, time_parameterize,
+                                         verify_trajectory)
 from aastar_ros.robot.planner import JointSpacePlanner
 from aastar_ros.robot.scene import Obstacle, Scene
 from rel_helpers import Oracle
@@ -26,12 +26,12 @@ def setting():
     centre = free.robot.frame_position(path[len(path) // 2], "load_point")
     blocked = free.with_scene(Scene((FLOOR, Obstacle(name="blocker", shape="box", params=(0.3, 0.3, 0.3),
                                                      xyz=tuple(float(v) for v in centre), rpy=(0.0, 0.0, 0.0)))))
-    good = time_parameterize(path, free.limits, free.checker.is_state_valid, free.checker.explain, OPTIONS)
+    good = time_parameterize(path, free.limits, free.checker, OPTIONS)
     return free, blocked, path, good
 
 
 def _verify(oracle, traj):
-    return verify_trajectory(traj, oracle.limits, oracle.checker.is_state_valid, oracle.checker.explain, OPTIONS)
+    return verify_trajectory(traj, oracle.limits, oracle.checker, OPTIONS)
 
 
 def test_a_good_trajectory_passes(setting):
@@ -50,7 +50,7 @@ def test_through_an_obstacle_is_refused_naming_the_bodies(setting):
 def test_the_node_pipeline_refuses_a_path_through_an_obstacle(setting):
     _, blocked, path, _ = setting
     with pytest.raises(TrajectoryError, match="obstacle 'blocker'"):
-        time_parameterize(path, blocked.limits, blocked.checker.is_state_valid, blocked.checker.explain, OPTIONS)
+        time_parameterize(path, blocked.limits, blocked.checker, OPTIONS)
 
 
 def test_over_a_velocity_limit_is_refused_naming_the_joint(setting):

@@ -1,0 +1,541 @@
+"""Time a checked joint-space path within the joint limits and replay it as a controller does before it is sent.
+
+The planner's path is a polyline whose every segment was checked. It is timed as it stands: straight lines at
+the velocity and acceleration limits, joined at each corner by a parabolic blend (every joint at constant
+acceleration) whose deviation from the polyline is bounded in metres of robot motion. The trajectory is then
+made of pieces of constant joint acceleration only, and its points sit where the acceleration switches: a
+joint_trajectory_controller given positions and velocities interpolates cubic Hermite between points, which
+reproduces such pieces exactly, so the motion it commands is the one designed here, with no overshoot of the
+limits. Before anything is sent the controller's interpolation is replayed from the points themselves and
+checked densely (joint limits, velocity and acceleration bounds, collisions in one batch call). A corner whose
+blend fails the check gets a smaller blend and, last, a stop. Background and figures: docs/trajectory.md.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Protocol, Sequence
+
+import numpy as np
+import yaml
+
+#: Shortest piece [s] between two trajectory points, about a controller's period. Times go out in whole
+#: nanoseconds, and a cubic through two points h apart turns a time error of 0.5 ns at v rad/s into an
+#: acceleration error of about 6 v 0.5 ns / h^2: 0.02 rad/s^2 at 1 ms and 5 rad/s, 45 rad/s^2 at 10 us.
+MIN_PIECE_S = 1e-3
+
+#: Interior path points closer than this [rad] to the previous point are dropped; a path shorter than this in
+#: all is a move of two points at rest.
+MIN_SEGMENT_RAD = 1e-4
+
+
+class TrajectoryError(Exception):
+    """The path cannot be turned into a trajectory that stays within limits and collision-free."""
+
+
+class LimitsFileError(ValueError):
+    """A joint limits file is unreadable or lacks a planned joint's limits."""
+
+
+class StateChecker(Protocol):
+    """What the trajectory step needs of a collision checker (robot.checker.CollisionChecker has it).
+
+    levers: per joint, how far any robot point moves per unit of joint motion [m/rad].
+    max_displacement: optional; largest robot-point travel [m] between checked states (None = joint step only).
+    margin: obstacle margin [m]. is_motion_valid, without_margin, margin and max_displacement serve only the
+    rare straight part that comes inside the margin between the planner's samples (time_parameterize).
+    """
+
+    levers: np.ndarray
+
+    def states_valid(self, qs: np.ndarray) -> np.ndarray:
+        """Return a bool per row of `qs` (n, dof)."""
+
+    def is_motion_valid(self, q0: np.ndarray, q1: np.ndarray) -> bool:
+        """Return True if the straight motion q0 -> q1 passes the planner's motion check."""
+
+    def without_margin(self) -> "StateChecker":
+        """Return a checker of the same scene that refuses contact only."""
+
+    def explain(self, q) -> str | None:
+        """Return why `q` is invalid, or None."""
+
+
+@dataclass(frozen=True)
+class JointLimits:
+    """Per-joint limits in planned-joint order: position [rad], velocity [rad/s], acceleration [rad/s^2]."""
+
+    names: tuple[str, ...]
+    lower: np.ndarray
+    upper: np.ndarray
+    velocity: np.ndarray
+    acceleration: np.ndarray
+
+    def scaled(self, velocity_scaling: float, acceleration_scaling: float) -> "JointLimits":
+        """Return the limits with velocity and acceleration multiplied by the scaling factors (0, 1]."""
+        for name, value in (("velocity_scaling", velocity_scaling), ("acceleration_scaling", acceleration_scaling)):
+            if not (math.isfinite(value) and 0.0 < value <= 1.0):
+                raise ValueError(f"{name} must be in (0, 1], got {value}")
+        return replace(self, velocity=self.velocity * velocity_scaling,
+                       acceleration=self.acceleration * acceleration_scaling)
+
+
+def load_joint_limits(path: str | Path, names: Sequence[str], lower, upper, urdf_velocity) -> JointLimits:
+    """Combine URDF limits with a ROS joint_limits YAML file (the smaller velocity wins).
+
+    Every planned joint needs an acceleration limit in the file: the URDF has none.
+    """
+    path = Path(path)
+    try:
+        data = yaml.safe_load(path.read_text())
+    except FileNotFoundError:
+        raise LimitsFileError(f"joint limits file not found: {path}") from None
+    except (OSError, yaml.YAMLError) as exc:
+        raise LimitsFileError(f"{path}: cannot be read as YAML: {exc}") from None
+    table = data.get("joint_limits") if isinstance(data, dict) else None
+    if not isinstance(table, dict):
+        raise LimitsFileError(f"{path}: missing mapping 'joint_limits'")
+    velocity = np.array(urdf_velocity, dtype=float).copy()
+    acceleration = np.empty(len(names))
+    for i, name in enumerate(names):
+        entry = table.get(name)
+        if not isinstance(entry, dict):
+            raise LimitsFileError(f"{path}: joint_limits has no entry for planned joint {name!r}")
+        if entry.get("has_velocity_limits") and "max_velocity" in entry:
+            velocity[i] = min(velocity[i], float(entry["max_velocity"])) if velocity[i] > 0 \
+                else float(entry["max_velocity"])
+        if not entry.get("has_acceleration_limits") or "max_acceleration" not in entry:
+            raise LimitsFileError(f"{path}: joint {name!r} has no max_acceleration (has_acceleration_limits: true)")
+        acceleration[i] = float(entry["max_acceleration"])
+    for i, name in enumerate(names):
+        if not (math.isfinite(velocity[i]) and velocity[i] > 0):
+            raise LimitsFileError(f"joint {name!r}: velocity limit {velocity[i]} rad/s must be > 0")
+        if not (math.isfinite(acceleration[i]) and acceleration[i] > 0):
+            raise LimitsFileError(f"{path}: joint {name!r}: max_acceleration {acceleration[i]} must be > 0")
+    return JointLimits(tuple(names), np.asarray(lower, dtype=float), np.asarray(upper, dtype=float),
+                       velocity, acceleration)
+
+
+@dataclass(frozen=True)
+class TrajectoryOptions:
+    """Options of time parameterisation and verification.
+
+    Attributes:
+        max_deviation_m: bound [m] on how far any robot point of a blended corner strays from where it is on
+            the checked path (through the checker's lever arms); 0 = stop at every corner. Default: the node's
+            obstacle margin (docs/trajectory.md).
+        verify_step_rad: largest joint step [rad, inf-norm] between states checked along the interpolated
+            trajectory; must be finer than the planning resolution. The checker's max_displacement bounds the
+            robot-point travel between them too.
+        limit_tolerance: relative excess over a velocity or acceleration limit accepted by the check (the
+            trajectory meets its limits exactly; this absorbs rounding, also of times to nanoseconds).
+        blend_retries: smaller blends (a quarter of the deviation each) tried at a corner whose blend fails the
+            check.
+        stop_at_corners: after those, stop at such a corner (the motion then follows the checked path there).
+    """
+
+    max_deviation_m: float = 0.011   # the node's obstacle margin, robot.checker.SAFE_MARGIN
+    verify_step_rad: float = 0.0125
+    limit_tolerance: float = 0.01
+    blend_retries: int = 1
+    stop_at_corners: bool = True
+
+    def __post_init__(self):
+        if not (math.isfinite(self.max_deviation_m) and self.max_deviation_m >= 0):
+            raise ValueError(f"max_deviation_m must be a finite distance >= 0 m, got {self.max_deviation_m}")
+        if not (math.isfinite(self.verify_step_rad) and self.verify_step_rad > 0):
+            raise ValueError(f"verify_step_rad must be > 0 rad, got {self.verify_step_rad}")
+        if not (0.0 <= self.limit_tolerance < 0.5):
+            raise ValueError(f"limit_tolerance must be in [0, 0.5), got {self.limit_tolerance}")
+        if not (isinstance(self.blend_retries, int) and self.blend_retries >= 0):
+            raise ValueError(f"blend_retries must be an integer >= 0, got {self.blend_retries!r}")
+
+
+@dataclass(frozen=True)
+class Trajectory:
+    """A trajectory as sent: times [s] from 0, positions [rad], velocities [rad/s] (n, dof).
+
+    attempts: trajectories built and checked until this one passed; checked_states: states checked in all;
+    stops: corners where the motion comes to rest; margin_segments: planned segments on which the dense check
+    found states inside the checker's margin between the planner's own samples, accepted because the motion
+    check of the segment passes again (see time_parameterize); notes: why earlier attempts were refused.
+    """
+
+    times: np.ndarray
+    positions: np.ndarray
+    velocities: np.ndarray
+    attempts: int = 1
+    checked_states: int = 0
+    stops: int = 0
+    margin_segments: tuple = ()
+    notes: tuple = field(default=(), compare=False)
+
+    @property
+    def duration(self) -> float:
+        return float(self.times[-1])
+
+
+# -- geometry ----------------------------------------------------------------------------------------------------
+
+
+def corners(path: np.ndarray) -> np.ndarray:
+    """Return the path without repeated points, interior points on the line of their neighbours, and interior
+    points closer than MIN_SEGMENT_RAD to the previous one; the ends stay exactly as given."""
+    path = np.asarray(path, dtype=float)
+    if len(path) <= 2:
+        return path
+    keep = [0]
+    for i in range(1, len(path) - 1):
+        a = path[i] - path[keep[-1]]
+        b = path[i + 1] - path[i]
+        na, nb = float(np.linalg.norm(a)), float(np.linalg.norm(b))
+        if na < MIN_SEGMENT_RAD or nb == 0.0:
+            continue
+        if float(np.linalg.norm(a / na - b / nb)) < 1e-12:   # straight on
+            continue
+        keep.append(i)
+    while len(keep) > 1 and np.linalg.norm(path[-1] - path[keep[-1]]) < MIN_SEGMENT_RAD:
+        keep.pop()   # the goal stays exact: drop the point just before it instead
+    keep.append(len(path) - 1)
+    return path[keep]
+
+
+def corner_deviation_factors(polyline: np.ndarray, levers: np.ndarray) -> np.ndarray:
+    """Return per interior corner G [m/rad]: a blend reaching `a` rad along both segments deviates <= G * a m.
+
+    A parabolic blend reaching `a` along both segments is the quadratic Bezier curve over (corner - a u_in,
+    corner, corner + a u_out). Its point at parameter t is a t^2 (u_out - u_in) away from a point of the
+    incoming segment (t <= 1/2; the outgoing one for t >= 1/2), and also a t^2 u_out from one of the incoming
+    segment and a (1 - t)^2 u_in from one of the outgoing segment; a joint-space offset d moves any robot point
+    by at most sum(levers * |d|). G is the smaller of the two bounds.
+    """
+    u = np.diff(polyline, axis=0)
+    u /= np.linalg.norm(u, axis=1)[:, None]
+    w_in = np.abs(u[:-1]) @ levers
+    w_out = np.abs(u[1:]) @ levers
+    turn = np.abs(u[1:] - u[:-1]) @ levers / 4.0
+    sides = w_in * w_out / (np.sqrt(w_in) + np.sqrt(w_out)) ** 2
+    return np.minimum(turn, sides)
+
+
+# -- timing ------------------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Profile:
+    """A timed polyline: the trajectory's points, and per interval between points the corner it blends
+    (polyline index, or -1 on a straight part, which lies on the polyline itself) and the segment it lies on
+    (a blend: the segment it leaves)."""
+
+    trajectory: Trajectory
+    interval_corner: np.ndarray
+    interval_segment: np.ndarray
+    corner_speed: np.ndarray   # [rad/s] along the path at each polyline point (0 at the ends and at stops)
+    corner_reach: np.ndarray   # [rad] how far each blend reaches along both of its segments
+
+
+def _line_phases(sa: float, sb: float, length: float, vmax: float, amax: float) -> list[tuple[float, float]]:
+    """Return the (duration [s], acceleration [rad/s^2]) phases covering `length` from speed sa to sb.
+
+    Time-optimal within vmax and amax (accelerate, cruise, decelerate), with no phase shorter than MIN_PIECE_S:
+    a short one is removed by a slightly gentler neighbour. Requires |sb^2 - sa^2| <= 2 amax length.
+    """
+    peak = min(vmax, math.sqrt(max((2.0 * amax * length + sa * sa + sb * sb) / 2.0, 0.0)))
+    t_up, t_down = (peak - sa) / amax, (peak - sb) / amax
+    cruise = max(length - (peak * peak - sa * sa) / (2 * amax) - (peak * peak - sb * sb) / (2 * amax), 0.0)
+    tiny = MIN_PIECE_S
+    if t_up >= tiny and t_down >= tiny:
+        if 0.0 < cruise / peak < tiny:
+            # A cruise shorter than MIN_PIECE_S: reach the peak a little more gently instead.
+            gentle = (2 * peak * peak - sa * sa - sb * sb) / (2.0 * length)
+            return [((peak - sa) / gentle, gentle), ((peak - sb) / gentle, -gentle)]
+        return [(t_up, amax)] + ([(cruise / peak, 0.0)] if cruise > 0 else []) + [(t_down, -amax)]
+    # One ramp is negligible: cruise at the faster end's speed and ramp at the other end, or one gentle ramp.
+    top, low = (sa, sb) if sa >= sb else (sb, sa)
+    ramp = (top - low) / amax
+    rest = length - (top * top - low * low) / (2 * amax)
+    if ramp >= tiny and top > 0 and rest / top >= tiny:
+        return [(rest / top, 0.0), (ramp, -amax)] if sa >= sb else [(ramp, amax), (rest / top, 0.0)]
+    if sa + sb <= 0.0:
+        return [(t_up, amax), (t_down, -amax)]
+    return [(2.0 * length / (sa + sb), (sb * sb - sa * sa) / (2.0 * length))]
+
+
+def _corner_speeds(caps: np.ndarray, free: np.ndarray) -> np.ndarray:
+    """Return the squared path speed [rad^2/s^2] at each polyline point: as high as `caps` allows, each straight
+    part i able to change its squared speed by free[i] (0 at both ends of the path)."""
+    x = np.concatenate([[0.0], caps, [0.0]])
+    for i in range(len(free) - 1, 0, -1):       # able to slow down for the next corner
+        x[i] = min(x[i], x[i + 1] + free[i])
+    for i in range(len(free) - 1):              # able to speed up from the previous corner
+        x[i + 1] = min(x[i + 1], x[i] + free[i])
+    return x
+
+
+def blend_polyline(polyline: np.ndarray, limits: JointLimits, levers: np.ndarray, deviation_m) -> Profile:
+    """Time `polyline` (m + 1, dof) with straight lines and parabolic blends deviating at most `deviation_m`.
+
+    deviation_m: one bound [m] or one per interior corner (0 = stop there). The first point is exactly
+    polyline[0] and the last exactly polyline[-1], both at rest. A blend at path speed s lasts
+    T = max(s k, MIN_PIECE_S), k = max_j |u_out,j - u_in,j| / a_max,j, so no joint accelerates beyond its
+    limit; it reaches s T / 2 along both segments, at most 0.45 of either and at most deviation / G
+    (corner_deviation_factors).
+    """
+    p = np.asarray(polyline, dtype=float)
+    m = len(p) - 1
+    d = np.diff(p, axis=0)
+    lengths = np.linalg.norm(d, axis=1)
+    if m < 1 or np.any(lengths <= 0):
+        raise TrajectoryError("a polyline needs at least two points and no repeated neighbours")
+    u = d / lengths[:, None]
+    vel, acc = limits.velocity, limits.acceleration
+    v_line = 1.0 / np.max(np.abs(u) / vel, axis=1)     # path speed at which the first joint reaches its limit
+    a_line = 1.0 / np.max(np.abs(u) / acc, axis=1)
+    tiny = MIN_PIECE_S
+    deviation = np.broadcast_to(np.asarray(deviation_m, dtype=float), (m - 1,))
+    k = np.max(np.abs(u[1:] - u[:-1]) / acc, axis=1) if m > 1 else np.zeros(0)
+    reach_cap = np.zeros(m + 1)                           # per polyline point [rad]
+    if m > 1:
+        g = corner_deviation_factors(p, np.asarray(levers, dtype=float))
+        with np.errstate(divide="ignore"):
+            bound = np.where(g > 0, deviation / np.where(g > 0, g, 1.0), np.inf)
+        reach_cap[1:-1] = np.where(deviation > 0, np.minimum(0.45 * np.minimum(lengths[:-1], lengths[1:]), bound),
+                                   0.0)
+    straight = lengths - reach_cap[:-1] - reach_cap[1:]  # shortest each straight part can be [rad]
+    inner = reach_cap[1:-1]
+    caps = np.minimum.reduce([2.0 * inner / np.maximum(k, 1e-300),          # blend at the acceleration limit
+                              (2.0 * inner / tiny) ** 2,                     # blend of MIN_PIECE_S
+                              np.minimum(v_line[:-1], v_line[1:]) ** 2,
+                              # the straight parts next to a corner last at least MIN_PIECE_S
+                              (np.minimum(straight[:-1], straight[1:]) / tiny) ** 2]) if m > 1 else np.zeros(0)
+    speed = np.sqrt(_corner_speeds(caps, 2.0 * a_line * straight))
+    kk = np.concatenate([[0.0], k, [0.0]])
+    blend_time = np.where(speed > 0, np.maximum(speed * kk, tiny), 0.0)
+    reach = 0.5 * speed * blend_time                      # blend reach along each of its segments [rad]
+
+    times, points, velocities, tags, segments = [0.0], [p[0]], [np.zeros(p.shape[1])], [], []
+    t = 0.0
+    for i in range(m):
+        s, v = reach[i], speed[i]
+        for duration, a in _line_phases(speed[i], speed[i + 1], lengths[i] - reach[i] - reach[i + 1], v_line[i],
+                                        a_line[i]):
+            s += v * duration + 0.5 * a * duration * duration
+            v += a * duration
+            t += duration
+            times.append(t)
+            points.append(p[i] + u[i] * min(s, lengths[i]))
+            velocities.append(u[i] * max(v, 0.0))
+            tags.append(-1)
+            segments.append(i)
+        # Pin the straight part's end to its geometry (rounding of the sums above).
+        points[-1] = p[i] + u[i] * (lengths[i] - reach[i + 1])
+        velocities[-1] = u[i] * speed[i + 1]
+        if i + 1 < m and speed[i + 1] > 0:
+            t += blend_time[i + 1]
+            times.append(t)
+            points.append(p[i + 1] + u[i + 1] * reach[i + 1])
+            velocities.append(u[i + 1] * speed[i + 1])
+            tags.append(i + 1)
+            segments.append(i)
+    positions = np.array(points)
+    positions[0], positions[-1] = p[0], p[-1]
+    vels = np.array(velocities)
+    vels[0] = vels[-1] = 0.0
+    stops = int(np.count_nonzero(speed[1:-1] == 0))
+    return Profile(Trajectory(np.array(times), positions, vels, stops=stops), np.array(tags, dtype=int),
+                   np.array(segments, dtype=int), speed, reach)
+
+
+# -- interpolation as a controller does it -----------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Replay:
+    """Dense states of a controller's cubic Hermite interpolation between a trajectory's points.
+
+    positions (n, dof) [rad] from the first point to the last; interval[i]: the interval between points that
+    state i lies in (state 0, the first point, in interval 0). Per interval (k, dof): velocity_peak [rad/s] and
+    acceleration_peak [rad/s^2], the exact largest magnitudes of the cubic's derivatives.
+    """
+
+    positions: np.ndarray
+    interval: np.ndarray
+    velocity_peak: np.ndarray
+    acceleration_peak: np.ndarray
+
+
+def replay(traj: Trajectory, max_step: float, levers: np.ndarray | None = None,
+           max_displacement: float | None = None) -> Replay:
+    """Replay the cubic Hermite interpolation of `traj` with consecutive states at most `max_step` apart
+    [rad, per joint] and, with `levers` and `max_displacement`, no robot point moving more than that [m]."""
+    t, p, v = traj.times, traj.positions, traj.velocities
+    h = np.diff(t)[:, None]
+    p0, p1, m0, m1 = p[:-1], p[1:], v[:-1] * h, v[1:] * h
+    # p(s) = p0 + m0 s + c2 s^2 + c3 s^3 for s in [0, 1] over each interval.
+    c2 = 3.0 * (p1 - p0) - 2.0 * m0 - m1
+    c3 = 2.0 * (p0 - p1) + m0 + m1
+    # |dp/ds| peaks at an end or where d2p/ds2 = 0.
+    with np.errstate(divide="ignore", invalid="ignore"):
+        s_star = -c2 / (3.0 * c3)
+        inner = np.where((c3 != 0) & (s_star > 0) & (s_star < 1), np.abs(m0 - c2 * c2 / (3.0 * c3)), 0.0)
+    slope = np.maximum(np.maximum(np.abs(m0), np.abs(m1)), inner)        # rad per unit s
+    velocity_peak = slope / h
+    acceleration_peak = np.maximum(np.abs(2.0 * c2), np.abs(2.0 * c2 + 6.0 * c3)) / (h * h)
+    counts = np.max(slope, axis=1) / max_step
+    if levers is not None and max_displacement is not None:
+        counts = np.maximum(counts, (slope @ np.asarray(levers, dtype=float)) / max_displacement)
+    counts = np.maximum(1, np.ceil(counts - 1e-9)).astype(int)
+    interval = np.repeat(np.arange(len(counts)), counts)
+    first = np.concatenate([[0], np.cumsum(counts)[:-1]])
+    s = ((np.arange(len(interval)) - first[interval] + 1) / counts[interval])[:, None]
+    pos = p0[interval] + s * (m0[interval] + s * (c2[interval] + s * c3[interval]))
+    pos[np.cumsum(counts) - 1] = p1                                       # interval ends exactly at the points
+    return Replay(np.vstack([p[:1], pos]), np.concatenate([[0], interval]), velocity_peak, acceleration_peak)
+
+
+@dataclass(frozen=True)
+class VerifyReport:
+    """Outcome of verify_trajectory: ok, or the first problem found, and how many states were checked.
+
+    On a collision, bad_states (k, dof) holds every invalid replayed state and bad_intervals the interval
+    between points each lies in.
+    """
+
+    ok: bool
+    checked_states: int
+    reason: str | None = None
+    kind: str | None = None   # "rate" (velocity/acceleration), "position", "collision" or "shape"
+    bad_intervals: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))
+    bad_states: np.ndarray | None = None
+
+    def __bool__(self) -> bool:
+        return self.ok
+
+
+def verify_trajectory(traj: Trajectory, limits: JointLimits, checker: StateChecker,
+                      options: TrajectoryOptions = TrajectoryOptions()) -> VerifyReport:
+    """Check the controller's interpolation of `traj`: shape, position, velocity and acceleration limits, and
+    every replayed state against `checker` in one states_valid call."""
+    names = limits.names
+    if traj.positions.ndim != 2 or traj.positions.shape[1] != len(names) or \
+            traj.velocities.shape != traj.positions.shape or traj.times.shape != traj.positions.shape[:1]:
+        return VerifyReport(False, 0, f"positions and velocities must have shape (n, {len(names)}) with n times, "
+                                      f"got {traj.positions.shape}, {traj.velocities.shape}, {traj.times.shape}",
+                            "shape")
+    if len(traj.times) < 2 or traj.times[0] != 0.0 or np.any(np.diff(traj.times) <= 0):
+        return VerifyReport(False, 0, "times must start at 0 and strictly increase over at least two points", "shape")
+    for label, arr in (("time", traj.times), ("position", traj.positions), ("velocity", traj.velocities)):
+        if not np.all(np.isfinite(arr)):
+            return VerifyReport(False, 0, f"a {label} is NaN or infinite", "shape")
+    if np.any(traj.velocities[-1] != 0.0):
+        return VerifyReport(False, 0, "the last point does not come to rest (velocity must be 0)", "shape")
+    kind = "cubic interpolation"
+    rep = replay(traj, options.verify_step_rad, getattr(checker, "levers", None),
+                 getattr(checker, "max_displacement", None))
+    pos = rep.positions
+    outside = (pos < limits.lower - 1e-9) | (pos > limits.upper + 1e-9)
+    if np.any(outside):
+        i, j = (int(a[0]) for a in np.nonzero(outside))
+        return VerifyReport(False, 0, f"{kind}: {names[j]} reaches {pos[i, j]:.4f} rad, outside its limits "
+                                      f"[{limits.lower[j]:.3f}, {limits.upper[j]:.3f}] rad", "position")
+    tol = 1.0 + options.limit_tolerance
+    for label, peak, limit, unit in (("velocity", rep.velocity_peak, limits.velocity, "rad/s"),
+                                     ("acceleration", rep.acceleration_peak, limits.acceleration, "rad/s^2")):
+        over = peak > limit * tol
+        if np.any(over):
+            k, j = (int(a[0]) for a in np.nonzero(over))
+            return VerifyReport(False, 0, f"{kind}: {names[j]} {label} {peak[k, j]:.3f} {unit} exceeds its limit "
+                                          f"{limit[j]:.3f} {unit} (between points {k} and {k + 1})", "rate")
+    valid = np.asarray(checker.states_valid(pos), dtype=bool)
+    if not np.all(valid):
+        bad = np.flatnonzero(~valid)
+        q, k = pos[bad[0]], int(rep.interval[bad[0]])
+        return VerifyReport(False, len(pos), f"{kind} passes an invalid state between points {k} and {k + 1}: "
+                                             f"{checker.explain(q) or 'state check failed'}", "collision",
+                            rep.interval[bad], pos[bad])
+    return VerifyReport(True, len(pos))
+
+
+# -- the trajectory step -----------------------------------------------------------------------------------------
+
+
+def _margin_only(checker: StateChecker, polyline: np.ndarray, segments: list[int], states: np.ndarray) -> bool:
+    """Return True if `states`, invalid states on the straight `segments` of the planned path, are within the
+    checker's margin but in contact with nothing, and the motion check of every such segment passes.
+
+    The motion check samples a segment so that no robot point travels more than max_displacement between
+    samples; with an obstacle margin above half of that, a segment whose samples are valid touches no obstacle
+    anywhere (robot.checker.CollisionChecker). The states themselves are checked for contact, self-contact too.
+    """
+    margin = getattr(checker, "margin", None)
+    step = getattr(checker, "max_displacement", None)
+    if margin is None or step is None or not margin > step / 2 or not hasattr(checker, "without_margin"):
+        return False
+    if not all(checker.is_motion_valid(polyline[i], polyline[i + 1]) for i in segments):
+        return False
+    return bool(np.all(checker.without_margin().states_valid(states)))
+
+
+def time_parameterize(path: np.ndarray, limits: JointLimits, checker: StateChecker,
+                      options: TrajectoryOptions = TrajectoryOptions()) -> Trajectory:
+    """Return a verified trajectory along `path` (n, dof) from exactly path[0] to exactly path[-1].
+
+    Every replayed state is checked with `checker` (limits, collisions with its margins) at the options' step.
+    A blend with an invalid state is made smaller, then replaced by a stop. A straight part lies on a segment
+    of the planned path, which no blend can change: an invalid state there refuses the trajectory unless it is
+    only inside the margin, touching nothing, on a segment whose motion check passes (_margin_only); the
+    trajectory then notes those segments in margin_segments. Raise TrajectoryError naming every refused
+    attempt's problem.
+    """
+    path = np.asarray(path, dtype=float)
+    if path.ndim != 2 or path.shape[0] < 1 or path.shape[1] != len(limits.names):
+        raise TrajectoryError(f"path must have shape (n >= 1, {len(limits.names)}), got {path.shape}")
+    if not np.all(np.isfinite(path)):
+        raise TrajectoryError("path holds a NaN or infinite joint value")
+    start, goal = path[0].copy(), path[-1].copy()
+    polyline = corners(path)
+    if float(np.sum(np.linalg.norm(np.diff(polyline, axis=0), axis=1))) < MIN_SEGMENT_RAD:
+        # Nothing to move: two points at rest (one would be no trajectory for a controller), far enough apart
+        # in time that the cubic between them stays within the limits.
+        step = np.abs(goal - start)
+        duration = max(0.01, float(np.max(np.sqrt(6.0 * step / limits.acceleration))),
+                       float(np.max(1.5 * step / limits.velocity)))
+        zeros = np.zeros((2, path.shape[1]))
+        return Trajectory(np.array([0.0, duration]), np.vstack([start, goal]), zeros)
+    levers = np.asarray(checker.levers, dtype=float)
+    deviation = np.full(len(polyline) - 2, options.max_deviation_m)
+    shrunk = np.zeros(len(deviation), dtype=int)
+    problems, checked, attempt = [], 0, 0
+    while True:
+        attempt += 1
+        profile = blend_polyline(polyline, limits, levers, deviation)
+        report = verify_trajectory(profile.trajectory, limits, checker, options)
+        checked += report.checked_states
+        if report.ok:
+            return replace(profile.trajectory, attempts=attempt, checked_states=checked, notes=tuple(problems))
+        problems.append(f"attempt {attempt} ({len(polyline) - 2} corners, {profile.trajectory.stops} at rest): "
+                        f"{report.reason}")
+        if report.kind != "collision":
+            break
+        corner_of = profile.interval_corner[report.bad_intervals]
+        blends = sorted({int(c) for c in corner_of if c >= 0})
+        if not blends:
+            segments = sorted({int(i) for i in profile.interval_segment[report.bad_intervals]})
+            if _margin_only(checker, polyline, segments, report.bad_states):
+                return replace(profile.trajectory, attempts=attempt, checked_states=checked,
+                               margin_segments=tuple(segments),
+                               notes=tuple(problems[:-1]) + (f"accepted: {problems[-1]} (inside the margin only, "
+                                                             f"on segments {segments} whose motion check passes)",))
+            problems.append("the planned path itself fails the check there; no blend can help")
+            break
+        for c in blends:
+            shrunk[c - 1] += 1
+            if shrunk[c - 1] <= options.blend_retries:
+                deviation[c - 1] /= 4.0
+            elif options.stop_at_corners:
+                deviation[c - 1] = 0.0
+            else:
+                raise TrajectoryError("no trajectory within limits and collision-free: " + "; ".join(problems))
+    raise TrajectoryError("no trajectory within limits and collision-free: " + "; ".join(problems))
