@@ -21,6 +21,7 @@ SUBCOMMANDS = {
     "demo": ("aastar_ros.node.demo", "start the planner node and send it a task set with learning on"),
     "bench": ("aastar_ros.bench.run", "benchmark Adaptive AA* against BFS, A* and OMPL on task sets"),
     "soak": ("aastar_ros.node.soak", "soak the planner node: load of valid and invalid requests, SIGKILLs while learning"),
+    "trajbench": ("aastar_ros.bench.trajectory_bench", "time the trajectory step per request on planned task paths"),
 }
 
 

@@ -1,0 +1,246 @@
+"""``aastar trajbench``: the trajectory step per request, the current one beside the former toppra one.
+
+Every task is planned once by the robot planner at the node's defaults. Then each path's trajectory step is
+timed with every implementation in turn, interleaved (the order alternates per repetition), on the planning
+checker as the node runs it. Every trajectory is re-checked apart from the step: its controller interpolation
+replayed at half the node's step against a checker without margin (contact), ends exact, at rest at the end.
+One table per task set: step time median / p95 / max, first-attempt share, points, duration, re-check failures.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+#: The node's defaults (planner_node.PARAMETERS; test_trajectory_bench keeps them equal).
+NODE_TIMEOUT_S = 10.0
+NODE_MOTION_CHECK_STEP = 0.05
+NODE_VELOCITY_SCALING = 0.5
+NODE_ACCELERATION_SCALING = 0.5
+
+
+@dataclass(frozen=True)
+class Implementation:
+    """One trajectory step: a label and a callable (path, limits, checker) -> Trajectory."""
+
+    label: str
+    step: object
+
+
+def implementations(deviations=(None,), old: bool = True) -> list[Implementation]:
+    """Return the steps to compare: the current one per max deviation [m] (None = its default), and toppra's."""
+    from ..robot.trajectory import TrajectoryOptions, time_parameterize
+
+    out = []
+    for d in deviations:
+        opts = TrajectoryOptions() if d is None else TrajectoryOptions(max_deviation_m=d)
+        out.append(Implementation(f"blends {opts.max_deviation_m * 1000:g} mm",
+                                  lambda path, limits, checker, o=opts: time_parameterize(path, limits, checker, o)))
+    if old:
+        from .toppra_baseline import time_parameterize as toppra_step
+
+        out.append(Implementation("toppra (former)", lambda path, limits, checker:
+                                  toppra_step(path, limits, checker.is_state_valid, checker.explain)))
+    return out
+
+
+def random_tasks(robot, checker, count: int, rng: np.random.Generator, name: str):
+    """Return `count` tasks with start and goal valid for `checker` whose straight motion is not."""
+    from ..robot.tasks import Task
+
+    tasks = []
+    for _ in range(2000 * max(count, 1)):
+        if len(tasks) == count:
+            break
+        start, goal = rng.uniform(robot.lower, robot.upper, (2, robot.dof))
+        if checker.is_state_valid(start) and checker.is_state_valid(goal) \
+                and not checker.is_motion_valid(start, goal):
+            tasks.append(Task(f"{name}_{len(tasks)}", tuple(float(v) for v in start), tuple(float(v) for v in goal)))
+    return tasks
+
+
+def recheck(traj, start, goal, limits, oracle) -> str | None:
+    """Return the problem of a sent trajectory found apart from the step (None = fine)."""
+    from ..robot.trajectory import TrajectoryOptions, verify_trajectory
+
+    if not np.array_equal(traj.positions[0], start) or not np.array_equal(traj.positions[-1], goal):
+        return "the ends are not exactly the start and the goal"
+    report = verify_trajectory(traj, limits, oracle, TrajectoryOptions(verify_step_rad=TrajectoryOptions()
+                                                                      .verify_step_rad / 2))
+    return None if report.ok else report.reason
+
+
+def run_bench(sets, impls, repetitions: int, timeout: float, log=print) -> list[dict]:
+    """Plan every task of `sets` [(name, scene, tasks)] and time each implementation on each path."""
+    from .. import paths
+    from ..core import AAStarError
+    from ..robot.checker import SAFE_MARGIN, CollisionChecker
+    from ..robot.model import RobotModel
+    from ..robot.planner import JointSpacePlanner, PlannerOptions
+    from ..robot.trajectory import TrajectoryError, load_joint_limits
+
+    robot = RobotModel.manutec_r2()
+    limits = load_joint_limits(paths.config_dir() / "joint_limits.yaml", robot.joint_names, robot.lower,
+                               robot.upper, robot.velocity).scaled(NODE_VELOCITY_SCALING, NODE_ACCELERATION_SCALING)
+    records = []
+    warmed = False
+    for name, scene, tasks in sets:
+        checker = CollisionChecker(robot, scene, margin=SAFE_MARGIN, resolution=NODE_MOTION_CHECK_STEP)
+        oracle = CollisionChecker(robot, scene)
+        planner = JointSpacePlanner(robot, checker, options=PlannerOptions(timeout=timeout))
+        for task in tasks:
+            try:
+                path = planner.plan(task.start, task.goal).final_path
+            except AAStarError as exc:
+                log(f"  {name}/{task.name}: not planned ({type(exc).__name__}), left out")
+                continue
+            if not warmed:   # imports and first-call costs stay out of the figures
+                for impl in impls:
+                    try:
+                        impl.step(path, limits, checker)
+                    except TrajectoryError:
+                        pass
+                warmed = True
+            for rep in range(repetitions):
+                order = impls if rep % 2 == 0 else impls[::-1]
+                for impl in order:
+                    rec = {"set": name, "task": task.name, "impl": impl.label, "rep": rep, "corners": len(path) - 2}
+                    t0 = time.perf_counter()
+                    try:
+                        traj = impl.step(path, limits, checker)
+                    except TrajectoryError as exc:
+                        rec.update(time=time.perf_counter() - t0, refused=str(exc))
+                    else:
+                        rec.update(time=time.perf_counter() - t0, attempts=traj.attempts, points=len(traj.times),
+                                   duration=traj.duration, margin_only=bool(getattr(traj, "margin_segments", ())),
+                                   recheck=recheck(traj, path[0], path[-1], limits, oracle) if rep == 0 else None)
+                    records.append(rec)
+        log(f"  {name}: {len(tasks)} tasks")
+    return records
+
+
+def _fmt(value, digits=1):
+    return "-" if value is None or (isinstance(value, float) and math.isnan(value)) else f"{value:.{digits}f}"
+
+
+def table(records: list[dict], impls: list[str]) -> str:
+    """Return one markdown table per task set (and one over all), rows per implementation."""
+    out = []
+    names = list(dict.fromkeys(r["set"] for r in records))
+    for name in names + (["all"] if len(names) > 1 else []):
+        recs = [r for r in records if name == "all" or r["set"] == name]
+        tasks = {(r["set"], r["task"]) for r in recs}
+        corners = [r["corners"] for r in recs if r["rep"] == 0 and r["impl"] == impls[0]]
+        out.append(f"\n{name}: {len(tasks)} paths, corners per path median {_fmt(float(np.median(corners)), 0)}, "
+                   f"max {max(corners)}\n")
+        out.append("| step | requests | time median [ms] | p95 [ms] | max [ms] | first attempt | attempts max | "
+                   "points median | duration median [s] | re-check failures | refused | inside margin only |")
+        out.append("|---|---|---|---|---|---|---|---|---|---|---|---|")
+        for label in impls:
+            mine = [r for r in recs if r["impl"] == label]
+            times = np.array([r["time"] for r in mine]) * 1e3
+            ok = [r for r in mine if "refused" not in r]
+            first = [r for r in mine if r["rep"] == 0]
+            passed_first = sum(1 for r in first if r.get("attempts") == 1)
+            checked = [r for r in first if "refused" not in r]
+            fails = sum(1 for r in checked if r["recheck"] is not None)
+            out.append(f"| {label} | {len(first)} | {_fmt(float(np.median(times)))} | "
+                       f"{_fmt(float(np.percentile(times, 95)))} | {_fmt(float(times.max()))} | "
+                       f"{passed_first}/{len(first)} | {max((r['attempts'] for r in ok), default=0)} | "
+                       f"{_fmt(float(np.median([r['points'] for r in ok])) if ok else None, 0)} | "
+                       f"{_fmt(float(np.median([r['duration'] for r in first if 'duration' in r])) if ok else None, 2)}"
+                       f" | {fails} | {len(first) - len(checked)} | "
+                       f"{sum(1 for r in checked if r.get('margin_only'))} |")
+        if len(impls) > 1:
+            base = impls[-1]
+            by_key = {}
+            for r in recs:
+                by_key.setdefault((r["set"], r["task"], r["rep"]), {})[r["impl"]] = r["time"]
+            out.append("")
+            for label in impls[:-1]:
+                ratios = [v[label] / v[base] for v in by_key.values() if label in v and base in v]
+                out.append(f"{label} / {base}, time per request (median of paired ratios): "
+                           f"{_fmt(float(np.median(ratios)), 3)}  ")
+    return "\n".join(out)
+
+
+def task_sets(files, random_count: int, seed: int):
+    """Return [(name, scene, tasks)]: the task files, then `random_count` random tasks per bundled scene."""
+    from .. import paths
+    from ..robot.checker import SAFE_MARGIN, CollisionChecker
+    from ..robot.model import RobotModel
+    from ..robot.scene import load_scene
+    from ..robot.tasks import load_tasks
+
+    sets = []
+    for f in files:
+        ts = load_tasks(f)
+        sets.append((Path(f).stem, ts.scene(), list(ts.tasks)))
+    if random_count > 0:
+        robot = RobotModel.manutec_r2()
+        rng = np.random.default_rng(seed)
+        for scene_file in sorted((paths.config_dir() / "scenes").glob("*.yaml")):
+            scene = load_scene(scene_file)
+            checker = CollisionChecker(robot, scene, margin=SAFE_MARGIN, resolution=NODE_MOTION_CHECK_STEP)
+            tasks = random_tasks(robot, checker, random_count, rng, scene_file.stem)
+            sets.append((f"random {scene_file.stem} (seed {seed})", scene, tasks))
+    return sets
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Add the options of ``aastar trajbench``."""
+    parser.add_argument("task_files", nargs="*", type=Path,
+                        help="task-set files; default: the bundled evaluation sets (config/tasks/*.yaml without "
+                             "*_train)")
+    parser.add_argument("--training", action="store_true", help="the bundled training sets (*_train.yaml) instead")
+    parser.add_argument("--random", type=int, default=0, metavar="N",
+                        help="also N random tasks per bundled scene whose straight line is blocked (default 0)")
+    parser.add_argument("--seed", type=int, default=1, help="seed of the random tasks (default 1)")
+    parser.add_argument("--repetitions", type=int, default=3, help="timed runs per path and step (default 3)")
+    parser.add_argument("--max-deviation", default="",
+                        help="comma-separated blend bounds [m] to compare (default: the current default only)")
+    parser.add_argument("--no-old", action="store_true", help="leave out the former toppra step")
+    parser.add_argument("--timeout", type=float, default=NODE_TIMEOUT_S,
+                        help=f"planning budget per task [s] (default {NODE_TIMEOUT_S}, the node's)")
+    parser.add_argument("--json", type=Path, help="also write every record to this file (JSON)")
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run ``aastar trajbench``."""
+    from .. import paths
+
+    folder = paths.config_dir() / "tasks"
+    files = list(args.task_files) or sorted(p for p in folder.glob("*.yaml")
+                                            if p.stem.endswith("_train") == args.training)
+    for f in files:
+        if not Path(f).is_file():
+            print(f"aastar trajbench: task file not found: {f}", file=sys.stderr)
+            return 2
+    if args.repetitions < 1:
+        print("aastar trajbench: --repetitions must be >= 1", file=sys.stderr)
+        return 2
+    try:
+        deviations = [float(v) for v in args.max_deviation.split(",") if v.strip()] or [None]
+    except ValueError:
+        print(f"aastar trajbench: --max-deviation takes metres separated by commas, got {args.max_deviation!r}",
+              file=sys.stderr)
+        return 2
+    impls = implementations(deviations, old=not args.no_old)
+    print(f"aastar trajbench: {len(files)} task files, {args.random} random tasks per scene (seed {args.seed}), "
+          f"{args.repetitions} repetitions, steps: {', '.join(i.label for i in impls)}", flush=True)
+    records = run_bench(task_sets(files, args.random, args.seed), impls, args.repetitions, args.timeout,
+                        log=lambda m: print(m, flush=True))
+    if not records:
+        print("aastar trajbench: no task was planned", file=sys.stderr)
+        return 1
+    print(table(records, [i.label for i in impls]))
+    if args.json:
+        args.json.write_text(json.dumps(records, indent=1))
+    return 0
