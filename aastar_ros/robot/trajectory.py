@@ -356,43 +356,70 @@ class Replay:
     """Dense states of a controller's cubic Hermite interpolation between a trajectory's points.
 
     positions (n, dof) [rad] from the first point to the last; interval[i]: the interval between points that
-    state i lies in (state 0, the first point, in interval 0). Per interval (k, dof): velocity_peak [rad/s] and
-    acceleration_peak [rad/s^2], the exact largest magnitudes of the cubic's derivatives.
+    state i lies in (state 0, the first point, in interval 0), at fraction s[i] of it. Per interval (k, dof):
+    velocity_peak [rad/s] and acceleration_peak [rad/s^2], the exact largest magnitudes of the cubic's
+    derivatives.
     """
 
     positions: np.ndarray
     interval: np.ndarray
+    s: np.ndarray
     velocity_peak: np.ndarray
     acceleration_peak: np.ndarray
 
 
 def replay(traj: Trajectory, max_step: float, levers: np.ndarray | None = None,
-           max_displacement: float | None = None) -> Replay:
+           max_displacement: float | None = None, cells: int = 8) -> Replay:
     """Replay the cubic Hermite interpolation of `traj` with consecutive states at most `max_step` apart
-    [rad, per joint] and, with `levers` and `max_displacement`, no robot point moving more than that [m]."""
+    [rad, per joint] and, with `levers` and `max_displacement`, no robot point moving more than that [m].
+
+    The states are spread by distance travelled, not by time: each interval is cut into `cells`, the joint
+    speeds bounded exactly on each cell, and the states placed at equal steps of the travel those bounds allow.
+    """
     t, p, v = traj.times, traj.positions, traj.velocities
     h = np.diff(t)[:, None]
     p0, p1, m0, m1 = p[:-1], p[1:], v[:-1] * h, v[1:] * h
-    # p(s) = p0 + m0 s + c2 s^2 + c3 s^3 for s in [0, 1] over each interval.
+    # p(s) = p0 + m0 s + c2 s^2 + c3 s^3 for s in [0, 1] over each interval; dp/ds = m0 + 2 c2 s + 3 c3 s^2.
     c2 = 3.0 * (p1 - p0) - 2.0 * m0 - m1
     c3 = 2.0 * (p0 - p1) + m0 + m1
-    # |dp/ds| peaks at an end or where d2p/ds2 = 0.
     with np.errstate(divide="ignore", invalid="ignore"):
-        s_star = -c2 / (3.0 * c3)
-        inner = np.where((c3 != 0) & (s_star > 0) & (s_star < 1), np.abs(m0 - c2 * c2 / (3.0 * c3)), 0.0)
-    slope = np.maximum(np.maximum(np.abs(m0), np.abs(m1)), inner)        # rad per unit s
+        s_star = np.where(c3 != 0, -c2 / (3.0 * c3), -1.0)       # where |dp/ds| may peak inside (0, 1)
+        at_star = m0 - c2 * c2 / (3.0 * c3)
+    inside = (s_star > 0) & (s_star < 1)
+    slope = np.maximum(np.maximum(np.abs(m0), np.abs(m1)), np.where(inside, np.abs(at_star), 0.0))
     velocity_peak = slope / h
     acceleration_peak = np.maximum(np.abs(2.0 * c2), np.abs(2.0 * c2 + 6.0 * c3)) / (h * h)
-    counts = np.max(slope, axis=1) / max_step
+    # |dp/ds| on each cell, bounded by its ends and the peak if it falls in the cell: (k, cells, dof).
+    edges = np.linspace(0.0, 1.0, cells + 1)
+    e = edges[None, :, None]
+    speed = np.abs(m0[:, None] + e * (2.0 * c2[:, None] + 3.0 * c3[:, None] * e))
+    bound = np.maximum(speed[:, :-1], speed[:, 1:])
+    cell = np.minimum(np.floor(np.clip(s_star, 0.0, 1.0) * cells).astype(int), cells - 1)
+    peak_cell = np.zeros_like(bound, dtype=bool)
+    np.put_along_axis(peak_cell, cell[:, None, :], inside[:, None, :], axis=1)
+    bound = np.where(peak_cell, np.maximum(bound, np.abs(at_star)[:, None, :]), bound)
+    # Steps allowed per cell by both criteria; the states go at equal shares of their running sum.
+    steps = np.max(bound, axis=2) / max_step
     if levers is not None and max_displacement is not None:
-        counts = np.maximum(counts, (slope @ np.asarray(levers, dtype=float)) / max_displacement)
-    counts = np.maximum(1, np.ceil(counts - 1e-9)).astype(int)
+        steps = np.maximum(steps, (bound @ np.asarray(levers, dtype=float)) / max_displacement)
+    steps /= cells
+    counts = np.maximum(1, np.ceil(steps.sum(axis=1) - 1e-9)).astype(int)
+    cum = np.concatenate([[0.0], np.cumsum(steps.ravel())])
+    grid = (np.arange(len(counts))[:, None] + edges[None, :-1]).ravel()
+    grid = np.concatenate([grid, [float(len(counts))]])            # global parameter: interval + s
     interval = np.repeat(np.arange(len(counts)), counts)
     first = np.concatenate([[0], np.cumsum(counts)[:-1]])
-    s = ((np.arange(len(interval)) - first[interval] + 1) / counts[interval])[:, None]
-    pos = p0[interval] + s * (m0[interval] + s * (c2[interval] + s * c3[interval]))
+    k = np.arange(len(interval)) - first[interval] + 1
+    start = cum[np.arange(len(counts)) * cells]
+    total = cum[(np.arange(len(counts)) + 1) * cells] - start
+    where = np.interp(start[interval] + total[interval] * k / counts[interval], cum, grid)
+    s = np.clip(where - interval, 0.0, 1.0)
+    s[k == counts[interval]] = 1.0
+    f = s[:, None]
+    pos = p0[interval] + f * (m0[interval] + f * (c2[interval] + f * c3[interval]))
     pos[np.cumsum(counts) - 1] = p1                                       # interval ends exactly at the points
-    return Replay(np.vstack([p[:1], pos]), np.concatenate([[0], interval]), velocity_peak, acceleration_peak)
+    return Replay(np.vstack([p[:1], pos]), np.concatenate([[0], interval]), np.concatenate([[0.0], s]),
+                  velocity_peak, acceleration_peak)
 
 
 @dataclass(frozen=True)

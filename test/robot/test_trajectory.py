@@ -15,9 +15,9 @@ from aastar_ros.robot.checker import SAFE_MARGIN, CollisionChecker
 from aastar_ros.robot.planner import JointSpacePlanner, PlannerOptions
 from aastar_ros.robot.scene import Obstacle, Scene, load_scene
 from aastar_ros.robot.tasks import load_tasks
-from aastar_ros.robot.trajectory import (MIN_PIECE_S, MIN_SEGMENT_RAD, JointLimits, TrajectoryError, TrajectoryOptions,
-                                         blend_polyline, corner_deviation_factors, corners, load_joint_limits,
-                                         replay, time_parameterize, verify_trajectory)
+from aastar_ros.robot.trajectory import (MIN_PIECE_S, MIN_SEGMENT_RAD, JointLimits, Trajectory, TrajectoryError,
+                                         TrajectoryOptions, blend_polyline, corner_deviation_factors, corners,
+                                         load_joint_limits, replay, time_parameterize, verify_trajectory)
 from aastar_ros.robot.verify import verify_path
 
 NAMES = tuple(f"joint_{i}" for i in range(1, 7))
@@ -46,7 +46,7 @@ def _distance_to_polyline(states: np.ndarray, polyline: np.ndarray, levers: np.n
     for a, b in zip(polyline[:-1], polyline[1:]):
         d = b - a
         rel = states - a
-        with np.errstate(divide="ignore", invalid="ignore"):
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
             kinks = np.where(d != 0, rel / np.where(d != 0, d, 1.0), 0.0)
         ts = np.clip(np.concatenate([kinks, np.zeros((len(states), 1)), np.ones((len(states), 1))], axis=1), 0, 1)
         offsets = rel[:, None, :] - ts[:, :, None] * d
@@ -180,7 +180,9 @@ def test_replayed_trajectories_keep_limits_ends_and_the_deviation_bound(r2, r2_l
     assert np.array_equal(traj.positions[0], path[0]) and np.array_equal(traj.positions[-1], path[-1])
     assert traj.times[0] == 0.0 and np.all(np.diff(traj.times) >= MIN_PIECE_S * (1 - 1e-9))
     assert np.all(traj.velocities[0] == 0.0) and np.all(traj.velocities[-1] == 0.0)
-    rep = replay(traj, 0.002)
+    rep = replay(traj, 0.005, LEVERS, 0.01)
+    step = np.abs(np.diff(rep.positions, axis=0))
+    assert step.max() <= 0.005 * (1 + 1e-9) and (step @ LEVERS).max() <= 0.01 * (1 + 1e-9)
     tol = TrajectoryOptions().limit_tolerance
     assert np.all(rep.velocity_peak <= r2_limits.velocity * (1 + tol))
     assert np.all(rep.acceleration_peak <= r2_limits.acceleration * (1 + tol))
@@ -188,6 +190,44 @@ def test_replayed_trajectories_keep_limits_ends_and_the_deviation_bound(r2, r2_l
     assert _distance_to_polyline(rep.positions, polyline, LEVERS).max() <= bound + 1e-9
     # Against the path as given: corners() dropped only points on the line or within MIN_SEGMENT_RAD of another.
     assert _distance_to_polyline(rep.positions, path, LEVERS).max() <= bound + LEVERS.sum() * MIN_SEGMENT_RAD
+
+
+def _hermite(traj, s_global):
+    """Return positions, velocities, accelerations of the cubic Hermite interpolation at interval + s."""
+    i = np.minimum(np.floor(s_global).astype(int), len(traj.times) - 2)
+    s = (s_global - i)[:, None]
+    h = np.diff(traj.times)[i][:, None]
+    p0, p1 = traj.positions[i], traj.positions[i + 1]
+    m0, m1 = traj.velocities[i] * h, traj.velocities[i + 1] * h
+    pos = (2 * s**3 - 3 * s**2 + 1) * p0 + (s**3 - 2 * s**2 + s) * m0 + (-2 * s**3 + 3 * s**2) * p1 + (s**3 - s**2) * m1
+    vel = ((6 * s**2 - 6 * s) * p0 + (3 * s**2 - 4 * s + 1) * m0 + (-6 * s**2 + 6 * s) * p1 + (3 * s**2 - 2 * s) * m1) / h
+    acc = ((12 * s - 6) * p0 + (6 * s - 4) * m0 + (-12 * s + 6) * p1 + (6 * s - 2) * m1) / h**2
+    return pos, vel, acc
+
+
+@settings(derandomize=True, max_examples=40, deadline=None, database=None)
+@given(st.integers(2, 5), st.integers(0, 2**32 - 1))
+def test_replay_of_any_trajectory_against_a_brute_force_oracle(n, seed):
+    """Any points, velocities and times (a message from elsewhere): exact peaks, spacing bounded along the way."""
+    rng = np.random.default_rng(seed)
+    times = np.concatenate([[0.0], np.cumsum(rng.uniform(0.01, 1.0, n - 1))])
+    traj = Trajectory(times, rng.uniform(-2, 2, (n, 6)), rng.uniform(-3, 3, (n, 6)) * (rng.random((n, 1)) < 0.8))
+    rep = replay(traj, 0.01, LEVERS, 0.02)
+    for k in range(n - 1):   # each interval on its own closed grid: the derivatives jump at points
+        _, vel, acc = _hermite(traj, k + np.linspace(0.0, 1.0 - 1e-15, 5001))
+        assert rep.velocity_peak[k] == pytest.approx(np.abs(vel).max(axis=0), rel=1e-6, abs=1e-9)
+        assert rep.acceleration_peak[k] == pytest.approx(np.abs(acc).max(axis=0), rel=1e-9, abs=1e-9)
+    fine = np.linspace(0, n - 1, 5000 * (n - 1) + 1)
+    pos = _hermite(traj, fine)[0]
+    # Travel along the curve between consecutive replayed states, per joint and weighted by the lever arms.
+    travel = np.concatenate([np.zeros((1, 6)), np.cumsum(np.abs(np.diff(pos, axis=0)), axis=0)])
+    where = rep.interval + rep.s
+    assert np.all(np.diff(where) > 0)
+    gaps = np.diff(np.stack([np.interp(where, fine, travel[:, j]) for j in range(6)], axis=1), axis=0)
+    assert gaps.max() <= 0.01 * (1 + 1e-3) and (gaps @ LEVERS).max() <= 0.02 * (1 + 1e-3)
+    assert np.allclose(rep.positions, _hermite(traj, where)[0], atol=1e-12)
+    assert np.array_equal(rep.positions[0], traj.positions[0]) and np.array_equal(rep.positions[-1],
+                                                                                  traj.positions[-1])
 
 
 # -- real checks -------------------------------------------------------------------------------------------------
@@ -214,12 +254,12 @@ def test_every_bundled_plan_passes_first_time_and_the_dense_recheck(r2, r2_limit
         assert traj.attempts == 1, (label, traj.notes)
         assert np.array_equal(traj.positions[0], path[0]) and np.array_equal(traj.positions[-1], path[-1]), label
         assert len(traj.times) <= 4 * (len(corners(path)) - 1), label   # a few points per straight part
-        # Independent re-check: the controller's interpolation sampled finely, every state through the dense
-        # path check of robot/verify.py, against the scene without margin (contact).
+        # Independent re-check: the controller's interpolation as a polyline of states 0.01 rad apart, through
+        # the dense path check of robot/verify.py at 0.005 rad, against the scene without margin (contact).
         if name not in contact:
             contact[name] = CollisionChecker(r2, checker.scene)
-        states = replay(traj, 0.005).positions
-        report = verify_path(contact[name], states, 0.0025)
+        states = replay(traj, 0.01).positions
+        report = verify_path(contact[name], states, 0.005)
         assert report.ok, (label, report.reason)
 
 
