@@ -3,7 +3,8 @@
 Every task is planned once by the robot planner at the node's defaults. Then each path's trajectory step is
 timed with every implementation in turn, interleaved (the order alternates per repetition), on the planning
 checker as the node runs it. Every trajectory is re-checked apart from the step: its controller interpolation
-replayed at half the node's step against a checker without margin (contact), ends exact, at rest at the end.
+replayed at half the node's step against a checker without margin (contact) and the limits (with the current
+step's tolerance), ends exact, at rest at the end.
 One table per task set: step time median / p95 / max, first-attempt share, points, duration, re-check failures.
 """
 
@@ -74,7 +75,7 @@ def recheck(traj, start, goal, limits, oracle) -> str | None:
         return "the ends are not exactly the start and the goal"
     report = verify_trajectory(traj, limits, oracle, TrajectoryOptions(verify_step_rad=TrajectoryOptions()
                                                                       .verify_step_rad / 2))
-    return None if report.ok else report.reason
+    return None if report.ok else f"{report.kind}: {report.reason}"
 
 
 def run_bench(sets, impls, repetitions: int, timeout: float, log=print) -> list[dict]:
@@ -141,7 +142,7 @@ def table(records: list[dict], impls: list[str]) -> str:
         out.append(f"\n{name}: {len(tasks)} paths, corners per path median {_fmt(float(np.median(corners)), 0)}, "
                    f"max {max(corners)}\n")
         out.append("| step | requests | time median [ms] | p95 [ms] | max [ms] | first attempt | attempts max | "
-                   "points median | duration median [s] | re-check failures | refused | inside margin only |")
+                   "points median | duration median [s] | re-check failures: contact, limits | refused | inside margin only |")
         out.append("|---|---|---|---|---|---|---|---|---|---|---|---|")
         for label in impls:
             mine = [r for r in recs if r["impl"] == label]
@@ -150,13 +151,14 @@ def table(records: list[dict], impls: list[str]) -> str:
             first = [r for r in mine if r["rep"] == 0]
             passed_first = sum(1 for r in first if r.get("attempts") == 1)
             checked = [r for r in first if "refused" not in r]
-            fails = sum(1 for r in checked if r["recheck"] is not None)
+            contact = sum(1 for r in checked if (r["recheck"] or "").startswith("collision"))
+            other = sum(1 for r in checked if r["recheck"] is not None) - contact
             out.append(f"| {label} | {len(first)} | {_fmt(float(np.median(times)))} | "
                        f"{_fmt(float(np.percentile(times, 95)))} | {_fmt(float(times.max()))} | "
                        f"{passed_first}/{len(first)} | {max((r['attempts'] for r in ok), default=0)} | "
                        f"{_fmt(float(np.median([r['points'] for r in ok])) if ok else None, 0)} | "
                        f"{_fmt(float(np.median([r['duration'] for r in first if 'duration' in r])) if ok else None, 2)}"
-                       f" | {fails} | {len(first) - len(checked)} | "
+                       f" | {contact}, {other} | {len(first) - len(checked)} | "
                        f"{sum(1 for r in checked if r.get('margin_only'))} |")
         if len(impls) > 1:
             base = impls[-1]

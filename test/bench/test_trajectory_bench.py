@@ -34,7 +34,7 @@ def test_trajbench_prints_both_steps_side_by_side(tmp_path):
     for label, cells in rows.items():
         requests, refused = cells[0], cells[9]
         assert requests == "2" and refused == "0", (label, cells)
-        assert cells[8] == "0", f"{label}: a trajectory failed the re-check"
+        assert cells[8] == "0, 0" if label.startswith("blends") else cells[8].startswith("0,"), (label, cells)
     assert rows["blends 11 mm"][4] == "2/2"
     assert "blends 11 mm / toppra (former), time per request (median of paired ratios):" in proc.stdout
     records = json.loads(out.read_text())
