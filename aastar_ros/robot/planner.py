@@ -9,7 +9,9 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from ..core import (AdaptiveMatrix, InvalidGoalError, InvalidInputError, InvalidStartError, LearnedMatrix,
-                    PlanResult, SearchOptions, plan_with_fallback, shortcut)
+                    PlanCanceledError, PlanResult, Progress, SearchOptions, portfolio_run, shortcut)
+from ..core.learning import PORTFOLIO_SLICE
+from ..core.run import BACKENDS, MONITOR_PERIOD
 from .checker import CollisionChecker
 from .guide import GuideOptions, WorkspaceGrid
 from .model import RobotModel
@@ -17,14 +19,10 @@ from .model import RobotModel
 
 @dataclass(frozen=True)
 class PlannerOptions:
-    """Options of JointSpacePlanner (defaults chosen by measurement on the bundled manutec r2 training tasks).
+    """Options of JointSpacePlanner; the defaults were chosen on training task sets (docs/tuning.md).
 
     joint_step: step [rad] of the unit matrix rows (+- one step per joint).
-    epsilon: starting heuristic inflation (f = g + epsilon * h). Default 3, chosen with guide_turns and the
-        guide's lever on the training task sets at the node's margin (scripts/planner_sweep.py --augmented,
-        README "Default resolution, ε, goal region and the guide"): with lever 0.2 and 2 guide turns the summed
-        planning time on the benchmark's training sets is 1.5 s at ε 3, 2.3 s at ε 4 and 2.5 s at ε 5 (with the
-        former lever 0.4: 8.8 / 6.7 / 5.8 s).
+    epsilon: starting heuristic inflation (f = g + epsilon * h).
     final_epsilon, epsilon_step, anytime: ARA*-style improvement after the first solution.
     timeout: wall-clock budget [s] per plan call (None = unlimited).
     max_expansions: expansion budget per plan call (None = unlimited).
@@ -32,33 +30,23 @@ class PlannerOptions:
         answer is still proved with the admissible heuristic.
     guide_after: expansions before the guide is built and consulted (easy tasks never pay for it).
     guide_turns: pops from the guided list per pop from the admissible anchor list (SearchOptions.guide_turns).
-        Default 2, chosen on the benchmark's training sets (scripts/planner_sweep.py --augmented): at ε 3 and
-        lever 0.2 summed time 1.5 s against 1.9 s with strict alternation (1); at ε 5, 2.5 s against 2.0 s (1),
-        3.4 s (3) and 3.5 s (4): the shelf gains with every turn, but a misleading guide on a table task costs
-        more and more.
     guide_options: voxel size [m], clearance [m] and lever [m/rad] of the guide.
     connect_steps: goal region of the search in steps of the matrix per dimension (SearchOptions.connect_steps):
-        points within it try the goal by a straight checked motion. Default math.inf, every expanded point tries
-        it (chosen on the training task sets, scripts/planner_sweep.py: at ε 5 the summed planning time fell from
-        4.4 s at one step to 1.8 s, and the free-space tasks are solved by the start's own connection).
+        points within it try the goal by a straight checked motion; math.inf = every expanded point tries it.
     bidirectional: a search from the goal takes turns with the forward search (SearchOptions.bidirectional), with
         its own workspace guide towards the start; the first to find a path answers.
     bidirectional_slice: expansions per turn of the two searches.
     bidirectional_after: expansions the forward search makes alone before the search from the goal starts.
-        Default 1000, chosen on the benchmark's training sets and a probe of random shelf tasks
-        (scripts/planner_sweep.py --augmented --slices 0,100 --afters 0,500,1000,2000, scripts/shelf_probe.py; README
-        "Both directions"): with 1000 every training task is solved exactly as by the forward search alone
-        (6,438 shelf expansions summed; 11,497 with 0, 8,034 with 500), while the probe's solved tasks go from 8
-        to 11 of 12.
     shortcut: straighten the found path where the motion check allows (greedy shortcut between its own
         points, result.shortcut_path, core/shortcut.py); the time it takes is part of result.time.
-    shortcut_rounds: corner-cutting rounds after the greedy pass of a single-pass plan (0 = none: they cost
-        more checks than the search itself on easy tasks; see core.shortcut).
+    shortcut_rounds: corner-cutting rounds after the greedy pass of a single-pass plan (0 = none).
     anytime_shortcut_rounds: the same for an anytime plan, which has its reserve for them. Corner-cutting
         segments are checked at a quarter of the motion-check resolution (CollisionChecker.is_segment_valid,
         the dense re-check's sampling), since its points hug the obstacles.
     shortcut_reserve: share of the timeout an anytime search leaves for the shortcut of its last path (an
         anytime search otherwise uses the whole budget).
+    backend: search backend, "auto" (the compiled one when installed), "python" or "native" (core.run).
+    portfolio_slice: expansions per turn of a learned matrix and its initial matrix (core.learning.portfolio_run).
     """
 
     joint_step: float = 0.1
@@ -80,6 +68,8 @@ class PlannerOptions:
     shortcut_rounds: int = 0
     anytime_shortcut_rounds: int = 2
     shortcut_reserve: float = 0.1
+    backend: str = "auto"
+    portfolio_slice: int = PORTFOLIO_SLICE
 
     def search_options(self) -> SearchOptions:
         """Return the core search options (and check the planner's own fields)."""
@@ -89,6 +79,10 @@ class PlannerOptions:
                 raise InvalidInputError(f"{name} must be an integer >= 0, got {value!r}")
         if not 0.0 <= self.shortcut_reserve < 1.0:
             raise InvalidInputError(f"shortcut_reserve must be in [0, 1), got {self.shortcut_reserve!r}")
+        if self.backend not in BACKENDS:
+            raise InvalidInputError(f"backend must be one of {BACKENDS}, got {self.backend!r}")
+        if not isinstance(self.portfolio_slice, int) or self.portfolio_slice < 1:
+            raise InvalidInputError(f"portfolio_slice must be an integer >= 1, got {self.portfolio_slice!r}")
         return SearchOptions(epsilon=self.epsilon, final_epsilon=min(self.final_epsilon, self.epsilon),
                              epsilon_step=self.epsilon_step, anytime=self.anytime,
                              max_expansions=self.max_expansions, timeout=self.timeout,
@@ -123,46 +117,57 @@ class JointSpacePlanner:
         """Return a planner with the same matrix and options and another checker (e.g. another scene)."""
         return JointSpacePlanner(self.robot, checker, self.matrix, self.options)
 
-    def plan(self, start, goal, **overrides) -> PlanResult:
-        """Plan from start to goal (joint vectors in robot.joint_names order); overrides replace PlannerOptions fields.
+    def start(self, start, goal, monitor=None, **overrides) -> "PlannerRun":
+        """Return a plan in progress (see PlannerRun); arguments as for `plan`.
 
-        Raises InvalidStartError / InvalidGoalError with the reason (joint limit or colliding bodies), and the core's
-        SearchExhaustedError / BudgetExceededError.
+        Raises (at once) InvalidStartError / InvalidGoalError and malformed-input errors, as `plan` does.
         """
         began = time.monotonic()
         opts = replace(self.options, **overrides) if overrides else self.options
         start = self.robot.as_vector(start, "start")
-        goal = self.robot.as_vector(goal, "goal")
+        goals = self._goals(goal)
         why = self.checker.explain(start)
         if why:
             raise InvalidStartError(f"start is not a valid state: {why}")
-        why = self.checker.explain(goal)
-        if why:
-            raise InvalidGoalError(f"goal is not a valid state: {why}")
+        reasons = {i: self.checker.explain(q) for i, q in enumerate(goals)}
+        valid = [i for i, why in reasons.items() if not why]
+        if not valid:
+            if len(goals) == 1:
+                raise InvalidGoalError(f"goal is not a valid state: {reasons[0]}")
+            raise InvalidGoalError("no goal is a valid state: " + "; ".join(f"goal {i}: {why}"
+                                                                          for i, why in reasons.items()))
         guided = opts.guide and opts.epsilon > 1.0
-        guide = _LazyGuide(self, goal, opts) if guided else None
+        guide = _LazyGuide(self, goals[valid], opts) if guided else None
         reverse_guide = _LazyGuide(self, start, opts) if guided and opts.bidirectional else None
         search = opts.search_options()
         if opts.shortcut and opts.anytime and opts.timeout is not None:
             search = replace(search, timeout=opts.timeout * (1.0 - opts.shortcut_reserve))
-        result = plan_with_fallback(self.matrix, start, goal, self.checker.is_state_valid,
-                                    self.checker.is_motion_valid, search, guide, reverse_guide=reverse_guide)
-        if not opts.shortcut:
-            return result
-        t0 = time.perf_counter()
-        end = None if opts.timeout is None else began + opts.timeout
-        rounds = opts.anytime_shortcut_rounds if opts.anytime else opts.shortcut_rounds
-        fine = self.checker.resolution / 4
-        path, checks = shortcut(result.path, self.checker.is_motion_valid,
-                                None if end is None else (lambda: time.monotonic() > end), rounds,
-                                lambda a, b: self.checker.is_segment_valid(a, b, fine))
-        spent = time.perf_counter() - t0
-        # A shortcut the deadline stopped depends on the machine's speed: such an answer is not reproducible.
-        cut = end is not None and time.monotonic() > end
-        return replace(result, shortcut_path=path, time=result.time + spent,
-                       motion_checks=result.motion_checks + checks,
-                       extra={**result.extra, "shortcut_time": spent, "shortcut_checks": checks,
-                              "shortcut_cut": cut})
+        run = portfolio_run(self.matrix, start, goals[valid], self.checker.is_state_valid,
+                            self.checker.is_motion_valid, search, guide, reverse_guide, monitor, opts.backend,
+                            opts.portfolio_slice)
+        invalid = {i: why for i, why in reasons.items() if why}
+        return PlannerRun(self, run, opts, began, monitor, valid, invalid)
+
+    def plan(self, start, goal, monitor=None, **overrides) -> PlanResult:
+        """Plan from start to goal (joint vectors in robot.joint_names order); overrides replace PlannerOptions fields.
+
+        goal: one joint vector, or several as an (n, dof) array: the search ends at whichever it reaches first
+        (result.goal_index); invalid goals among several are dropped (result.extra["invalid_goals"]: index ->
+        reason). monitor: called with a core.Progress about every 20 ms; returning False stops the plan
+        (PlanCanceledError).
+
+        Raises InvalidStartError / InvalidGoalError with the reason (joint limit or colliding bodies), and the core's
+        SearchExhaustedError / BudgetExceededError / PlanCanceledError.
+        """
+        return self.start(start, goal, monitor, **overrides).finish()
+
+    def _goals(self, goal) -> np.ndarray:
+        arr = np.asarray(goal, dtype=float)
+        if arr.ndim == 2:
+            if arr.shape[0] == 0:
+                raise InvalidInputError("goal: no goals given")
+            return np.array([self.robot.as_vector(q, f"goal {i}") for i, q in enumerate(arr)])
+        return self.robot.as_vector(arr, "goal")[None, :]
 
     def guide(self, goal, opts: PlannerOptions | None = None):
         """Return the workspace guide towards `goal` (the scene's voxel grid is built once and kept)."""
@@ -176,15 +181,104 @@ class JointSpacePlanner:
         return self._grid.guide(goal, rate)
 
 
+class PlannerRun:
+    """A plan in progress: the search (advanced in slices, like core.PlanRun), then the shortcut of its path."""
+
+    def __init__(self, planner: JointSpacePlanner, run, opts: PlannerOptions, began: float, monitor, valid, invalid):
+        self.planner, self.run, self.opts, self.began, self.monitor = planner, run, opts, began, monitor
+        self._valid, self._invalid = valid, invalid
+        self._result = None
+
+    @property
+    def done(self) -> bool:
+        return self._result is not None or (self.run.done and not self.run.has_solution)
+
+    @property
+    def expansions(self) -> int:
+        return self.run.expansions
+
+    def progress(self) -> Progress:
+        return self.run.progress()
+
+    def advance(self, max_expansions: int | None = None) -> bool:
+        """Run the search at most `max_expansions` more expansions; on its end, shortcut; return whether done."""
+        if self.done:
+            return True
+        if not self.run.advance(max_expansions):
+            return False
+        if self.run.has_solution:
+            self._result = self._finish(self.run.result())
+        return True
+
+    def result(self) -> PlanResult:
+        if self._result is not None:
+            return self._result
+        return self.run.result()   # raises the search's error (or that it has not ended)
+
+    def finish(self) -> PlanResult:
+        self.advance(None)
+        return self.result()
+
+    def _finish(self, result: PlanResult) -> PlanResult:
+        goal_index = self._valid[result.goal_index]
+        extra = dict(result.extra)
+        if self._invalid:
+            extra["invalid_goals"] = dict(self._invalid)
+        result = replace(result, goal_index=goal_index, extra=extra)
+        opts, checker = self.opts, self.planner.checker
+        if not opts.shortcut:
+            return result
+        t0 = time.perf_counter()
+        end = None if opts.timeout is None else self.began + opts.timeout
+        stopped = []
+        polled = [time.perf_counter()]
+
+        def stop() -> bool:
+            if end is not None and time.monotonic() > end:
+                return True
+            if self.monitor is not None and time.perf_counter() - polled[0] >= MONITOR_PERIOD:
+                polled[0] = time.perf_counter()
+                if self.monitor(replace(self.run.progress(), phase="shortcut")) is False:
+                    stopped.append(True)
+            return bool(stopped)
+
+        rounds = opts.anytime_shortcut_rounds if opts.anytime else opts.shortcut_rounds
+        fine = checker.resolution / 4
+        path, checks = shortcut(result.path, checker.is_motion_valid, stop, rounds,
+                                lambda a, b: checker.is_segment_valid(a, b, fine))
+        spent = time.perf_counter() - t0
+        if stopped:
+            raise PlanCanceledError("canceled while shortcutting the path", result.stats(), partial=result)
+        # A shortcut the deadline stopped depends on the machine's speed: such an answer is not reproducible.
+        cut = end is not None and time.monotonic() > end
+        return replace(result, shortcut_path=path, time=result.time + spent,
+                       motion_checks=result.motion_checks + checks,
+                       extra={**result.extra, "shortcut_time": spent, "shortcut_checks": checks,
+                              "shortcut_cut": cut})
+
+
 class _LazyGuide:
     """The workspace guide towards a goal, built on its first call (the search may never need it)."""
 
     def __init__(self, planner: JointSpacePlanner, goal, opts: PlannerOptions):
         self._args = (planner, goal, opts)
         self._guide = None
+        self._native = None
 
-    def __call__(self, configs: np.ndarray) -> np.ndarray:
+    def _build(self):
         if self._guide is None:
             planner, goal, opts = self._args
             self._guide = planner.guide(goal, opts)
-        return self._guide(configs)
+        return self._guide
+
+    def __call__(self, configs: np.ndarray) -> np.ndarray:
+        return self._build()(configs)
+
+    def native_guide(self):
+        """Return the compiled guide's capsule for the compiled search when the checks are compiled too, else None."""
+        planner = self._args[0]
+        if planner.checker.backend != "native":
+            return None
+        if self._native is None:
+            self._native = self._build().compiled()
+        return None if self._native is None else self._native.capsule()
