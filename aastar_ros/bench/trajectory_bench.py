@@ -1,11 +1,13 @@
 """``aastar trajbench``: the trajectory step per request, the current one beside the former toppra one.
 
-Every task is planned once by the robot planner at the node's defaults. Then each path's trajectory step is
+Task sets: files, folders or seeds of generated workcells (aastar tasks generate), the bundled sets, and
+seeded random tasks in the bundled scenes. Every task is planned once by the robot planner at the node's defaults. Then each path's trajectory step is
 timed with every implementation in turn, interleaved (the order alternates per repetition), on the planning
 checker as the node runs it. Every trajectory is re-checked apart from the step: its controller interpolation
 replayed at half the node's step against a checker without margin (contact) and the limits (with the current
 step's tolerance), ends exact, at rest at the end.
-One table per task set: step time median / p95 / max, first-attempt share, points, duration, re-check failures.
+One table per task set (generated workcells: per workcell type): step time median / p95 / max, first-attempt
+share, points, duration, re-check failures.
 """
 
 from __future__ import annotations
@@ -131,12 +133,18 @@ def _fmt(value, digits=1):
     return "-" if value is None or (isinstance(value, float) and math.isnan(value)) else f"{value:.{digits}f}"
 
 
-def table(records: list[dict], impls: list[str]) -> str:
-    """Return one markdown table per task set (and one over all), rows per implementation."""
+def workcell_group(name: str) -> str:
+    """Return the workcell type of a generated task set ("shelf_9004" -> "shelf workcells"), else the name."""
+    kind, _, seed = name.rpartition("_")
+    return f"{kind} workcells" if kind and seed.isdigit() else name
+
+
+def table(records: list[dict], impls: list[str], group=lambda name: name) -> str:
+    """Return one markdown table per group of task sets (and one over all), rows per implementation."""
     out = []
-    names = list(dict.fromkeys(r["set"] for r in records))
+    names = list(dict.fromkeys(group(r["set"]) for r in records))
     for name in names + (["all"] if len(names) > 1 else []):
-        recs = [r for r in records if name == "all" or r["set"] == name]
+        recs = [r for r in records if name == "all" or group(r["set"]) == name]
         tasks = {(r["set"], r["task"]) for r in recs}
         corners = [r["corners"] for r in recs if r["rep"] == 0 and r["impl"] == impls[0]]
         out.append(f"\n{name}: {len(tasks)} paths, corners per path median {_fmt(float(np.median(corners)), 0)}, "
@@ -198,10 +206,18 @@ def task_sets(files, random_count: int, seed: int):
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Add the options of ``aastar trajbench``."""
+    from .seeds import REPORT_PAGE_SEEDS, REPORT_SEEDS, TUNE_SEEDS
+
     parser.add_argument("task_files", nargs="*", type=Path,
-                        help="task-set files; default: the bundled evaluation sets (config/tasks/*.yaml without "
-                             "*_train)")
+                        help="task-set files or folders written by 'aastar tasks generate'; default: the bundled "
+                             "evaluation sets (config/tasks/*.yaml without *_train), unless --seeds is given")
     parser.add_argument("--training", action="store_true", help="the bundled training sets (*_train.yaml) instead")
+    parser.add_argument("--seeds", metavar="A-B",
+                        help=f"generated workcells of these seeds ('A-B' or 'A,B,...'), generated or reused in "
+                             f"--workcells: tune seeds {TUNE_SEEDS.start}-{TUNE_SEEDS.stop - 1}, report seeds "
+                             f"{REPORT_SEEDS.start}-{REPORT_SEEDS.stop - 1} (the benchmark page's: {REPORT_PAGE_SEEDS})")
+    parser.add_argument("--workcells", type=Path, default=Path("workcells"),
+                        help="folder of the generated workcells (default: workcells)")
     parser.add_argument("--random", type=int, default=0, metavar="N",
                         help="also N random tasks per bundled scene whose straight line is blocked (default 0)")
     parser.add_argument("--seed", type=int, default=1, help="seed of the random tasks (default 1)")
@@ -218,13 +234,28 @@ def run(args: argparse.Namespace) -> int:
     """Run ``aastar trajbench``."""
     from .. import paths
 
-    folder = paths.config_dir() / "tasks"
-    files = list(args.task_files) or sorted(p for p in folder.glob("*.yaml")
-                                            if p.stem.endswith("_train") == args.training)
-    for f in files:
-        if not Path(f).is_file():
-            print(f"aastar trajbench: task file not found: {f}", file=sys.stderr)
+    from .seeds import SeedRangeError, parse_seeds
+    from .workcells import GeneratorOptions, ensure_workcells, task_files
+
+    files = []
+    for item in args.task_files:
+        if Path(item).is_dir():
+            files += task_files(Path(item))
+        elif Path(item).is_file():
+            files.append(Path(item))
+        else:
+            print(f"aastar trajbench: task file not found: {item}", file=sys.stderr)
             return 2
+    if args.seeds:
+        try:
+            seeds = parse_seeds(args.seeds)
+        except SeedRangeError as exc:
+            print(f"aastar trajbench: {exc}", file=sys.stderr)
+            return 2
+        files += ensure_workcells(seeds, args.workcells, GeneratorOptions(), log=lambda m: print(m, flush=True))
+    if not files and not args.seeds:
+        folder = paths.config_dir() / "tasks"
+        files = sorted(p for p in folder.glob("*.yaml") if p.stem.endswith("_train") == args.training)
     if args.repetitions < 1:
         print("aastar trajbench: --repetitions must be >= 1", file=sys.stderr)
         return 2
@@ -242,7 +273,7 @@ def run(args: argparse.Namespace) -> int:
     if not records:
         print("aastar trajbench: no task was planned", file=sys.stderr)
         return 1
-    print(table(records, [i.label for i in impls]))
+    print(table(records, [i.label for i in impls], workcell_group))
     if args.json:
         args.json.write_text(json.dumps(records, indent=1))
     return 0

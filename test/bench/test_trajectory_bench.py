@@ -20,6 +20,12 @@ def test_the_benchmark_plans_and_times_as_the_node_does():
     assert trajectory_bench.NODE_ACCELERATION_SCALING == PARAMETERS["acceleration_scaling"][0]
 
 
+def test_generated_task_sets_are_grouped_by_workcell_type():
+    assert trajectory_bench.workcell_group("shelf_9004") == "shelf workcells"
+    assert trajectory_bench.workcell_group("random table (seed 2)") == "random table (seed 2)"
+    assert trajectory_bench.workcell_group("window_train") == "window_train"
+
+
 def test_trajbench_prints_both_steps_side_by_side(tmp_path):
     env = dict(os.environ)
     env.pop("_ROS_WHEELS_BOOTSTRAP_COMPLETE", None)   # a child must bootstrap its own library path
