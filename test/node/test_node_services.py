@@ -18,6 +18,7 @@ from aastar_ros import paths
 from aastar_ros.core import load_matrix
 from aastar_ros.robot.checker import CollisionChecker
 from aastar_ros.robot.model import RobotModel
+from aastar_ros.robot.scene import Obstacle, Scene, load_scene
 from aastar_ros.robot.tasks import load_tasks
 from node_harness import EASY_GOAL, plan_request
 
@@ -195,16 +196,48 @@ def test_no_path_for_matrix(ros, tmp_path):
 
 
 def test_planning_failed_when_no_trajectory_passes_the_check(ros, tmp_path):
-    """Blends allowed to stray 1 m, no smaller blend, no stop: around the table's box they cut through it."""
-    task = load_tasks(paths.config_dir() / "tasks" / "table.yaml").tasks[0]
-    node = ros.start_planner("strict", scene_file="table.yaml", matrix_file=str(tmp_path / "m.json"),
-                             **{"trajectory.max_deviation": 1.0, "trajectory.blend_retries": 0,
-                                "trajectory.stop_at_corners": False})
+    """Margin 0: a sphere the straight motion grazes between the motion check's samples, found by the replay check.
+
+    The planner accepts the straight line (its samples miss the sphere); the trajectory's denser check finds the
+    contact on the planned segment itself, which no blend changes, and without a margin nothing proves the
+    segment free between samples: the plan is refused.
+    """
+    robot = RobotModel.manutec_r2()
+    floor = Obstacle(name="floor", shape="box", params=(4.0, 4.0, 0.1), xyz=(0.0, 0.0, -0.05), rpy=(0.0, 0.0, 0.0))
+    start, goal = np.array([-0.6, 0.3, 1.2, 0.0, 0.5, 0.0]), np.array([0.6, 0.3, 1.2, 0.0, 0.5, 0.0])
+    samples = np.sort(CollisionChecker(robot, Scene((floor,)), resolution=0.05).interior_samples(start, goal), axis=0)
+    between = (samples[len(samples) // 2] + samples[len(samples) // 2 + 1]) / 2
+    tool = robot.frame_position(between, "load_point")
+
+    def sphere(below: float) -> Scene:
+        return Scene((floor, Obstacle(name="sphere", shape="sphere", params=(0.01,), rpy=(0.0, 0.0, 0.0),
+                                      xyz=(float(tool[0]), float(tool[1]), float(tool[2] - below)))))
+
+    def accepted(below: float) -> bool:
+        return CollisionChecker(robot, sphere(below), resolution=0.05).is_motion_valid(start, goal)
+
+    near, far = 0.0, 0.2   # the closest sphere the motion check still accepts, by bisection of its depth
+    assert not accepted(near) and accepted(far)
+    for _ in range(30):
+        mid = (near + far) / 2
+        near, far = (near, mid) if accepted(mid) else (mid, far)
+    scene = sphere(far)
+    assert not CollisionChecker(robot, scene).is_state_valid(between), "the sphere must touch between the samples"
+    scene_file = tmp_path / "grazed.yaml"
+    lines = ["obstacles:"]
+    for o in scene.obstacles:
+        shape = f"box: {{size: {list(o.params)!r}}}" if o.shape == "box" else f"sphere: {{radius: {o.params[0]!r}}}"
+        lines += [f"  - name: {o.name}", f"    {shape}", f"    pose: {{xyz: {list(o.xyz)!r}}}"]
+    scene_file.write_text("\n".join(lines) + "\n")
+    assert load_scene(scene_file).obstacles == scene.obstacles   # every digit as checked here
+    node = ros.start_planner("strict", scene_file=str(scene_file), margin=0.0, matrix_file=str(tmp_path / "m.json"),
+                             **{"trajectory.verify_step": 0.001})
     try:
         response = ros.call(ros.client(PlanPath, "/strict/aastar_planner/plan"),
-                            plan_request(start=task.start, goal=task.goal, learn=True))
+                            plan_request(start=tuple(start), goal=tuple(goal), learn=True))
         assert response.error_code == R.PLANNING_FAILED, response.message
-        assert "passes an invalid state" in response.message and "obstacle" in response.message
+        assert "collides with obstacle 'sphere'" in response.message
+        assert "the planned path itself fails the check" in response.message
         assert len(response.trajectory.points) == 0
         assert response.learning_step == 0, "a refused plan must not be learned from"
     finally:
