@@ -24,6 +24,7 @@ SUBCOMMANDS = {
     "learning-bench": ("aastar_ros.bench.learning_bench", "learn over workcells' tasks in rounds; the portfolio "
                        "against each matrix alone"),
     "soak": ("aastar_ros.bench.soak", "soak the planner node: load of valid and invalid requests, SIGKILLs while learning"),
+    "trajbench": ("aastar_ros.bench.trajectory_bench", "time the trajectory step per request on planned task paths"),
     "roadmap-bench": ("aastar_ros.bench.roadmap", "benchmark the roadmap of solved paths: asked again, new tasks, an "
                                                   "obstacle across it, SIGKILL of two nodes sharing it"),
 }

@@ -107,7 +107,7 @@ def replay_check(trajectory, task, contact_checker, step: float) -> tuple[bool, 
     """
     from ..core import path_length
     from ..node.conversions import trajectory_arrays
-    from ..node.trajectory import Trajectory, interpolate
+    from ..robot.trajectory import Trajectory, replay
 
     times, positions, velocities = trajectory_arrays(trajectory)
     if len(times) < 2:
@@ -115,8 +115,8 @@ def replay_check(trajectory, task, contact_checker, step: float) -> tuple[bool, 
     length = float(path_length(positions))
     if not (np.array_equal(positions[0], task.start) and np.array_equal(positions[-1], task.goal)):
         return False, "the trajectory does not start at the start and end at the goal", length
-    dense, _, _ = interpolate(Trajectory(times, positions, velocities), step)
-    for i, q in enumerate(dense):
-        if not contact_checker.is_state_valid(q):
-            return False, f"replayed state {i} of {len(dense)}: {contact_checker.explain(q)}", length
+    dense = replay(Trajectory(times, positions, velocities), step).positions
+    i = contact_checker.first_invalid(dense)
+    if i >= 0:
+        return False, f"replayed state {i} of {len(dense)}: {contact_checker.explain(dense[i])}", length
     return True, None, length

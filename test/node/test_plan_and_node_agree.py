@@ -16,9 +16,9 @@ import pytest
 from aastar_interfaces.srv import PlanPath
 from aastar_ros import cli, paths
 from aastar_ros.node.conversions import trajectory_arrays
-from aastar_ros.node.trajectory import time_parameterize
 from aastar_ros.robot.planner import PlannerOptions
 from aastar_ros.robot.tasks import load_tasks
+from aastar_ros.robot.trajectory import time_parameterize
 from node_harness import plan_request
 
 TASK_FILES = sorted((paths.config_dir() / "tasks").glob("*.yaml"))
@@ -66,8 +66,7 @@ def test_plan_command_and_node_give_identical_answers(ros, nodes, task_file, tmp
         assert response.validity_checks == stats["state_checks"] + stats["motion_checks"], label
         # The path: the node's trajectory is its trajectory step applied to exactly the command's path.
         checker = world.checker.with_scene(world.scene)
-        expected = time_parameterize(np.array(record["path"]), node.limits, checker.is_state_valid,
-                                     checker.explain, node.trajectory_options)
+        expected = time_parameterize(np.array(record["path"]), node.limits, checker, node.trajectory_options)
         _times, positions, _velocities = trajectory_arrays(response.trajectory)
         np.testing.assert_array_equal(positions, expected.positions, err_msg=label)
         np.testing.assert_array_equal(positions[0], task.start)

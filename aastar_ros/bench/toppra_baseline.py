@@ -1,98 +1,30 @@
-"""Time-parameterise a joint-space path with TOPP-RA and verify it as a controller would interpolate it.
+"""The trajectory step as it was before robot/trajectory.py: toppra along a spline through the corners.
 
-Pure numpy/toppra: no ROS types. A path from the planner is a polyline through reference points. It is turned
-into a smooth geometric path (a cubic spline through a subset of its points), timed within the velocity and
-acceleration limits by toppra, sampled at a fixed period, and then re-checked densely the way a joint
-trajectory controller replays it: cubic Hermite between points from positions and velocities. A spline may
-bulge away from the checked polyline near corners; when the check fails the geometric path is densified (the
-spline then hugs the polyline) and timed again.
-
-Points carry no accelerations on purpose: the path acceleration switches at toppra's grid points, where an
-acceleration value is ambiguous, and a controller given accelerations interpolates quintic through them,
-which overshoots the limits near every switch.
+Kept only so that ``aastar trajbench`` measures it side by side with the current step in one run. A cubic
+spline through the path's corners is timed by toppra, sampled at toppra's grid times (about 101 points),
+replayed as a controller interpolates it (cubic Hermite) and checked state by state; when the spline leaves
+the checked path the check refuses it and denser splines follow, then straight lines with a stop at each
+corner. Not used by the node.
 """
 
 from __future__ import annotations
 
 import logging
 import math
-from dataclasses import dataclass, field, replace
-from pathlib import Path
-from typing import Callable, Sequence
+from dataclasses import dataclass, replace
+from typing import Callable
 
 import numpy as np
-import yaml
 
-# toppra logs every parametrisation at INFO level; keep that out of the node's output.
+from ..robot.trajectory import JointLimits, Trajectory, TrajectoryError
+
+# toppra logs every parametrisation at INFO level; keep that out of the output.
 logging.getLogger("toppra").setLevel(logging.WARNING)
 
 
-class TrajectoryError(Exception):
-    """The path cannot be turned into a trajectory that stays within limits and collision-free."""
-
-
-class LimitsFileError(ValueError):
-    """A joint limits file is unreadable or lacks a planned joint's limits."""
-
-
 @dataclass(frozen=True)
-class JointLimits:
-    """Per-joint limits in planned-joint order: position [rad], velocity [rad/s], acceleration [rad/s^2]."""
-
-    names: tuple[str, ...]
-    lower: np.ndarray
-    upper: np.ndarray
-    velocity: np.ndarray
-    acceleration: np.ndarray
-
-    def scaled(self, velocity_scaling: float, acceleration_scaling: float) -> "JointLimits":
-        """Return the limits with velocity and acceleration multiplied by the scaling factors (0, 1]."""
-        for name, value in (("velocity_scaling", velocity_scaling), ("acceleration_scaling", acceleration_scaling)):
-            if not (math.isfinite(value) and 0.0 < value <= 1.0):
-                raise ValueError(f"{name} must be in (0, 1], got {value}")
-        return replace(self, velocity=self.velocity * velocity_scaling,
-                       acceleration=self.acceleration * acceleration_scaling)
-
-
-def load_joint_limits(path: str | Path, names: Sequence[str], lower, upper, urdf_velocity) -> JointLimits:
-    """Combine URDF limits with a ROS joint_limits YAML file (the smaller velocity wins).
-
-    Every planned joint needs an acceleration limit in the file: the URDF has none.
-    """
-    path = Path(path)
-    try:
-        data = yaml.safe_load(path.read_text())
-    except FileNotFoundError:
-        raise LimitsFileError(f"joint limits file not found: {path}") from None
-    except (OSError, yaml.YAMLError) as exc:
-        raise LimitsFileError(f"{path}: cannot be read as YAML: {exc}") from None
-    table = data.get("joint_limits") if isinstance(data, dict) else None
-    if not isinstance(table, dict):
-        raise LimitsFileError(f"{path}: missing mapping 'joint_limits'")
-    velocity = np.array(urdf_velocity, dtype=float).copy()
-    acceleration = np.empty(len(names))
-    for i, name in enumerate(names):
-        entry = table.get(name)
-        if not isinstance(entry, dict):
-            raise LimitsFileError(f"{path}: joint_limits has no entry for planned joint {name!r}")
-        if entry.get("has_velocity_limits") and "max_velocity" in entry:
-            velocity[i] = min(velocity[i], float(entry["max_velocity"])) if velocity[i] > 0 \
-                else float(entry["max_velocity"])
-        if not entry.get("has_acceleration_limits") or "max_acceleration" not in entry:
-            raise LimitsFileError(f"{path}: joint {name!r} has no max_acceleration (has_acceleration_limits: true)")
-        acceleration[i] = float(entry["max_acceleration"])
-    for i, name in enumerate(names):
-        if not (math.isfinite(velocity[i]) and velocity[i] > 0):
-            raise LimitsFileError(f"joint {name!r}: velocity limit {velocity[i]} rad/s must be > 0")
-        if not (math.isfinite(acceleration[i]) and acceleration[i] > 0):
-            raise LimitsFileError(f"{path}: joint {name!r}: max_acceleration {acceleration[i]} must be > 0")
-    return JointLimits(tuple(names), np.asarray(lower, dtype=float), np.asarray(upper, dtype=float),
-                       velocity, acceleration)
-
-
-@dataclass(frozen=True)
-class TrajectoryOptions:
-    """Options of time parameterisation and verification.
+class ToppraOptions:
+    """Options of the toppra step (the node's former trajectory.* parameters).
 
     Attributes:
         min_period_s: smallest time between trajectory points [s] (points sit at toppra's grid times).
@@ -129,22 +61,6 @@ class TrajectoryOptions:
             raise ValueError(f"max_attempts must be >= 1, got {self.max_attempts}")
         if self.rate_retries < 0:
             raise ValueError(f"rate_retries must be >= 0, got {self.rate_retries}")
-
-
-@dataclass(frozen=True)
-class Trajectory:
-    """A sampled trajectory: times [s] from 0, positions [rad], velocities [rad/s] (n, dof)."""
-
-    times: np.ndarray
-    positions: np.ndarray
-    velocities: np.ndarray
-    attempts: int = 1
-    checked_states: int = 0
-    notes: tuple = field(default=(), compare=False)
-
-    @property
-    def duration(self) -> float:
-        return float(self.times[-1])
 
 
 # -- geometric paths ---------------------------------------------------------------------------------------------
@@ -290,7 +206,7 @@ class VerifyReport:
 
 
 def verify_trajectory(traj: Trajectory, limits: JointLimits, is_state_valid: Callable[[np.ndarray], bool],
-                      explain: Callable[[np.ndarray], str | None], options: TrajectoryOptions) -> VerifyReport:
+                      explain: Callable[[np.ndarray], str | None], options: ToppraOptions) -> VerifyReport:
     """Check the interpolated trajectory: limits of position, velocity and acceleration, and collisions."""
     names = limits.names
     n = traj.positions.shape[0]
@@ -387,7 +303,7 @@ def _attempt(build, limits, is_state_valid, explain, options, label):
 
 def time_parameterize(path: np.ndarray, limits: JointLimits, is_state_valid: Callable[[np.ndarray], bool],
                       explain: Callable[[np.ndarray], str | None],
-                      options: TrajectoryOptions = TrajectoryOptions()) -> Trajectory:
+                      options: ToppraOptions = ToppraOptions()) -> Trajectory:
     """Return a verified trajectory along `path` (n, dof) from exactly path[0] to exactly path[-1].
 
     Raise TrajectoryError with the last problem found when no attempt passes the check.
