@@ -674,6 +674,10 @@ def run_bench(task_files, options: BenchOptions, out_dir: Path, command: str, pl
                    tasks=[t.name for t in sb.tasks], free_tasks=[t.name for t in sb.free_tasks])
 
     def check_budget():
+        if _SIGNALLED:
+            # A signal whose KeyboardInterrupt a planner's callback swallowed (a checker called from OMPL) still ends
+            # the run before the next plan.
+            raise KeyboardInterrupt
         if options.time_budget_s is not None and time.time() - started >= options.time_budget_s:
             raise _Stop()
 
@@ -1013,6 +1017,11 @@ def _command_line() -> str:
     return " ".join(["aastar bench", *argv]).strip()
 
 
+# Signals received during the run (SIGINT, SIGTERM): each raises KeyboardInterrupt where it lands, and the run
+# checks this list before every plan, in case that exception was caught in a callback.
+_SIGNALLED: list[int] = []
+
+
 def run(args: argparse.Namespace) -> int:
     """Run ``aastar bench``; exit code 0 (done or time budget), 1 (planning error), 2 (usage), 130 (interrupted)."""
     if args.from_records is not None:
@@ -1029,9 +1038,11 @@ def run(args: argparse.Namespace) -> int:
         return 1
 
     def terminate(signum, frame):
+        _SIGNALLED.append(signum)
         raise KeyboardInterrupt
 
-    previous = signal.signal(signal.SIGTERM, terminate)
+    _SIGNALLED.clear()
+    previous = {sig: signal.signal(sig, terminate) for sig in (signal.SIGTERM, signal.SIGINT)}
     try:
         report = run_bench(files, options, args.out, _command_line(), planners, progress=not args.no_progress,
                            log=_status, records_path=args.records, markdown_path=args.markdown,
@@ -1040,7 +1051,8 @@ def run(args: argparse.Namespace) -> int:
         print(f"aastar bench: {exc}", file=sys.stderr)
         return 1
     finally:
-        signal.signal(signal.SIGTERM, previous)
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
     page = Path(args.markdown) if args.markdown is not None else Path(args.out) / "bench.md"
     print(page.read_text())
     print(f"wrote {report['records_file']}, {Path(args.out) / 'bench.json'}, {page} and {len(report['plots'])} plots")

@@ -126,7 +126,7 @@ def test_an_interrupted_run_writes_the_tables_of_what_it_measured(workcells, tmp
     finally:
         if proc.poll() is None:
             proc.kill()
-    assert proc.returncode == 130, stderr[-3000:]
+    assert proc.returncode == 130, stdout[-3000:] + stderr[-3000:]
     lines = _lines(tmp_path / "records.jsonl")
     assert lines[-1]["kind"] == "end" and lines[-1]["stopped"] == "interrupted"
     assert "stopped: interrupted" in (tmp_path / "bench.md").read_text()
