@@ -1,7 +1,8 @@
 """The benchmark through the real node: aastar_planner as a child process, ~/plan called by a plain rclpy client.
 
 What a program calling the service sees: the round trip of a PlanPath request (search, shortcut, trajectory,
-messages both ways), with learning off, so every request of a task set starts from the node's initial matrix.
+messages both ways), with learning and the roadmap off, so every request of a task set starts from the node's initial
+matrix and no answer comes from an earlier one (the roadmap has a benchmark of its own, ``aastar roadmap-bench``).
 The node runs with its bundled parameter file (config/aastar_planner.yaml) and the task set's scene; its
 trajectory is replayed as a joint trajectory controller interpolates it (cubic Hermite between points) and
 checked densely for contact.
@@ -59,7 +60,8 @@ class NodeSession:
         if matrix_file.exists():
             matrix_file.unlink()   # a file of this run only: every session starts from the initial matrix
         ros_args = ["--params-file", str(paths.config_dir() / "aastar_planner.yaml"),
-                    "-p", f"scene_file:={Path(scene_path).resolve()}", "-p", f"matrix_file:={matrix_file}"]
+                    "-p", f"scene_file:={Path(scene_path).resolve()}", "-p", f"matrix_file:={matrix_file}",
+                    "-p", "roadmap.enabled:=false"]
         self.process = NodeProcess(ros_args, client.domain_id, client.log_dir / f"aastar_planner_{tag}.log")
         self.client = client.node.create_client(PlanPath, "/aastar_planner/plan")
         started = time.perf_counter()

@@ -200,7 +200,7 @@ def markdown(report: dict) -> str:
                 "Ratios are taken per pair (the same task and repetition, the two planners measured one after the "
                 "other) and then summarised; AA* is the robot planner with its defaults and the initial matrix "
                 "(the node's before any learning). The node rows are its ~/plan service called by a plain rclpy "
-                "client, learning off.", "",
+                "client, learning and the roadmap off (the roadmap: `aastar roadmap-bench`, docs/roadmap.md).", "",
                 targets_table(report, "targets_issue13"), "",
                 "## Per workcell type", "", per_type_table(report), ""]
     out += ["## All task sets", "", summary_table(report, "all"), "",

@@ -46,7 +46,7 @@ PLANNERS = {
     "aastar_same": "AA* learned on the measured tasks (paper setting)",
     "rrtconnect": "OMPL RRTConnect",
     "ompl_optimal": "OMPL asymptotically optimal",
-    "node": "aastar_planner node: whole request (round trip, trajectory included), learning off",
+    "node": "aastar_planner node: whole request (round trip, trajectory included), learning and roadmap off",
     "node_free": "aastar_planner node: request whose straight line is free (round trip)",
 }
 #: Planners that need the learning phase.
@@ -397,7 +397,7 @@ class SceneBench:
 # -- statistics ----------------------------------------------------------------------------------------------------
 
 def _median(values):
-    values = [v for v in values if v is not None]
+    values = [float(v) for v in values if v is not None and np.isfinite(float(v))]
     return float(np.median(values)) if values else None
 
 
@@ -607,7 +607,8 @@ def node_record(sb: SceneBench, session, key: str, task, options: BenchOptions) 
     rec.update(node_planning_time=float(response.planning_time), error_code=code_name(response.error_code),
                expansions=int(response.expansions), path_points=int(response.path_points),
                validity_checks=int(response.validity_checks), cost=float(response.path_cost),
-               epsilon=float(response.epsilon), matrix_used=response.matrix_used)
+               epsilon=float(response.epsilon), matrix_used=response.matrix_used,
+               answered_by=response.answered_by)
     if response.error_code != PlanPath.Response.SUCCESS:
         rec["error"] = response.message
         return rec

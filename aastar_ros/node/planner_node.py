@@ -200,6 +200,65 @@ def _resolve(value: str, folder: Path, what: str) -> Path:
     raise ConfigError(f"{what} {value!r} not found (also looked in {folder})")
 
 
+class AfterAnswer:
+    """A thread for what a plan's answer need not wait for: its log line and its ~/planned_path markers.
+
+    Building the markers (a MarkerArray of the robot's shapes at several poses) and rclpy's logger (which looks up
+    its caller's source line) cost about 8 ms per plan, half of a free-line request's round trip; here they run
+    after the answer has left. Every log line is written in order; of several plans waiting, only the newest
+    plan's markers are built (each replaces the last on the latched topic anyway), and only once the topic has a
+    subscriber: one that comes later gets the last plan's markers within LISTEN_PERIOD.
+    """
+
+    LISTEN_PERIOD = 0.5   # s
+
+    def __init__(self, log, publish_path, listened):
+        self._log, self._publish_path, self._listened = log, publish_path, listened
+        self._lock = threading.Condition()
+        self._lines: list[str] = []
+        self._path = None
+        self._closed = False
+        self._thread = threading.Thread(target=self._run, name="aastar-after-answer", daemon=True)
+        self._thread.start()
+
+    def submit(self, line: str, path) -> None:
+        with self._lock:
+            if self._closed:
+                return
+            self._lines.append(line)
+            self._path = path
+            self._lock.notify()
+
+    def close(self, timeout_s: float = 1.0) -> None:
+        """Write what is waiting, then stop the thread."""
+        with self._lock:
+            self._closed = True
+            self._lock.notify()
+        self._thread.join(timeout_s)
+
+    def _run(self) -> None:
+        waiting = None      # the newest plan's markers, kept while nobody subscribes to them
+        while True:
+            with self._lock:
+                if not (self._lines or self._path is not None or self._closed):
+                    # While markers wait for a subscriber, look for one every LISTEN_PERIOD.
+                    self._lock.wait(self.LISTEN_PERIOD if waiting is not None else None)
+                lines, closed = self._lines, self._closed
+                if self._path is not None:
+                    waiting = self._path
+                self._lines, self._path = [], None
+            try:
+                for line in lines:
+                    self._log(line)
+                if waiting is not None and self._listened():
+                    self._publish_path(*waiting)
+                    waiting = None
+            except Exception:  # noqa: BLE001 - markers and logs are best effort; the answer has gone already
+                waiting = None
+            if closed:
+                return
+
+
 class PlannerNode(Node):
     """Serve ~/plan, ~/plan_to_pose, ~/set_obstacles, ~/reset_matrix and ~/reset_roadmap, the actions ~/plan_path and
     ~/plan_to_pose; subscribe to joint_states; publish ~/trajectory, ~/scene_markers and ~/planned_path."""
@@ -311,6 +370,8 @@ class PlannerNode(Node):
                              durability=DurabilityPolicy.TRANSIENT_LOCAL)
         self.marker_pub = self.create_publisher(MarkerArray, "~/scene_markers", latched)
         self.path_marker_pub = self.create_publisher(MarkerArray, "~/planned_path", latched)
+        self._after_answer = AfterAnswer(lambda line: self.get_logger().info(line), self._publish_path,
+                                         lambda: self.path_marker_pub.get_subscription_count() > 0)
         self.create_service(PlanPath, "~/plan", self._on_plan, callback_group=self._plan_group)
         self.create_service(PlanToPose, "~/plan_to_pose", self._on_plan_to_pose, callback_group=self._plan_group)
         self.create_service(SetObstacles, "~/set_obstacles", self._on_set_obstacles,
@@ -387,6 +448,7 @@ class PlannerNode(Node):
     def destroy_node(self):
         self.request_stop()
         self.wait_idle(1.0)
+        self._after_answer.close()
         for server in self._action_servers:
             server.destroy()
         self.store.close()
@@ -637,11 +699,11 @@ class PlannerNode(Node):
         response.error_code = code
         response.message = message
         self.trajectory_pub.publish(response.trajectory)
-        self._publish_path(traj.positions)
-        self.get_logger().info(
+        self._after_answer.submit(
             f"plan: {names_code(code)}, search {searched - searched_from:.3f} s ({result.expansions} expansions, "
             f"{result.path_points} points), trajectory {time.perf_counter() - searched:.3f} s "
-            f"(attempt {traj.attempts}, {len(traj.times)} points, {traj.duration:.2f} s long), step {step}")
+            f"(attempt {traj.attempts}, {len(traj.times)} points, {traj.duration:.2f} s long), step {step}",
+            (traj.positions, response.trajectory.header.stamp))
 
     @staticmethod
     def _fill_stats(response, stats: dict) -> None:
@@ -754,10 +816,10 @@ class PlannerNode(Node):
         self.marker_pub.publish(conversions.scene_markers(self.world.scene, self.params["frame_id"],
                                                           self.get_clock().now().to_msg()))
 
-    def _publish_path(self, positions) -> None:
+    def _publish_path(self, positions, stamp) -> None:
+        """Publish a plan's markers, stamped as its trajectory (a viewer can tell which plan they show)."""
         self.path_marker_pub.publish(path_markers(self.robot, positions, self.tool_frame, self.params["frame_id"],
-                                                  self.get_clock().now().to_msg(),
-                                                  self.params["markers.robot_poses"]))
+                                                  stamp, self.params["markers.robot_poses"]))
 
     # -- the roadmap -------------------------------------------------------------------------------------------------
 

@@ -30,12 +30,19 @@ def planner(ros, tmp_path_factory):
                                                                             "/viz/aastar_planner/set_obstacles")
 
 
-def _late_markers(ros, topic: str) -> MarkerArray:
-    """Subscribe now (after the publication) and return the latched MarkerArray."""
+def _late_markers(ros, topic: str, stamp=None) -> MarkerArray:
+    """Subscribe now (after the publication) and return the latched MarkerArray (the one stamped `stamp`, if given:
+    a plan's markers are published just after its answer, stamped as its trajectory)."""
     got, event = [], threading.Event()
-    sub = ros.client_node.create_subscription(MarkerArray, topic, lambda m: (got.append(m), event.set()), LATCHED)
+
+    def on_message(msg):
+        if stamp is None or (msg.markers and msg.markers[-1].header.stamp == stamp):
+            got.append(msg)
+            event.set()
+
+    sub = ros.client_node.create_subscription(MarkerArray, topic, on_message, LATCHED)
     ros.keep(sub)
-    assert event.wait(5.0), f"no latched message on {topic}"
+    assert event.wait(5.0), f"no latched message on {topic}" + (f" stamped {stamp}" if stamp is not None else "")
     return got[-1]
 
 
@@ -45,7 +52,7 @@ def test_planned_path_is_latched_and_replaced_by_each_plan(ros, planner):
     for start, goal in ((EASY_START, EASY_GOAL), (EASY_GOAL, (-0.5, 0.4, 1.3, 0.0, 0.6, 0.3))):
         response = ros.call(plan, plan_request(start=start, goal=goal))
         assert response.error_code == R.SUCCESS, response.message
-        markers = _late_markers(ros, "/viz/aastar_planner/planned_path").markers
+        markers = _late_markers(ros, "/viz/aastar_planner/planned_path", response.trajectory.header.stamp).markers
         assert markers[0].action == Marker.DELETEALL, "each plan must replace the previous plan's markers"
         line = [m for m in markers if m.ns == "tool_path"]
         assert len(line) == 1 and line[0].type == Marker.LINE_STRIP
@@ -63,6 +70,7 @@ def test_planned_path_is_latched_and_replaced_by_each_plan(ros, planner):
         assert len(bodies) == 4 * robot.geometry.ngeoms
         assert {m.id for m in bodies} == set(range(len(bodies)))
         assert all(m.header.frame_id == "base_link" for m in markers)
+        assert all(m.header.stamp == response.trajectory.header.stamp for m in markers[1:])
         hand = next(m for m in bodies if m.text == f"link_6 at point {len(positions) - 1}")
         body = next(go for go in robot.geometry.geometryObjects if robot.model.frames[go.parentFrame].name == "link_6")
         placement = robot.frame_placement(goal, "link_6") * body.placement   # the box's centre
