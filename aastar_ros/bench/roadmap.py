@@ -143,12 +143,13 @@ def jitter(cell: Cell, q, rng: np.random.Generator, amount: float) -> np.ndarray
     return q.copy()
 
 
-def fresh_experience(work: Path, robot, name: str):
+def fresh_experience(work: Path, robot, name: str, options=None):
+    """A roadmap of its own for one section and workcell; options: ExperienceOptions (None: the defaults)."""
     from ..experience import RoadmapStore
-    from ..robot.experience import Experience
+    from ..robot.experience import Experience, ExperienceOptions
 
     store = RoadmapStore(work / f"{name}.sqlite", robot.name, robot.joint_names, log=lambda *a: None)
-    return Experience(store)
+    return Experience(store, options if options is not None else ExperienceOptions())
 
 
 def timed(fn):
@@ -203,7 +204,7 @@ def run_repeat(cells, work: Path, args) -> list[Row]:
 
     rows = []
     for cell in cells:
-        experience = fresh_experience(work, cell.robot, f"repeat_{cell.name}")
+        experience = fresh_experience(work, cell.robot, f"repeat_{cell.name}", args.experience_options)
         tasks = [(np.array(t.start), np.array(t.goal)) for t in cell.tasks]
         solve_into(experience, cell, tasks, args.timeout)
         rng = np.random.default_rng(args.seed)
@@ -240,7 +241,7 @@ def run_new(cells, work: Path, args) -> list[Row]:
     """`--solved` random tasks solved into a fresh roadmap, then `--new` others: roadmap planner vs plain search."""
     rows = []
     for cell in cells:
-        experience = fresh_experience(work, cell.robot, f"new_{cell.name}")
+        experience = fresh_experience(work, cell.robot, f"new_{cell.name}", args.experience_options)
         solved = solve_into(experience, cell, random_tasks(cell, args.solved, cell.random_seed(args.seed, 1)),
                             args.timeout)
         snap = experience.store.snapshot()
@@ -306,7 +307,7 @@ def run_obstacle(cells, work: Path, args) -> list[Row]:
     """Tasks solved, a ball across the stored paths, the tasks again: roadmap planner vs plain search."""
     rows = []
     for cell in cells:
-        experience = fresh_experience(work, cell.robot, f"obstacle_{cell.name}")
+        experience = fresh_experience(work, cell.robot, f"obstacle_{cell.name}", args.experience_options)
         tasks = [(np.array(t.start), np.array(t.goal)) for t in cell.tasks]
         tasks += random_tasks(cell, max(0, args.obstacle_tasks - len(tasks)), cell.random_seed(args.seed, 3))
         planner = cell.planner()
@@ -510,6 +511,27 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="ROS_DOMAIN_ID of the kills section (default: $ROS_DOMAIN_ID, else by pid)")
     parser.add_argument("--work-dir", default=None, help="folder of the stores and node logs (default: a temp dir)")
     parser.add_argument("--json", default=None, help="also write the measured rows to this JSON file")
+    parser.add_argument("--experience", action="append", default=[], metavar="FIELD=VALUE",
+                        help="an ExperienceOptions field of the roadmap planner (robot/experience.py), for sweeps on "
+                             "tune seeds; repeatable (default: the node's defaults)")
+
+
+def _experience_options(pairs):
+    """Return ExperienceOptions with the FIELD=VALUE pairs applied (values of the field's type)."""
+    from dataclasses import fields, replace
+
+    from ..robot.experience import ExperienceOptions
+
+    options = ExperienceOptions()
+    types = {f.name: type(getattr(options, f.name)) for f in fields(options)}
+    changes = {}
+    for pair in pairs:
+        name, sep, value = pair.partition("=")
+        if not sep or name not in types:
+            raise ValueError(f"{pair!r}: expected FIELD=VALUE with FIELD one of {', '.join(types)}")
+        kind = types[name]
+        changes[name] = (value.lower() in ("1", "true", "yes")) if kind is bool else kind(value)
+    return replace(options, **changes)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -520,6 +542,11 @@ def run(args: argparse.Namespace) -> int:
     unknown = set(sections) - {"repeat", "new", "obstacle", "kills"}
     if unknown:
         print(f"aastar roadmap-bench: unknown sections {sorted(unknown)}", file=sys.stderr)
+        return 2
+    try:
+        args.experience_options = _experience_options(args.experience)
+    except (TypeError, ValueError) as exc:
+        print(f"aastar roadmap-bench: --experience: {exc}", file=sys.stderr)
         return 2
     work = Path(args.work_dir) if args.work_dir else Path(tempfile.mkdtemp(prefix="aastar_roadmap_bench_"))
     work.mkdir(parents=True, exist_ok=True)
@@ -539,7 +566,7 @@ def run(args: argparse.Namespace) -> int:
         print(f"aastar roadmap-bench: generated workcells {args.seeds} ({range_label(seeds)} seeds) in {folder}")
     else:
         cells = [Cell(name, robot) for name in args.scenes.split(",") if name]
-    print(f"aastar roadmap-bench: seed {args.seed}, timeout {args.timeout} s, workcells "
+    print(f"aastar roadmap-bench: {args.experience_options}, seed {args.seed}, timeout {args.timeout} s, workcells "
           f"{', '.join(c.name for c in cells)}, work folder {work}", flush=True)
     out: dict = {"seed": args.seed}
     failures = []

@@ -44,7 +44,7 @@ LOCAL_SLICE = 10
 class ExperienceOptions:
     """How the roadmap query takes turns with the plain search, and how it joins the roadmap (times in s).
 
-    plain_first, head_start and share were chosen on generated workcells of tune seeds
+    plain_first, head_start, share and familiar_radius were chosen on generated workcells of tune seeds
     (docs/roadmap.md#choosing-the-turns); the other fields are first choices.
 
     plain_first: expansions of the plain search before the roadmap's first turn (2 or more: the start's expansion
@@ -59,6 +59,8 @@ class ExperienceOptions:
     graph_epsilon: inflation of the graph search's heuristic (>= 1): a roadmap path at most this many times
         longer than the shortest, for far fewer graph nodes expanded (the shortcut straightens it anyway).
     shortcut: straighten the roadmap path between its own points (checked motions), as the plain search does.
+    familiar_radius: [rad, largest joint difference] when the start and the goal both lie this close to roadmap
+        nodes (a task like one answered before), the roadmap goes first, as with plain_first 0; 0 = never.
     """
 
     plain_first: int = 50
@@ -70,6 +72,7 @@ class ExperienceOptions:
     end_neighbors: int = 8
     graph_epsilon: float = 1.5
     shortcut: bool = True
+    familiar_radius: float = 0.2
 
     def __post_init__(self):
         if not (self.head_start >= 0 and math.isfinite(self.head_start)):
@@ -83,6 +86,8 @@ class ExperienceOptions:
                 raise ValueError(f"{name} must be an integer >= 1, got {getattr(self, name)!r}")
         if not (self.graph_epsilon >= 1.0 and math.isfinite(self.graph_epsilon)):
             raise ValueError(f"graph_epsilon must be a finite factor >= 1, got {self.graph_epsilon!r}")
+        if not (self.familiar_radius >= 0 and math.isfinite(self.familiar_radius)):
+            raise ValueError(f"familiar_radius must be a finite angle >= 0 rad, got {self.familiar_radius!r}")
         if not isinstance(self.local_attempts, int) or self.local_attempts < 0:
             raise ValueError(f"local_attempts must be an integer >= 0, got {self.local_attempts!r}")
 
@@ -394,7 +399,7 @@ class Experience:
         deadline = None if timeout is None else began + timeout
         wanted = np.ndim(goal) == 1   # several goals go to the plain search alone
         query = None
-        if wanted and opts.plain_first == 0:
+        if wanted and (opts.plain_first == 0 or self._familiar(planner, start, goal)):
             query = self._roadmap_first(planner, start, goal, deadline)
             wanted = query is not None
             if wanted and query.answer is not None:
@@ -431,6 +436,22 @@ class Experience:
             t0 = time.perf_counter()
             done = run.advance(opts.slice_expansions)
             road_budget += (time.perf_counter() - t0) * opts.share / (1.0 - opts.share)
+
+    def _familiar(self, planner, start, goal) -> bool:
+        """Return True if start and goal both lie within familiar_radius of roadmap nodes."""
+        radius = self.options.familiar_radius
+        if radius <= 0:
+            return False
+        try:
+            ends = (planner.robot.as_vector(start, "start"), planner.robot.as_vector(goal, "goal"))
+        except Exception:  # noqa: BLE001 - the plain search raises the proper error for malformed ends
+            return False
+        roadmap = self.snapshot()
+        for q in ends:
+            near = roadmap.nearest(q, 1, p=np.inf)
+            if not near or near[0][0] > radius:
+                return False
+        return True
 
     def _roadmap_first(self, planner, start, goal, deadline) -> RoadmapQuery | None:
         """Run the query's head start before the plain search exists; None when the query has nothing to do.

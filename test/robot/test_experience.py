@@ -181,8 +181,30 @@ def test_marker_points_are_the_tool_points_of_the_nodes(r2, table, experience):
     assert edge_key(b, a) == (a, b)
 
 
+def test_a_familiar_task_goes_to_the_roadmap_first_and_a_new_one_to_the_search(r2, table, tmp_path):
+    tasks, scene = table
+    task = tasks.tasks[1]
+    planner = planner_in(r2, scene)
+    store = RoadmapStore(tmp_path / "f.sqlite", r2.name, r2.joint_names, log=lambda *a: None)
+    experience = Experience(store, ExperienceOptions(plain_first=50, head_start=5.0, familiar_radius=0.1))
+    experience.add(experience.plan(planner, task.start, task.goal, timeout=10.0))
+    start, goal = jittered(planner.checker, task.start, 1), jittered(planner.checker, task.goal, 2)
+    assert np.max(np.abs(start - task.start)) <= 0.1 and np.max(np.abs(goal - task.goal)) <= 0.1
+    again = experience.plan(planner, start, goal, timeout=10.0)
+    # Both ends within 0.1 rad of stored nodes: the roadmap answers before the plain search has expanded anything.
+    assert again.extra["answered_by"] == "roadmap" and again.extra["plain_expansions"] == 0
+    assert_sound(r2, scene, again, start, goal)
+    # A goal far from every node: the plain search makes its first expansions alone, as without the option.
+    other = tasks.tasks[3]
+    assert min(np.max(np.abs(store.snapshot().positions - np.asarray(other.goal)), axis=1)) > 0.1
+    assert not experience._familiar(planner, task.start, other.goal)
+    assert experience._familiar(planner, start, goal)
+    store.close()
+
+
 def test_bad_options_are_refused():
     for field, value, words in (("share", 1.0, "share must be in"), ("head_start", -1.0, "head_start"),
+                                ("familiar_radius", -0.1, "familiar_radius"),
                                 ("local_expansions", 0, "local_expansions"), ("local_attempts", -1, "local_attempts")):
         with pytest.raises(ValueError, match=words):
             ExperienceOptions(**{field: value})
