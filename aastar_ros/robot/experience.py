@@ -370,7 +370,7 @@ class Experience:
         """Return the store's current roadmap; if the file cannot be read now, the last one read (reported)."""
         try:
             return self.store.snapshot()
-        except (RoadmapError, sqlite3.Error) as exc:
+        except (RoadmapError, sqlite3.Error, OSError) as exc:
             self.store.log("error", f"roadmap {self.store.path} cannot be read ({exc}); this request uses the "
                                     "roadmap as last read")
             return self.store.cached
