@@ -7,7 +7,11 @@ import threading
 import time
 from typing import Callable
 
-PHASES = ("ik", "search", "shortcut", "timing")
+PHASES = ("ik", "search", "roadmap", "shortcut", "timing")
+
+#: Phases that alternate within one: the roadmap query's turns are part of the search, so a switch between them
+#: waits for the feedback period like any other progress (they would otherwise flip the feedback at every turn).
+_SAME_PHASE = {"roadmap": "search"}
 
 
 class Job:
@@ -67,7 +71,8 @@ class Job:
             return
         now = self.clock()
         phase = self._current_phase()
-        if not force and phase == self._sent_phase and now - self._last_sent < self.period:
+        same = _SAME_PHASE.get(phase, phase) == _SAME_PHASE.get(self._sent_phase, self._sent_phase)
+        if not force and same and now - self._last_sent < self.period:
             return
         with self._lock:
             self._last_sent, self._sent_phase = now, phase
