@@ -26,6 +26,7 @@ import json
 import math
 import os
 import tempfile
+import time
 from pathlib import Path
 from typing import Sequence
 
@@ -35,6 +36,23 @@ from .matrix import AdaptiveMatrix
 
 FORMAT = "aastar_ros/learned-matrix"
 VERSION = 1
+
+
+def utc_stamp() -> str:
+    """Return the current UTC time as a file-name stamp, e.g. 20261216T231757.123456Z."""
+    now = time.time()
+    return time.strftime("%Y%m%dT%H%M%S", time.gmtime(now)) + f".{int(now % 1 * 1e6):06d}Z"
+
+
+def aside_name(path: Path, kind: str) -> Path:
+    """Return a free name `<path>.<kind>-<UTC timestamp>` for a file moved aside (kind: corrupt, backup, ...)."""
+    path = Path(path)
+    candidate = path.with_name(f"{path.name}.{kind}-{utc_stamp()}")
+    n = 1
+    while candidate.exists():
+        candidate = path.with_name(f"{path.name}.{kind}-{utc_stamp()}-{n}")
+        n += 1
+    return candidate
 
 
 def _matrix_dict(matrix: AdaptiveMatrix, weights: bool = True) -> dict:

@@ -30,7 +30,6 @@ import math
 import os
 import sqlite3
 import threading
-import time
 import uuid
 from contextlib import contextmanager
 from dataclasses import dataclass, replace
@@ -39,6 +38,7 @@ from typing import Callable, Iterable, Sequence
 
 import numpy as np
 
+from ..core.persistence import aside_name, utc_stamp
 from .errors import RoadmapStoreError
 from .roadmap import Change, Roadmap, RoadmapOptions, Usage, edge_key, merge_path, plan_eviction
 
@@ -80,19 +80,6 @@ def roadmap_file_beside(matrix_file: str | os.PathLike) -> Path:
     return path.with_name(f"{stem}_roadmap.sqlite")
 
 
-def _utc_stamp() -> str:
-    now = time.time()
-    return time.strftime("%Y%m%dT%H%M%S", time.gmtime(now)) + f".{int(now % 1 * 1e6):06d}Z"
-
-
-def _aside(path: Path, kind: str) -> Path:
-    """Return a free name `<path>.<kind>-<UTC timestamp>`."""
-    candidate = path.with_name(f"{path.name}.{kind}-{_utc_stamp()}")
-    n = 1
-    while candidate.exists():
-        candidate = path.with_name(f"{path.name}.{kind}-{_utc_stamp()}-{n}")
-        n += 1
-    return candidate
 
 
 class _Foreign(RoadmapStoreError):
@@ -218,7 +205,7 @@ class RoadmapStore:
                 meta = {"format": FORMAT, "version": str(VERSION), "robot": self.robot,
                         "joints": json.dumps(list(self.joints)), "dof": str(self.dof),
                         "generation": uuid.uuid4().hex, "tick": "0", "paths_added": "0",
-                        "created": _utc_stamp()}
+                        "created": utc_stamp()}
                 conn.executemany("INSERT OR IGNORE INTO meta (key, value) VALUES (?, ?)", meta.items())
                 conn.execute("COMMIT")
             except BaseException:
@@ -248,7 +235,7 @@ class RoadmapStore:
             raise RoadmapStoreError(self.path, "field 'generation' is missing")
 
     def _move_aside(self, kind: str) -> Path:
-        moved = _aside(self.path, kind)
+        moved = aside_name(self.path, kind)
         if self.path.exists():
             os.replace(self.path, moved)
         for suffix in ("-wal", "-shm"):
@@ -442,7 +429,7 @@ class RoadmapStore:
             self._refresh()
             backup = None
             if self._snapshot.node_count:
-                backup = _aside(self.path, "backup")
+                backup = aside_name(self.path, "backup")
                 target = sqlite3.connect(backup)
                 try:
                     self._need().backup(target)

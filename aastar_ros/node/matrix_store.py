@@ -22,6 +22,7 @@ from typing import Callable
 
 from ..core import (AdaptiveMatrix, LearnedMatrix, LearningRule, MatrixFileError, PlanResult, load_matrix,
                     save_matrix)
+from ..core.persistence import aside_name
 
 
 class MatrixStoreClosed(OSError):
@@ -34,19 +35,6 @@ def default_matrix_file(robot_name: str) -> Path:
     return Path(home) / "aastar_ros" / f"{robot_name}_matrix.json"
 
 
-def _utc_stamp() -> str:
-    now = time.time()
-    return time.strftime("%Y%m%dT%H%M%S", time.gmtime(now)) + f".{int(now % 1 * 1e6):06d}Z"
-
-
-def _aside(path: Path, kind: str) -> Path:
-    """Return a free name `<path>.<kind>-<UTC timestamp>`."""
-    candidate = path.with_name(f"{path.name}.{kind}-{_utc_stamp()}")
-    n = 1
-    while candidate.exists():
-        candidate = path.with_name(f"{path.name}.{kind}-{_utc_stamp()}-{n}")
-        n += 1
-    return candidate
 
 
 def _file_id(path: Path):
@@ -147,7 +135,7 @@ class MatrixStore:
                 raise MatrixFileError(self.path, "its initial matrix differs from this node's (another resolution "
                                                  "or robot); the learned weights do not apply")
         except MatrixFileError as exc:
-            moved = _aside(self.path, "corrupt")
+            moved = aside_name(self.path, "corrupt")
             os.replace(self.path, moved)
             self.quarantined.append(moved)
             self._log("error", f"matrix file unusable: {exc.problem}; moved {self.path} aside to {moved} (kept) "
@@ -202,7 +190,7 @@ class MatrixStore:
                 raise MatrixStoreClosed(f"the matrix store of {self.path} is closed")
             backup = None
             if self.path.exists():
-                backup = _aside(self.path, "backup")
+                backup = aside_name(self.path, "backup")
                 shutil.copy2(self.path, backup)
             self._learned = self._fresh()
             save_matrix(self.path, self._learned)
