@@ -27,7 +27,8 @@ import numpy as np
 FORMAT = 1
 
 
-def _default(value):
+def json_default(value):
+    """json.dumps default: numpy scalars and arrays as numbers and lists, paths as strings."""
     if isinstance(value, np.generic):
         return value.item()
     if isinstance(value, np.ndarray):
@@ -73,7 +74,7 @@ class RecordLog:
 
     def write(self, kind: str, **fields) -> dict:
         """Append one record of `kind`; return it as written (after a JSON round trip)."""
-        line = json.dumps(_plain(json.loads(json.dumps({"kind": kind, **fields}, default=_default))),
+        line = json.dumps(_plain(json.loads(json.dumps({"kind": kind, **fields}, default=json_default))),
                           allow_nan=False)   # a finished line is valid JSON on its own, nothing else in it
         self._file.write(line + "\n")
         self._file.flush()

@@ -839,7 +839,9 @@ def write_outputs(report: dict, out_dir: Path, markdown_path: Path | None = None
 
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    (out_dir / "bench.json").write_text(json.dumps(report, indent=1, default=_json_default))
+    from .records import json_default
+
+    (out_dir / "bench.json").write_text(json.dumps(report, indent=1, default=json_default))
     report["plots"] = write_plots(report, out_dir) if plots and report["records"] else []
     page = Path(markdown_path) if markdown_path is not None else out_dir / "bench.md"
     page.parent.mkdir(parents=True, exist_ok=True)
@@ -850,16 +852,6 @@ def write_outputs(report: dict, out_dir: Path, markdown_path: Path | None = None
 def _run_dict(run: LearningRun) -> dict:
     return {"rule": rule_label(run.rule), "best_step": run.best_step, "curve": list(run.curve),
             "learning_time_s": run.learning_time}
-
-
-def _json_default(value):
-    if isinstance(value, np.generic):
-        return value.item()
-    if isinstance(value, np.ndarray):
-        return value.tolist()
-    if isinstance(value, Path):
-        return str(value)
-    raise TypeError(f"not JSON serialisable: {type(value).__name__}")
 
 
 # -- command line --------------------------------------------------------------------------------------------------

@@ -22,11 +22,13 @@ the new file, never a mixture.
 
 from __future__ import annotations
 
+import fcntl
 import json
 import math
 import os
 import tempfile
 import time
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Sequence
 
@@ -42,6 +44,17 @@ def utc_stamp() -> str:
     """Return the current UTC time as a file-name stamp, e.g. 20261216T231757.123456Z."""
     now = time.time()
     return time.strftime("%Y%m%dT%H%M%S", time.gmtime(now)) + f".{int(now % 1 * 1e6):06d}Z"
+
+
+@contextmanager
+def exclusive_lock(lock_path):
+    """Hold an exclusive flock on `lock_path` (created if missing) for the `with` block; other processes wait."""
+    fd = os.open(lock_path, os.O_RDWR | os.O_CREAT, 0o644)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX)
+        yield
+    finally:
+        os.close(fd)   # closing releases the flock
 
 
 def aside_name(path: Path, kind: str) -> Path:

@@ -23,7 +23,6 @@ At opening (under `<file>.lock`, so that processes never quarantine a file at on
 
 from __future__ import annotations
 
-import fcntl
 import json
 import logging
 import math
@@ -38,7 +37,7 @@ from typing import Callable, Iterable, Sequence
 
 import numpy as np
 
-from ..core.persistence import aside_name, utc_stamp
+from ..core.persistence import aside_name, exclusive_lock, utc_stamp
 from .errors import RoadmapStoreError
 from .roadmap import Change, Roadmap, RoadmapOptions, Usage, edge_key, merge_path, plan_eviction
 
@@ -132,14 +131,8 @@ class RoadmapStore:
 
     # -- opening ------------------------------------------------------------------------------------------------
 
-    @contextmanager
     def _file_lock(self):
-        fd = os.open(self.lock_path, os.O_RDWR | os.O_CREAT, 0o644)
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX)
-            yield
-        finally:
-            os.close(fd)
+        return exclusive_lock(self.lock_path)
 
     def _connect(self) -> sqlite3.Connection:
         conn = sqlite3.connect(self.path, timeout=self.busy_timeout_s, isolation_level=None,

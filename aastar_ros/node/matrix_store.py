@@ -15,14 +15,13 @@ import os
 import shutil
 import threading
 import time
-from contextlib import contextmanager
 from dataclasses import replace
 from pathlib import Path
 from typing import Callable
 
 from ..core import (AdaptiveMatrix, LearnedMatrix, LearningRule, MatrixFileError, PlanResult, load_matrix,
                     save_matrix)
-from ..core.persistence import aside_name
+from ..core.persistence import aside_name, exclusive_lock
 
 
 class MatrixStoreClosed(OSError):
@@ -83,14 +82,8 @@ class MatrixStore:
 
     # -- locking -----------------------------------------------------------------------------------------------------
 
-    @contextmanager
     def _file_lock(self):
-        fd = os.open(self.lock_path, os.O_RDWR | os.O_CREAT, 0o644)
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX)
-            yield
-        finally:
-            os.close(fd)   # closing releases the flock
+        return exclusive_lock(self.lock_path)
 
     def close(self) -> None:
         """Wait for an update being saved, refuse later ones (MatrixStoreClosed) and release the owner lock."""
