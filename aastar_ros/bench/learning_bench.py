@@ -24,15 +24,11 @@ from ..robot.guide import WorkspaceGrid
 from ..robot.model import RobotModel
 from ..robot.planner import JointSpacePlanner, PlannerOptions
 from ..robot.tasks import load_tasks
+from .workcells import task_files
 
 #: The node's learning rule (its learning.* parameter defaults).
 NODE_RULE = LearningRule(increment=2.0, top_k=None, max_weight=10.0)
 
-
-def task_files(folder: Path) -> list[Path]:
-    """Return the task sets of a workcell folder whose straight lines collide (not the *_free sets)."""
-    tasks = folder / "tasks" if (folder / "tasks").is_dir() else folder
-    return sorted(p for p in tasks.glob("*.yaml") if not p.stem.endswith("_free"))
 
 
 def _plan(planner: JointSpacePlanner, task):
@@ -58,7 +54,7 @@ def run_workcell(path: Path, robot: RobotModel, options: PlannerOptions, rule: L
     scene = taskset.scene()
     checker = CollisionChecker(robot, scene, margin=SAFE_MARGIN)
     WorkspaceGrid.for_scene(robot, scene, options.guide_options, checker.backend)  # as the node at scene set-up
-    kind = taskset.workcell.get("type") if getattr(taskset, "workcell", None) else path.stem.split("_")[0]
+    kind = taskset.kind
     initial = JointSpacePlanner.unit_matrix(robot, options.joint_step)
     learned = LearnedMatrix.fresh(initial, rule)
     records = []

@@ -17,11 +17,6 @@ from pathlib import Path
 import numpy as np
 
 
-def domain_id_from_env() -> int:
-    """Return $ROS_DOMAIN_ID, else a domain from this process id (10..99)."""
-    return int(os.environ.get("ROS_DOMAIN_ID") or os.getpid() % 90 + 10)
-
-
 class NodeClient:
     """One rclpy context and client node for the whole run; DDS discovery stays on this machine."""
 

@@ -5,6 +5,8 @@ Written by the command itself from its records (bench/records.py), never by hand
 
 from __future__ import annotations
 
+from .compare import _fmt_x as _x
+
 
 def _ms(value) -> str:
     return "-" if value is None else f"{value * 1e3:.1f}"
@@ -67,10 +69,6 @@ def targets_table(report: dict, key: str = "targets") -> str:
         met = "-" if row["met"] is None else ("yes" if row["met"] else "no")
         lines.append(f"| {row['target']} | {row['measured']} | {row['goal']} | {met} |")
     return "\n".join(lines)
-
-
-def _x(value) -> str:
-    return "-" if value is None else f"{value:.2f}x"
 
 
 def per_type_table(report: dict) -> str:

@@ -31,7 +31,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import os
 import random
 import sys
@@ -44,17 +43,13 @@ from pathlib import Path
 import numpy as np
 
 from .. import paths
+from ..node.ros_env import domain_id_from_env
+from .soak import _table
 
 SCENES = ("table", "window", "shelf")
 
 
 # -- set-up -------------------------------------------------------------------------------------------------------
-
-
-def _table(rows, header) -> str:
-    lines = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
-    lines += ["| " + " | ".join(str(c) for c in row) + " |" for row in rows]
-    return "\n".join(lines)
 
 
 def _ms(values) -> str:
@@ -162,16 +157,32 @@ def timed(fn):
         return None, time.perf_counter() - t0, type(exc).__name__
 
 
-def solve_into(experience, cell: Cell, tasks, timeout: float) -> int:
-    """Plan each task with the roadmap planner and add the answer; return how many were solved."""
+def solve_into(experience, cell: Cell, tasks, timeout: float) -> list[np.ndarray]:
+    """Plan each task with the roadmap planner and add the answer; return the paths added."""
     planner = cell.planner()
-    solved = 0
+    paths_ = []
     for start, goal in tasks:
         result, _, _ = timed(lambda: experience.plan(planner, start, goal, timeout=timeout))
         if result is not None:
             experience.add(result)
-            solved += 1
-    return solved
+            paths_.append(result.final_path)
+    return paths_
+
+
+def _against_plain(row: "Row", judge: Cell, experience, planner, tasks, timeout: float) -> None:
+    """Plan each task with the roadmap planner and with the plain search, in alternating order; the answers are
+    judged in `judge`'s scene."""
+    for k, (s, g) in enumerate(tasks):
+        for who in ((0, 1) if k % 2 == 0 else (1, 0)):
+            if who == 0:
+                answer, t, _ = timed(lambda: experience.plan(planner, s, g, timeout=timeout))
+                row.count(answer)
+            else:
+                answer, t, _ = timed(lambda: planner.plan(s, g, timeout=timeout))
+            (row.ours, row.theirs)[who].append(t)
+            row.failed[who] += answer is None
+            if answer is not None:
+                row.colliding[who] += not judge.sound(answer.final_path, s, g)
 
 
 @dataclass
@@ -242,30 +253,15 @@ def run_new(cells, work: Path, args) -> list[Row]:
     rows = []
     for cell in cells:
         experience = fresh_experience(work, cell.robot, f"new_{cell.name}", args.experience_options)
-        solved = solve_into(experience, cell, random_tasks(cell, args.solved, cell.random_seed(args.seed, 1)),
-                            args.timeout)
+        solved = len(solve_into(experience, cell, random_tasks(cell, args.solved, cell.random_seed(args.seed, 1)),
+                                args.timeout))
         snap = experience.store.snapshot()
         planner = cell.planner()   # the new tasks are not added: each has exactly the solved tasks behind it
         row = Row(cell.name, extra={"solved": solved, "nodes": snap.node_count, "edges": snap.edge_count})
         # A generated workcell's own tasks (proved solvable by RRTConnect) are its new tasks.
         new = [(np.array(t.start), np.array(t.goal)) for t in cell.tasks] if cell.seed is not None \
             else random_tasks(cell, args.new, cell.random_seed(args.seed, 2))
-        for k, (s, g) in enumerate(new):
-            order = ("ours", "theirs") if k % 2 == 0 else ("theirs", "ours")
-            for who in order:
-                if who == "ours":
-                    answer, t, err = timed(lambda: experience.plan(planner, s, g, timeout=args.timeout))
-                    row.count(answer)
-                    row.ours.append(t)
-                    row.failed[0] += answer is None
-                    if answer is not None:
-                        row.colliding[0] += not cell.sound(answer.final_path, s, g)
-                else:
-                    answer, t, err = timed(lambda: planner.plan(s, g, timeout=args.timeout))
-                    row.theirs.append(t)
-                    row.failed[1] += answer is None
-                    if answer is not None:
-                        row.colliding[1] += not cell.sound(answer.final_path, s, g)
+        _against_plain(row, cell, experience, planner, new, args.timeout)
         rows.append(row)
         experience.store.close()
     return rows
@@ -310,36 +306,12 @@ def run_obstacle(cells, work: Path, args) -> list[Row]:
         experience = fresh_experience(work, cell.robot, f"obstacle_{cell.name}", args.experience_options)
         tasks = [(np.array(t.start), np.array(t.goal)) for t in cell.tasks]
         tasks += random_tasks(cell, max(0, args.obstacle_tasks - len(tasks)), cell.random_seed(args.seed, 3))
-        planner = cell.planner()
-        stored = []
-        for s, g in tasks:
-            answer, _, _ = timed(lambda: experience.plan(planner, s, g, timeout=args.timeout))
-            if answer is not None:
-                experience.add(answer)
-                stored.append(answer.final_path)
+        stored = solve_into(experience, cell, tasks, args.timeout)
         scene, blocked = blocking_ball(cell, stored, tasks)
         row = Row(cell.name, extra={"blocked": blocked, "stored": len(stored)})
-        if scene is None:
-            rows.append(row)
-            continue
-        after = cell.with_scene(scene)
-        planner = after.planner()
-        for k, (s, g) in enumerate(tasks):
-            order = ("ours", "theirs") if k % 2 == 0 else ("theirs", "ours")
-            for who in order:
-                if who == "ours":
-                    answer, t, err = timed(lambda: experience.plan(planner, s, g, timeout=args.timeout))
-                    row.count(answer)
-                    row.ours.append(t)
-                    row.failed[0] += answer is None
-                    if answer is not None:
-                        row.colliding[0] += not after.sound(answer.final_path, s, g)
-                else:
-                    answer, t, err = timed(lambda: planner.plan(s, g, timeout=args.timeout))
-                    row.theirs.append(t)
-                    row.failed[1] += answer is None
-                    if answer is not None:
-                        row.colliding[1] += not after.sound(answer.final_path, s, g)
+        if scene is not None:
+            after = cell.with_scene(scene)
+            _against_plain(row, after, experience, after.planner(), tasks, args.timeout)
         rows.append(row)
         experience.store.close()
     return rows
@@ -386,8 +358,7 @@ def run_kills(work: Path, robot, args, log=print) -> KillReport:
     file = work / "kill_roadmap.sqlite"
     wal = file.with_name(file.name + "-wal")
     scene = str(cell.tasks.scene_path)
-    domain = args.domain_id if args.domain_id is not None else int(os.environ.get("ROS_DOMAIN_ID")
-                                                                   or os.getpid() % 90 + 10)
+    domain = args.domain_id if args.domain_id is not None else domain_id_from_env()
     tasks = random_tasks(cell, 40, 1000 * args.seed + 4) + [(np.array(t.start), np.array(t.goal))
                                                               for t in cell.tasks]
     report = KillReport()
@@ -476,7 +447,8 @@ def run_kills(work: Path, robot, args, log=print) -> KillReport:
     from ..experience import RoadmapStore
 
     store = RoadmapStore(file, robot.name, robot.joint_names, log=lambda *a: None)
-    report.nodes, report.paths_added = store.snapshot().node_count, store.snapshot().paths_added
+    snap = store.snapshot()
+    report.nodes, report.paths_added = snap.node_count, snap.paths_added
     store.close()
     if list(work.glob("kill_roadmap.sqlite.corrupt-*")):
         report.problems.append("a node moved the store aside as corrupt")

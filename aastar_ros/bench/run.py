@@ -243,6 +243,7 @@ class SceneBench:
         from ..robot.planner import JointSpacePlanner, PlannerOptions
         from ..robot.tasks import load_tasks
         from .ompl_planners import OmplJointPlanner
+        from .workcells import free_task_file
 
         self.file = Path(task_file)
         self.options = options
@@ -256,8 +257,8 @@ class SceneBench:
         self.scene = self.taskset.scene_path.stem
         self.name = self.file.stem
         self.kind, self.seed = self.taskset.kind, self.taskset.seed
-        free = self.file.with_name(self.file.stem + "_free.yaml")
-        self.free_tasks = list(load_tasks(free, robot, self.checker).tasks) if free.is_file() else []
+        free = free_task_file(self.file)
+        self.free_tasks = list(load_tasks(free, robot, self.checker).tasks) if free is not None else []
         base = PlannerOptions()
         self.planner_options = replace(
             base, joint_step=options.joint_step_rad if options.joint_step_rad is not None else base.joint_step,
@@ -690,7 +691,8 @@ def run_bench(task_files, options: BenchOptions, out_dir: Path, command: str, pl
             for sb in scenes:
                 sb.warm_up()
         if with_node:
-            from .node_bench import NodeClient, domain_id_from_env
+            from ..node.ros_env import domain_id_from_env
+            from .node_bench import NodeClient
 
             client = NodeClient(domain_id if domain_id is not None else domain_id_from_env(), out_dir / "ros_log")
         total = options.repetitions * sum(len(sb.tasks) * len(keys) + (len(sb.free_tasks) if with_node else 0)

@@ -731,7 +731,7 @@ def format_kills(report: KillReport) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..node.ros_env import local_ros_defaults
+    from ..node.ros_env import domain_id_from_env, local_ros_defaults
 
     if args.requests is None and args.minutes is None:
         args.requests = 200
@@ -742,8 +742,7 @@ def run(args: argparse.Namespace) -> int:
     work = Path(args.work_dir) if args.work_dir else Path(tempfile.mkdtemp(prefix="aastar_soak_"))
     work.mkdir(parents=True, exist_ok=True)
     local_ros_defaults(work / "ros_log")
-    domain_id = args.domain_id if args.domain_id is not None else int(os.environ.get("ROS_DOMAIN_ID")
-                                                                      or os.getpid() % 90 + 10)
+    domain_id = args.domain_id if args.domain_id is not None else domain_id_from_env()
     try:
         mix, scene = load_mix(args.tasks, args.timeout, args.invalid_share, args.seed)
     except (FileNotFoundError, ValueError) as exc:

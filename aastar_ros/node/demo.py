@@ -96,12 +96,12 @@ def code_names() -> dict[int, str]:
 
 
 def run(args: argparse.Namespace) -> int:
-    from .ros_env import local_ros_defaults
+    from .ros_env import domain_id_from_env, local_ros_defaults
 
     local_ros_defaults()
     domain_id = args.domain_id
     if domain_id is None:
-        domain_id = int(os.environ.get("ROS_DOMAIN_ID") or os.getpid() % 90 + 10)
+        domain_id = domain_id_from_env()
     try:
         task_path = _task_file(args.tasks)
         from ..robot.tasks import load_tasks

@@ -7,8 +7,6 @@ import threading
 import time
 from typing import Callable
 
-PHASES = ("ik", "search", "roadmap", "shortcut", "timing")
-
 #: Phases that alternate within one: the roadmap query's turns are part of the search, so a switch between them
 #: waits for the feedback period like any other progress (they would otherwise flip the feedback at every turn).
 _SAME_PHASE = {"roadmap": "search"}
@@ -32,7 +30,6 @@ class Job:
         self.started = clock()
         self.phase = "search"
         self.progress = None          # the search's last Progress
-        self.feedback_sent = 0
         self._last_sent = -math.inf
         self._sent_phase = None
         self._lock = threading.Lock()
@@ -90,6 +87,5 @@ class Job:
                 msg.direction, msg.matrix = "forward", "adaptive"
             try:
                 self.goal_handle.publish_feedback(msg)
-                self.feedback_sent += 1
             except Exception:  # noqa: BLE001 - a goal that just ended cannot take feedback; the plan goes on
                 pass

@@ -34,8 +34,6 @@ def default_matrix_file(robot_name: str) -> Path:
     return Path(home) / "aastar_ros" / f"{robot_name}_matrix.json"
 
 
-
-
 def _file_id(path: Path):
     try:
         st = path.stat()

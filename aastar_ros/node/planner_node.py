@@ -6,6 +6,7 @@ times the path, and the result goes back into messages. Every failure becomes an
 
 from __future__ import annotations
 
+import functools
 import math
 import os
 import shutil
@@ -63,6 +64,7 @@ IK_MEMORY = 16
 
 #: The robot planner's defaults, which the planning parameters' defaults are.
 _DEFAULTS = PlannerOptions()
+_TRAJECTORY_DEFAULTS = TrajectoryOptions()
 
 # name: (default, description). The same defaults are in config/aastar_planner.yaml; a test keeps them equal.
 PARAMETERS = {
@@ -140,20 +142,20 @@ PARAMETERS = {
     "learning.max_weight": (10.0, "Upper limit of any weight; 0 = no limit."),
     "velocity_scaling": (0.5, "Factor (0, 1] on the joint velocity limits used for timing."),
     "acceleration_scaling": (0.5, "Factor (0, 1] on the joint acceleration limits used for timing."),
-    "trajectory.max_deviation": (TrajectoryOptions().max_deviation_m,
+    "trajectory.max_deviation": (_TRAJECTORY_DEFAULTS.max_deviation_m,
                                  "Largest distance [m] any robot point of a blended corner strays from the checked "
                                  "path (bounded through the checker's lever arms); 0 = stop at every corner."),
-    "trajectory.verify_step": (TrajectoryOptions().verify_step_rad,
+    "trajectory.verify_step": (_TRAJECTORY_DEFAULTS.verify_step_rad,
                                "Largest joint step [rad, inf-norm] between states checked along the interpolated "
                                "trajectory (finer than motion_check_step); no robot point moves more than the "
                                "checker's max_displacement (2 cm) between them either."),
-    "trajectory.limit_tolerance": (TrajectoryOptions().limit_tolerance,
+    "trajectory.limit_tolerance": (_TRAJECTORY_DEFAULTS.limit_tolerance,
                                    "Relative velocity/acceleration excess accepted by the check (rounding only: the "
                                    "trajectory meets its limits exactly)."),
-    "trajectory.blend_retries": (TrajectoryOptions().blend_retries,
+    "trajectory.blend_retries": (_TRAJECTORY_DEFAULTS.blend_retries,
                                  "Smaller blends (a quarter of the deviation each) tried at a corner whose blend "
                                  "fails the check."),
-    "trajectory.stop_at_corners": (TrajectoryOptions().stop_at_corners,
+    "trajectory.stop_at_corners": (_TRAJECTORY_DEFAULTS.stop_at_corners,
                                    "After those, stop at such a corner (the motion then follows the checked path "
                                    "there); false = refuse the trajectory."),
 }
@@ -306,10 +308,11 @@ class PlannerNode(Node):
             raise ConfigError(f"max_concurrent_goals must be >= 1, got {p['max_concurrent_goals']}")
         if not (p["feedback_rate"] > 0 and math.isfinite(p["feedback_rate"])):
             raise ConfigError(f"feedback_rate must be a finite rate > 0 Hz, got {p['feedback_rate']}")
+        self._links = self.robot.link_names()
         self.tool_frame = p["tool_frame"] or self.robot.tip_link
-        if self.tool_frame not in self.robot.link_names():
+        if self.tool_frame not in self._links:
             raise ConfigError(f"tool_frame {self.tool_frame!r} is not a link of robot {self.robot.name!r} "
-                              f"(links: {', '.join(self.robot.link_names())})")
+                              f"(links: {', '.join(self._links)})")
         try:
             self.ik_options = IKOptions(position_tolerance=p["ik.position_tolerance"],
                                         orientation_tolerance=p["ik.orientation_tolerance"],
@@ -360,7 +363,7 @@ class PlannerNode(Node):
         self._plan_group = ReentrantCallbackGroup()
         self._admin_group = MutuallyExclusiveCallbackGroup()
         self._state_group = MutuallyExclusiveCallbackGroup()
-        self.joint_states = JointStateCache(self.names, self.get_clock().now, self._warn_joint_states)
+        self.joint_states = JointStateCache(self.names, self.get_clock().now, functools.partial(self._log, "warn"))
         self.create_subscription(JointState, "joint_states", self.joint_states.on_message, qos_profile_sensor_data,
                                  callback_group=self._state_group)
         self.trajectory_pub = self.create_publisher(
@@ -421,9 +424,6 @@ class PlannerNode(Node):
             logger.warning(message)
         else:
             logger.info(message)
-
-    def _warn_joint_states(self, message: str) -> None:
-        self.get_logger().warning(message)
 
     # -- stopping ----------------------------------------------------------------------------------------------------
 
@@ -532,13 +532,16 @@ class PlannerNode(Node):
         response.learning_step = max(response.learning_step, 0)
         return response
 
+    def _fill_roadmap_size(self, response) -> None:
+        snapshot = self.experience.store.cached
+        response.roadmap_nodes, response.roadmap_edges = snapshot.node_count, snapshot.edge_count
+
     def _fail(self, response, code: int, message: str):
         response.error_code = code
         response.message = message
         response.learning_step = self.store.learned.step
         if self.experience is not None:
-            snapshot = self.experience.store.cached
-            response.roadmap_nodes, response.roadmap_edges = snapshot.node_count, snapshot.edge_count
+            self._fill_roadmap_size(response)
         return response
 
     def _budget(self, request) -> float:
@@ -581,7 +584,6 @@ class PlannerNode(Node):
     def _plan(self, job: Job, request, response, pose: bool, started: float) -> None:
         timeout = self._budget(request)
         deadline = started + timeout
-        goal = None
         if not pose:
             # The request's own fields first: a malformed request is refused before the robot's state is looked at.
             try:
@@ -717,24 +719,23 @@ class PlannerNode(Node):
         """Return (target pose, the robot link it is given in or None for the planning frame, tool frame,
         IKOptions) of a PlanToPose request."""
         tool = request.tool_frame or self.tool_frame
-        if tool not in self.robot.link_names():
+        if tool not in self._links:
             raise _Refused(R.INVALID_LINK_NAME, f"tool_frame {tool!r} is not a link of robot {self.robot.name!r} "
-                                                f"(links: {', '.join(self.robot.link_names())})")
+                                                f"(links: {', '.join(self._links)})")
         try:
             target = conversions.pose_to_se3(request.pose.pose)
         except conversions.ConversionError as exc:
             raise _Refused(R.INVALID_GOAL_CONSTRAINTS, f"pose: {exc}") from None
         tolerances = {}
-        for field, name in (("position_tolerance", "position_tolerance"),
-                            ("orientation_tolerance", "orientation_tolerance")):
-            value = float(getattr(request, field))
+        for name in ("position_tolerance", "orientation_tolerance"):
+            value = float(getattr(request, name))
             if not math.isfinite(value) or value < 0:
-                raise _Refused(R.INVALID_GOAL_CONSTRAINTS, f"{field} must be 0 (the node's ik.{name}) or a finite "
+                raise _Refused(R.INVALID_GOAL_CONSTRAINTS, f"{name} must be 0 (the node's ik.{name}) or a finite "
                                                            f"tolerance > 0, got {value}")
             if value > 0:
                 tolerances[name] = value
         frame = request.pose.header.frame_id.lstrip("/")
-        links = self.robot.link_names()
+        links = self._links
         if frame in ("", self.params["frame_id"], links[0]):
             frame = None
         elif frame not in links:
@@ -848,8 +849,7 @@ class PlannerNode(Node):
             message += f", roadmap {added.nodes} nodes, {added.edges} edges"
         except Exception as exc:  # noqa: BLE001 - sqlite3 and OS errors: the path itself is fine and is sent
             self.get_logger().error(f"roadmap write failed: {type(exc).__name__}: {exc}")
-            snapshot = self.experience.store.cached
-            response.roadmap_nodes, response.roadmap_edges = snapshot.node_count, snapshot.edge_count
+            self._fill_roadmap_size(response)
             code = R.ROADMAP_FILE_ERROR
             message += f", but the path could not be added to the roadmap {self.roadmap_file}: {exc}"
         return code, message

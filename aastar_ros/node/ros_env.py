@@ -6,6 +6,11 @@ import os
 from pathlib import Path
 
 
+def domain_id_from_env() -> int:
+    """Return $ROS_DOMAIN_ID, else a domain from this process id (10..99), so parallel runs do not share one."""
+    return int(os.environ.get("ROS_DOMAIN_ID") or os.getpid() % 90 + 10)
+
+
 def local_ros_defaults(log_dir: str | os.PathLike | None = None) -> None:
     """Keep DDS discovery on localhost and ROS logs local unless the caller's environment says otherwise.
 
