@@ -274,6 +274,13 @@ def _random_row(matrix: AdaptiveMatrix, moves, costs, weights, i: int, rng, quan
 PORTFOLIO_SLICE = 8
 
 
+def current_and_initial(learned: LearnedMatrix | AdaptiveMatrix) -> tuple[AdaptiveMatrix, AdaptiveMatrix]:
+    """Return (the current matrix, the initial matrix) of a LearnedMatrix, or of a bare AdaptiveMatrix."""
+    if isinstance(learned, LearnedMatrix):
+        return learned.matrix, learned.initial
+    return learned, learned.initial()
+
+
 def portfolio_run(learned: LearnedMatrix | AdaptiveMatrix, start, goal, is_state_valid: Callable,
                   is_motion_valid: Callable, options: SearchOptions = SearchOptions(),
                   guide: Callable | None = None, reverse_guide: Callable | None = None, monitor=None,
@@ -287,10 +294,7 @@ def portfolio_run(learned: LearnedMatrix | AdaptiveMatrix, start, goal, is_state
     `matrix` says which matrix found it ("adaptive" or "initial"), and `extra["portfolio"]` what each spent and
     how it ended. An unchanged matrix plans alone.
     """
-    if isinstance(learned, LearnedMatrix):
-        current, initial = learned.matrix, learned.initial
-    else:
-        current, initial = learned, learned.initial()
+    current, initial = current_and_initial(learned)
     if current == initial:
         return PlanRun(current, start, goal, is_state_valid, is_motion_valid, options, guide, reverse_guide,
                        monitor, backend)

@@ -276,9 +276,6 @@ class MergePlan:
     sequence: tuple
     edges: tuple
 
-    def nodes_used(self) -> set:
-        return set(self.sequence)
-
 
 def subdivide(path: np.ndarray, max_length: float) -> np.ndarray:
     """Return `path` with evenly spaced points inserted on every segment longer than max_length [rad, L2]."""
@@ -377,13 +374,3 @@ def plan_eviction(roadmap: Roadmap, protected_nodes: Iterable[int] = (),
                 edges.add(k)
                 excess -= 1
     return frozenset(nodes), frozenset(edges)
-
-
-def path_nodes(sequence: Sequence) -> list:
-    """Return the distinct references of a sequence, in order of first appearance."""
-    seen, out = set(), []
-    for ref in sequence:
-        if ref not in seen:
-            seen.add(ref)
-            out.append(ref)
-    return out

@@ -31,7 +31,7 @@ import sqlite3
 import threading
 import uuid
 from contextlib import contextmanager
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable, Iterable, Sequence
 
@@ -77,8 +77,6 @@ def roadmap_file_beside(matrix_file: str | os.PathLike) -> Path:
     path = Path(matrix_file)
     stem = path.stem[:-len("_matrix")] if path.stem.endswith("_matrix") else path.stem
     return path.with_name(f"{stem}_roadmap.sqlite")
-
-
 
 
 class _Foreign(RoadmapStoreError):

@@ -30,6 +30,7 @@ import numpy as np
 
 from ..core import (CONNECT, AdaptiveMatrix, BudgetExceededError, InvalidGoalError, InvalidStartError,
                     LearnedMatrix, PlanCanceledError, PlanResult, SearchExhaustedError, path_length, shortcut)
+from ..core.learning import current_and_initial
 from ..experience import (GOAL, START, QueryGraph, RoadmapError, RoadmapStore, component, edge_key,
                           lazy_shortest_path)
 from ..experience.store import Added
@@ -94,8 +95,7 @@ class ExperienceOptions:
 
 def matrix_answer(matrix: AdaptiveMatrix | LearnedMatrix, result: PlanResult) -> str:
     """Return which matrix found a search's path: "initial_matrix", or "learned_matrix" when it differs."""
-    current, initial = (matrix.matrix, matrix.initial) if isinstance(matrix, LearnedMatrix) \
-        else (matrix, matrix.initial())
+    current, initial = current_and_initial(matrix)
     return "initial_matrix" if result.matrix == "initial" or current == initial else "learned_matrix"
 
 

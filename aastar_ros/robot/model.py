@@ -343,17 +343,12 @@ class RobotModel:
 
     def frame_position(self, q: Sequence[float], frame: str) -> np.ndarray:
         """Return the position [m] of `frame` in the base frame at `q`."""
-        if not self.model.existFrame(frame):
-            raise RobotError(f"robot {self.name!r} has no frame {frame!r}")
-        data = self.model.createData()
-        pin.framesForwardKinematics(self.model, data, self.as_vector(q))
-        return np.array(data.oMf[self.model.getFrameId(frame)].translation)
+        return np.array(self.frame_placement(q, frame).translation)
 
     @property
     def tip_link(self) -> str:
         """Return the URDF's last link on the planned chain (the last body frame): the default tool frame."""
-        bodies = [f.name for f in self.model.frames if f.type == pin.FrameType.BODY]
-        return bodies[-1]
+        return self.link_names()[-1]
 
     def link_names(self) -> tuple[str, ...]:
         """Return the names of the robot's links (body frames), root first."""
