@@ -5,7 +5,11 @@ Like MoveIt's setup assistant, a link pair is disabled when it is
   Default:  the links collide at the reference configuration,
   Always:   the links collide in at least `always_fraction` of the random samples,
   Never:    the links never collide in any of the random samples.
-Run:  python -m aastar_ros.robot.srdf_tool urdf/manutec_r2.urdf -o urdf/manutec_r2.srdf -n 20000 -s 0
+The SRDF also gets what MoveIt and ROS-Industrial clients look for: the planning group `manipulator` (the chain
+from the root link to the tool link, the URDF's last link), a group `tool` of that link and an end effector on it,
+and the named states `home` (all zeros) and any given with -g.
+Run:  python -m aastar_ros.robot.srdf_tool urdf/manutec_r2.urdf -o urdf/manutec_r2.srdf -n 20000 -s 0 \\
+          -g ready=0,-0.4,1.6,0,1.2,0
 """
 
 from __future__ import annotations
@@ -24,6 +28,11 @@ from .errors import RobotError
 from .model import _chain_joints
 
 REASON_ORDER = ("Adjacent", "Default", "Always", "Never")
+
+#: Names MoveIt clients expect: the arm's planning group (ROS-Industrial's name), the tool's group and end effector.
+MANIPULATOR_GROUP = "manipulator"
+TOOL_GROUP = "tool"
+END_EFFECTOR = "tool_tip"
 
 
 @dataclass(frozen=True)
@@ -98,6 +107,7 @@ def compute_disabled_pairs(urdf_path: str | Path, samples: int = 20000, seed: in
                 hit[pair_to_link[k]] = True
         return hit
 
+    body_frames = [i for i, f in enumerate(model.frames) if f.type == pin.FrameType.BODY]
     lower, upper = model.lowerPositionLimit.copy(), model.upperPositionLimit.copy()
     for j in range(1, model.njoints):
         jm = model.joints[j]
@@ -134,14 +144,46 @@ def compute_disabled_pairs(urdf_path: str | Path, samples: int = 20000, seed: in
     stats = {"robot": model.name, "links": links_with_geometry, "link_pairs": len(link_pairs), "samples": samples,
              "seed": seed, "enabled": [(a, b, int(counts[k])) for k, (a, b) in enumerate(link_pairs)
                                        if not any({a, b} == {d.link1, d.link2} for d in disabled)],
-             "chain": [model.names[j] for j in _chain_joints(model)], "q_ref": q_ref}
+             "chain": [model.names[j] for j in _chain_joints(model)], "q_ref": q_ref,
+             "root_link": model.frames[body_frames[0]].name, "tip_link": model.frames[body_frames[-1]].name,
+             "limits": {model.names[j]: (float(lower[model.joints[j].idx_q]), float(upper[model.joints[j].idx_q]))
+                        for j in _chain_joints(model)}}
     return disabled, stats
 
 
-def render_srdf(disabled: list[DisabledPair], stats: dict, command: str) -> str:
-    """Return the SRDF text: planning group, home state, and the disabled pairs with their reasons."""
+def parse_state(text: str) -> tuple[str, tuple[float, ...]]:
+    """Return (name, joint values) of a named state written NAME=V1,V2,... (values [rad] in chain order)."""
+    name, sep, values = text.partition("=")
+    if not sep or not name.strip():
+        raise ValueError(f"a state is written NAME=V1,V2,..., got {text!r}")
+    try:
+        q = tuple(float(v) for v in values.split(","))
+    except ValueError:
+        raise ValueError(f"state {name!r}: the values must be numbers separated by commas, got {values!r}") from None
+    return name.strip(), q
+
+
+def render_srdf(disabled: list[DisabledPair], stats: dict, command: str,
+                states: Sequence[tuple[str, Sequence[float]]] = ()) -> str:
+    """Return the SRDF text: planning groups, end effector, named states and the disabled pairs with their reasons.
+
+    states: (name, joint values [rad] in chain order) beside `home` (all zeros).
+    """
     if "--" in command:
         raise ValueError("the command goes into an XML comment and must not contain '--'")
+    chain = stats["chain"]
+    named = [("home", (0.0,) * len(chain))]
+    for name, q in states:
+        if name in (n for n, _ in named):
+            raise ValueError(f"state {name!r} is given twice")
+        if len(q) != len(chain):
+            raise ValueError(f"state {name!r} has {len(q)} values, the chain has {len(chain)} joints "
+                             f"({', '.join(chain)})")
+        for joint, v in zip(chain, q):
+            lo, hi = stats.get("limits", {}).get(joint, (-np.inf, np.inf))
+            if not lo <= v <= hi:
+                raise ValueError(f"state {name!r}: {joint} = {v:g} rad is outside its limits [{lo:g}, {hi:g}] rad")
+        named.append((name, tuple(float(v) for v in q)))
     lines = ['<?xml version="1.0"?>',
              "<!--",
              "  Self-collision pairs computed by sampling; do not edit by hand. Regenerate with:",
@@ -153,13 +195,21 @@ def render_srdf(disabled: list[DisabledPair], stats: dict, command: str) -> str:
              + (", ".join(f"{a}/{b} ({n})" for a, b, n in stats["enabled"]) or "none"),
              "-->",
              f"<robot name={quoteattr(stats['robot'])}>"]
-    if stats["chain"]:
-        lines.append('  <group name="arm">')
-        lines += [f"    <joint name={quoteattr(j)}/>" for j in stats["chain"]]
+    if chain:
+        tip = stats["tip_link"]
+        lines.append(f"  <group name={quoteattr(MANIPULATOR_GROUP)}>")
+        lines.append(f"    <chain base_link={quoteattr(stats['root_link'])} tip_link={quoteattr(tip)}/>")
+        lines += [f"    <joint name={quoteattr(j)}/>" for j in chain]
         lines.append("  </group>")
-        lines.append('  <group_state name="home" group="arm">')
-        lines += [f"    <joint name={quoteattr(j)} value=\"0\"/>" for j in stats["chain"]]
-        lines.append("  </group_state>")
+        lines.append(f"  <group name={quoteattr(TOOL_GROUP)}>")
+        lines.append(f"    <link name={quoteattr(tip)}/>")
+        lines.append("  </group>")
+        for name, q in named:
+            lines.append(f"  <group_state name={quoteattr(name)} group={quoteattr(MANIPULATOR_GROUP)}>")
+            lines += [f"    <joint name={quoteattr(j)} value=\"{v:g}\"/>" for j, v in zip(chain, q)]
+            lines.append("  </group_state>")
+        lines.append(f"  <end_effector name={quoteattr(END_EFFECTOR)} parent_link={quoteattr(tip)} "
+                     f"group={quoteattr(TOOL_GROUP)} parent_group={quoteattr(MANIPULATOR_GROUP)}/>")
     for reason in REASON_ORDER:
         for d in (d for d in disabled if d.reason == reason):
             lines.append(f"  <disable_collisions link1={quoteattr(d.link1)} link2={quoteattr(d.link2)} "
@@ -179,14 +229,26 @@ def main(argv: Sequence[str] | None = None) -> int:
                         help="share of samples in collision above which a pair is 'Always' (default 0.95)")
     parser.add_argument("--package-dir", action="append", default=[], help="directory to resolve package:// against")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
+    parser.add_argument("-g", "--group-state", action="append", default=[], metavar="NAME=V1,V2,...",
+                        help="a named state of the manipulator group beside home (all zeros), values [rad] in "
+                             "chain order; repeatable")
     args = parser.parse_args(argv)
+    try:
+        states = [parse_state(text) for text in args.group_state]
+    except ValueError as exc:
+        parser.error(str(exc))
     disabled, stats = compute_disabled_pairs(args.urdf, args.samples, args.seed, args.package_dir,
                                              args.always_fraction, progress=not args.quiet)
     command = (f"python -m aastar_ros.robot.srdf_tool {args.urdf} -o {args.output} "
                f"-n {args.samples} -s {args.seed}")
     if args.always_fraction != 0.95:
         command += f" --always-fraction={args.always_fraction}"
-    Path(args.output).write_text(render_srdf(disabled, stats, command))
+    command += "".join(f" -g {name}={','.join(f'{v:g}' for v in q)}" for name, q in states)
+    try:
+        text = render_srdf(disabled, stats, command, states)
+    except ValueError as exc:
+        parser.error(str(exc))
+    Path(args.output).write_text(text)
     counts = {r: sum(d.reason == r for d in disabled) for r in REASON_ORDER}
     print(f"{args.output}: {len(disabled)} disabled pairs {counts}, {stats['link_pairs'] - len(disabled)} checked")
     return 0

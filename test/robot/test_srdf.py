@@ -37,9 +37,11 @@ def test_committed_srdf_has_the_adjacent_pairs_and_its_regeneration_command():
 
 def test_committed_srdf_is_reproduced_by_its_header_command(tmp_path):
     text = MANUTEC_SRDF.read_text()
-    args = re.search(r"-n (\d+) -s (\d+)", text).groups()
+    command = re.search(r"Regenerate with:\n\s*python -m aastar_ros\.robot\.srdf_tool (.*)\n", text).group(1).split()
     out = tmp_path / "r2.srdf"
-    subprocess.run([sys.executable, "-m", "aastar_ros.robot.srdf_tool", "urdf/manutec_r2.urdf", "-o", str(out),
-                    "-n", args[0], "-s", args[1], "--quiet"], check=True, cwd=PACKAGE_ROOT,
-                   capture_output=True)
+    command[command.index("-o") + 1] = str(out)
+    subprocess.run([sys.executable, "-m", "aastar_ros.robot.srdf_tool", *command, "--quiet"], check=True,
+                   cwd=PACKAGE_ROOT, capture_output=True)
     assert _pairs(out.read_text()) == _pairs(text)
+    # Everything else too: groups, end effector, named states and the header (which names its output file).
+    assert out.read_text().replace(str(out), "urdf/manutec_r2.srdf") == text
