@@ -1,0 +1,3 @@
+# Keys: A stamped list of keys.
+std_msgs/Header header
+string[] keys

@@ -1,0 +1,2 @@
+# MotionPrimitiveSequence: An ordered list of motion primitives.
+MotionPrimitive[] motions

@@ -1,0 +1,2 @@
+# SpeedScalingFactor: Speed scaling factor of a controller.
+float64 factor
