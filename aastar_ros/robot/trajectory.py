@@ -351,6 +351,14 @@ def blend_polyline(polyline: np.ndarray, limits: JointLimits, levers: np.ndarray
 # -- interpolation as a controller does it -----------------------------------------------------------------------
 
 
+def cubic_hermite_coefficients(p0, p1, m0, m1) -> tuple[np.ndarray, np.ndarray]:
+    """Return (c2, c3) of the cubic p(s) = p0 + m0 s + c2 s^2 + c3 s^3, s in [0, 1], from p0 to p1 with slopes
+    dp/ds m0 and m1 (a velocity [rad/s] times the interval [s]): what a joint_trajectory_controller given
+    positions and velocities follows between two points."""
+    p0, p1, m0, m1 = (np.asarray(x, dtype=float) for x in (p0, p1, m0, m1))
+    return 3.0 * (p1 - p0) - 2.0 * m0 - m1, 2.0 * (p0 - p1) + m0 + m1
+
+
 @dataclass(frozen=True)
 class Replay:
     """Dense states of a controller's cubic Hermite interpolation between a trajectory's points.
@@ -380,8 +388,7 @@ def replay(traj: Trajectory, max_step: float, levers: np.ndarray | None = None,
     h = np.diff(t)[:, None]
     p0, p1, m0, m1 = p[:-1], p[1:], v[:-1] * h, v[1:] * h
     # p(s) = p0 + m0 s + c2 s^2 + c3 s^3 for s in [0, 1] over each interval; dp/ds = m0 + 2 c2 s + 3 c3 s^2.
-    c2 = 3.0 * (p1 - p0) - 2.0 * m0 - m1
-    c3 = 2.0 * (p0 - p1) + m0 + m1
+    c2, c3 = cubic_hermite_coefficients(p0, p1, m0, m1)
     with np.errstate(divide="ignore", invalid="ignore"):
         s_star = np.where(c3 != 0, -c2 / (3.0 * c3), -1.0)       # where |dp/ds| may peak inside (0, 1)
         at_star = m0 - c2 * c2 / (3.0 * c3)
