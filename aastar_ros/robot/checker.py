@@ -5,6 +5,7 @@ from __future__ import annotations
 import copy
 import math
 import time
+from dataclasses import dataclass
 from typing import Sequence
 
 import coal
@@ -39,6 +40,18 @@ def _bisection_order(n: int) -> np.ndarray:
             nxt += [(lo, mid), (mid, hi)]
         queue = nxt
     return np.array(order, dtype=int)
+
+
+@dataclass(frozen=True)
+class BodyContact:
+    """Two bodies closer than their margin: a robot link and another link or an obstacle (`obstacle` True)."""
+
+    body_1: str                                        # robot link
+    body_2: str                                        # robot link, or the obstacle's name
+    obstacle: bool
+    point: tuple[float, float, float] | None = None    # m, base frame (None: no contact point from Coal)
+    normal: tuple[float, float, float] | None = None
+    depth: float = 0.0                                 # m, as Coal reports it
 
 
 #: Backends of the checks (see CollisionChecker).
@@ -386,13 +399,29 @@ class CollisionChecker:
 
     def colliding_pairs(self, q: Sequence[float]) -> list[tuple[str, str]]:
         """Return every colliding (body, body) pair at `q`; obstacle names are prefixed with 'obstacle '."""
+        return [(c.body_1, f"obstacle {c.body_2!r}" if c.obstacle else c.body_2) for c in self.contacts(q)]
+
+    def contacts(self, q: Sequence[float]) -> list["BodyContact"]:
+        """Return every pair of bodies at `q` closer than its margin (in collision when the margin is 0).
+
+        Each names the robot link, the other body (a link, or an obstacle's name when `obstacle`) and Coal's
+        contact point [m, base frame], normal and penetration depth [m] when the narrow phase gave a contact.
+        The same pairs, in the same order, as `explain` and `colliding_pairs` see.
+        """
         q = self.robot.as_vector(q)
         pin.computeCollisions(self._model, self._data, self._geom, self._gdata, q, False)
         out = []
         for k, res in enumerate(self._gdata.collisionResults):
             if res.isCollision():
                 a, b, obstacle = self._pair_labels[k]
-                out.append((a, f"obstacle {b!r}" if obstacle else b))
+                point = normal = None
+                depth = 0.0
+                if res.numContacts() > 0:
+                    contact = res.getContact(0)
+                    values = [*map(float, contact.pos), *map(float, contact.normal), float(contact.penetration_depth)]
+                    if all(math.isfinite(v) for v in values):   # a pair within its margin only has none
+                        point, normal, depth = tuple(values[:3]), tuple(values[3:6]), values[6]
+                out.append(BodyContact(a, b, obstacle, point, normal, depth))
         return out
 
     def _describe(self, k: int) -> str:
