@@ -13,11 +13,12 @@ LAYERS = {
     "paths": 1,         # where the package's data is: the checkout or the ament share directory
     "experience": 1,    # the roadmap of solved paths: graph, lazy graph search, SQLite store (numpy/scipy/sqlite3)
     "robot": 2,         # URDF model, scenes, Pinocchio + Coal checking, workspace guide, planner, trajectories
-    "node": 3,          # the rclpy node, its messages, matrix store, client functions, demo
-    "bench": 4,         # measurement tools: benchmark against OMPL, soak of the node
-    "experiments": 4,   # the paper's 3D experiment
-    "cli": 5,           # the `aastar` command (imports its subcommands by name, lazily)
-    "layers": 5,        # this table
+    "pipeline": 3,      # one plan request from start to trajectory, for every front end; the world; the matrix store
+    "node": 4,          # the rclpy node and its front ends (own interfaces, MoveIt's), messages, client functions, demo
+    "bench": 5,         # measurement tools: benchmark against OMPL, soak of the node
+    "experiments": 5,   # the paper's 3D experiment
+    "cli": 6,           # the `aastar` command (imports its subcommands by name, lazily)
+    "layers": 6,        # this table
 }
 
 #: third-party package -> lowest rank that may import it (packages not listed: any rank).

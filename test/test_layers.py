@@ -93,7 +93,7 @@ def test_the_check_finds_upward_sideways_and_external_imports(tmp_path):
     assert any("core/compiled.py:2" in f and "aastar_native._robot" in f for f in found)
     assert any("core/bad.py:2: core (rank 0) imports robot.model.RobotModel from robot" in f for f in found)
     assert any("core/ros.py:1" in f and "rclpy" in f for f in found)
-    assert any("bench/side.py:1: bench (rank 4) imports experiments.paper3d" in f for f in found)
+    assert any("bench/side.py:1: bench (rank 5) imports experiments.paper3d" in f for f in found)
     assert sum("extra" in f and "no layer" in f for f in found) == 2
 
 

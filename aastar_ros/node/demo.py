@@ -113,7 +113,7 @@ def run(args: argparse.Namespace) -> int:
     if args.rounds < 1:
         print("aastar demo: --rounds must be >= 1", file=sys.stderr)
         return 2
-    from .matrix_store import default_matrix_file
+    from ..pipeline.matrix_store import default_matrix_file
 
     matrix_file = Path(args.matrix_file).resolve() if args.matrix_file else default_matrix_file("manutec_r2")
     ros_args = ["--params-file", str(paths.config_dir() / "aastar_planner.yaml"),

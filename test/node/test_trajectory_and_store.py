@@ -14,7 +14,7 @@ from shape_msgs.msg import SolidPrimitive
 from aastar_ros import paths
 from aastar_ros.core import (AdaptiveMatrix, LearnedMatrix, LearningRule, PlanResult, load_matrix, save_matrix)
 from aastar_ros.node import conversions
-from aastar_ros.node.matrix_store import MatrixStore
+from aastar_ros.pipeline.matrix_store import MatrixStore
 from aastar_ros.robot.checker import SAFE_MARGIN, CollisionChecker
 from aastar_ros.robot.model import RobotModel
 from aastar_ros.robot.planner import JointSpacePlanner

@@ -96,7 +96,7 @@ def test_two_nodes_on_one_file_share_it_and_survive_a_kill(domain_id, work):
 
 def test_temporary_files_of_interrupted_saves_are_removed_at_start_up(tmp_path):
     from aastar_ros.core import AdaptiveMatrix, LearningRule
-    from aastar_ros.node.matrix_store import MatrixStore
+    from aastar_ros.pipeline.matrix_store import MatrixStore
 
     matrix = tmp_path / "m.json"
     old, fresh = tmp_path / ".m.json.abc123.tmp", tmp_path / ".m.json.def456.tmp"
