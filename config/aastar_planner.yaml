@@ -61,3 +61,11 @@ aastar_planner:
       limit_tolerance: 0.01       # relative velocity/acceleration excess the check accepts (rounding only)
       blend_retries: 1            # smaller blends (a quarter of the deviation) at a corner whose blend fails the check
       stop_at_corners: true       # then stop at that corner; false = refuse the trajectory
+    moveit:
+      enabled: true               # serve move_group's interfaces (docs/moveit.md); false beside MoveIt's own move_group
+      planner_id: AAStar          # the planner_id MoveIt requests may name (empty ones too)
+    controller_action: /joint_trajectory_controller/follow_joint_trajectory   # FollowJointTrajectory that executes
+    trajectory_execution:
+      allowed_start_tolerance: 0.01                 # rad, robot vs the trajectory's first point; 0 = unchecked
+      allowed_execution_duration_scaling: 1.2       # execution may take this times the duration ...
+      allowed_goal_duration_margin: 0.5             # ... plus this [s], then it is canceled (TIMED_OUT)
