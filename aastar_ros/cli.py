@@ -19,6 +19,8 @@ SUBCOMMANDS = {
     "plan": ("aastar_ros.robot.cli_plan", "plan one manutec r2 task and print its statistics"),
     "learn": ("aastar_ros.robot.cli_learn", "learn a matrix over a task set; write the matrix file and a learning curve"),
     "demo": ("aastar_ros.node.demo", "start the planner node and send it a task set with learning on"),
+    "mock-controller": ("aastar_ros.node.mock_controller", "a simulated arm under a joint_trajectory_controller: "
+                        "follow_joint_trajectory action and /joint_states"),
     "bench": ("aastar_ros.bench.run", "benchmark Adaptive AA* against BFS, A* and OMPL on task sets"),
     "tasks": ("aastar_ros.bench.tasks_cli", "generate seeded workcells and RRTConnect-proved tasks (tasks generate)"),
     "learning-bench": ("aastar_ros.bench.learning_bench", "learn over workcells' tasks in rounds; the portfolio "
