@@ -215,3 +215,39 @@ def test_a_point_of_the_wrong_size_and_a_nan_are_refused(arm):
     bad[2] = float("nan")
     _, result = ActionCall(client, goal(trajectory_msg(JOINTS, [0.5], [bad]))).result(5.0)
     assert result.error_code == result.INVALID_GOAL and "position of joint_3 is nan" in result.error_string
+
+
+@pytest.mark.parametrize("signum", ["SIGINT", "SIGTERM"])
+def test_the_command_stops_on_a_signal_answering_the_running_goal(ros, signum):
+    import os
+    import signal
+    import subprocess
+    import sys
+
+    from action_msgs.msg import GoalStatus
+    from control_msgs.action import FollowJointTrajectory
+    from rclpy.action import ActionClient
+
+    namespace = f"/cmd_{signum.lower()}"
+    env = dict(os.environ, ROS_DOMAIN_ID=str(ros.domain_id))
+    proc = subprocess.Popen([sys.executable, "-m", "aastar_ros.cli", "mock-controller", "--publish-rate", "50",
+                             "--ros-args", "-r", f"__ns:={namespace}"], env=env, stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True)
+    try:
+        client = ActionClient(ros.client_node, FollowJointTrajectory,
+                              f"{namespace}/joint_trajectory_controller/follow_joint_trajectory")
+        assert client.wait_for_server(timeout_sec=15.0), "the command's action did not appear"
+        call = ActionCall(client, goal(trajectory_msg(JOINTS, [5.0], [np.full(6, 0.5)])))
+        assert call.accepted
+        time.sleep(0.2)
+        stopped = time.monotonic()
+        proc.send_signal(getattr(signal, signum))
+        assert proc.wait(timeout=5.0) == 0
+        assert time.monotonic() - stopped < 2.0
+        status, result = call.result(3.0)
+        assert status == GoalStatus.STATUS_ABORTED and "shutting down" in result.error_string
+        client.destroy()
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
