@@ -79,6 +79,13 @@ class MockController(Node):
 
     def __init__(self, **kwargs):
         super().__init__(NODE_NAME, **kwargs)
+        try:
+            self._configure()
+        except Exception:
+            Node.destroy_node(self)
+            raise
+
+    def _configure(self) -> None:
         text = self._declare("robot_description", "", "URDF text; empty: the bundled manutec r2")
         semantic = self._declare("robot_description_semantic", "",
                                  "SRDF text for the default initial_positions (its 'home'); empty: the bundled one "

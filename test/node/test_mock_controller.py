@@ -50,6 +50,8 @@ class StateLog:
 
     def _on(self, msg):
         index = {n: i for i, n in enumerate(msg.name)}
+        if any(n not in index for n in JOINTS):
+            return                            # another controller's (the parameter test's)
         with self._lock:
             self.rows.append((time.monotonic(), np.array([msg.position[index[n]] for n in JOINTS]),
                               msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9))
@@ -251,3 +253,29 @@ def test_the_command_stops_on_a_signal_answering_the_running_goal(ros, signum):
         if proc.poll() is None:
             proc.kill()
             proc.wait()
+
+
+def test_joints_and_initial_positions_come_from_the_parameters_or_the_robot_description(ros):
+    from rclpy.parameter import Parameter
+
+    from aastar_ros.node.mock_controller import MockController
+    from aastar_ros.robot.model import MANUTEC_URDF
+
+    def build(**params):
+        node = MockController(context=ros.context, namespace="/params",
+                              parameter_overrides=[Parameter(k, value=v) for k, v in params.items()])
+        try:
+            return node.joints, node.positions()
+        finally:
+            node.destroy_node()
+
+    joints, q = build(robot_description=MANUTEC_URDF.read_text())
+    assert joints == JOINTS and np.all(q == 0.0)          # no SRDF given: zeros
+    joints, q = build(joints=["joint_3", "joint_1"], initial_positions=[0.5, -0.5])
+    assert joints == ("joint_3", "joint_1") and q.tolist() == [0.5, -0.5]
+    with pytest.raises(ValueError, match=r"initial_positions must hold 6 finite values \(joint_1, .*got \[0.1\]"):
+        build(initial_positions=[0.1])
+    with pytest.raises(ValueError, match="publish_rate must be in"):
+        build(publish_rate=0.0)
+    with pytest.raises(ValueError, match="distinct joints"):
+        build(joints=["joint_1", "joint_1"], initial_positions=[0.0, 0.0])
