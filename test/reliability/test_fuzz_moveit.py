@@ -884,8 +884,9 @@ def test_hostile_execute_goals_are_refused_without_a_controller(node, cell):
     oracle, tasks, collision, reachable = cell
     t_end = time.monotonic() + EXECUTE_BUDGET_S
     tried, codes, durations = [0], Counter(), []
-    allowed = {C.INVALID_MOTION_PLAN, C.CONTROL_FAILED, C.INVALID_ROBOT_STATE, C.ROBOT_STATE_STALE,
-               C.START_STATE_INVALID, C.COMMUNICATION_FAILURE, C.TIMED_OUT, FAILURE}
+    # node/execution.py: a malformed trajectory is INVALID_MOTION_PLAN before any controller is asked; a
+    # well-formed one is CONTROL_FAILED (no controller serves the action), as are wrong controller_names.
+    allowed = {C.INVALID_MOTION_PLAN, C.CONTROL_FAILED}
 
     @settings(max_examples=200, deadline=None, derandomize=True, database=None,
               suppress_health_check=list(HealthCheck))
