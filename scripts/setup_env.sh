@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # Create or reuse the project venv, install the pinned dependencies, install
-# aastar_ros editable and build aastar_interfaces and aastar_native into the venv prefix.
+# aastar_ros editable and build the message packages of msgs/, aastar_interfaces and aastar_native
+# into the venv prefix.
 # Idempotent: each step is skipped while the hash of its inputs is unchanged.
 # Usage: scripts/setup_env.sh            (venv at .venv, or $AASTAR_VENV)
 set -euo pipefail
@@ -14,6 +15,14 @@ unset _ROS_WHEELS_BOOTSTRAP_COMPLETE
 
 log() { printf '[setup] %s\n' "$*" >&2; }
 die() { printf '[setup] error: %s\n' "$*" >&2; exit 1; }
+
+# One set-up at a time per checkout: two at once would remove each other's build folders.
+mkdir -p "$REPO/build"
+exec 9>"$REPO/build/.setup_env.lock"
+if ! flock -n 9; then
+    log "waiting for another set-up of this checkout to finish"
+    flock 9
+fi
 
 hash_files() {
     # Hash paths and contents of the given files, in a stable order.
@@ -63,47 +72,82 @@ else
     log "requirements up to date"
 fi
 
-# 3. aastar_interfaces, built with plain CMake into the venv prefix.
-IF_STAMP="$VENV/.aastar_interfaces.sha256"
-mapfile -t if_files < <(find "$REPO/interfaces" -type f | LC_ALL=C sort)
-if_hash="$(hash_files "${if_files[@]}")-$req_hash-$VENV"
-interfaces_import='from aastar_interfaces.srv import PlanPath, PlanToPose, SetObstacles; from aastar_interfaces.action import PlanPath, PlanToPose'
-if [[ "$(cat "$IF_STAMP" 2>/dev/null)" != "$if_hash" ]] || ! "$PY" -c "$interfaces_import" >/dev/null 2>&1; then
-    log "building aastar_interfaces"
-    BUILD="$REPO/build/interfaces"
-    MANIFEST="$VENV/.aastar_interfaces.manifest"
-    # Remove the previous install first, so a deleted .srv leaves nothing behind.
-    if [[ -f "$MANIFEST" ]]; then
+# build_rosidl_package NAME SOURCE_DIR HASH IMPORT_CHECK [CMAKE_ARG...]
+# Build an ament_cmake + rosidl package with plain CMake and install it into the venv prefix,
+# unless $VENV/.aastar_<stamp>.sha256 holds HASH and IMPORT_CHECK runs. The files of the previous
+# install are removed first, so a deleted interface file leaves nothing behind.
+build_rosidl_package() {
+    local name="$1" source="$2" hash="$3" import_check="$4"
+    shift 4
+    local stamp_name="${name#aastar_}"
+    [[ "$stamp_name" == "$name" ]] && stamp_name="msgs_$name"
+    local stamp="$VENV/.aastar_$stamp_name.sha256" manifest="$VENV/.aastar_$stamp_name.manifest"
+    local build="$REPO/build/${source#"$REPO"/}" installed start
+    if [[ "$(cat "$stamp" 2>/dev/null)" == "$hash" ]] && "$PY" -c "$import_check" >/dev/null 2>&1; then
+        log "$name up to date"
+        return 0
+    fi
+    log "building $name"
+    if [[ -f "$manifest" ]]; then
         while IFS= read -r installed; do
             [[ "$installed" == "$VENV"/* ]] && rm -f "$installed"
-        done <"$MANIFEST"
-        rm -f "$MANIFEST"
+        done <"$manifest"
+        rm -f "$manifest"
     fi
-    rm -rf "$BUILD"
-    mkdir -p "$BUILD"
+    rm -rf "$build"
+    mkdir -p "$build"
     start=$SECONDS
     # AMENT_PREFIX_PATH: rosidl finds the typesupport packages through the ament index.
-    AMENT_PREFIX_PATH="$VENV" "$VENV/bin/cmake" -S "$REPO/interfaces" -B "$BUILD" \
+    AMENT_PREFIX_PATH="$VENV" "$VENV/bin/cmake" -S "$source" -B "$build" \
         -DCMAKE_BUILD_TYPE=Release \
         -DCMAKE_INSTALL_PREFIX="$VENV" \
         -DCMAKE_PREFIX_PATH="$VENV" \
         -DPython3_EXECUTABLE="$PY" \
         -DBUILD_TESTING=OFF \
-        >"$BUILD/configure.log" 2>&1 \
-        || { tail -n 40 "$BUILD/configure.log" >&2; die "cmake configure of interfaces/ failed (log: $BUILD/configure.log)"; }
-    AMENT_PREFIX_PATH="$VENV" "$VENV/bin/cmake" --build "$BUILD" -j "$(nproc)" >"$BUILD/build.log" 2>&1 \
-        || { tail -n 40 "$BUILD/build.log" >&2; die "build of interfaces/ failed (log: $BUILD/build.log)"; }
-    "$VENV/bin/cmake" --install "$BUILD" >"$BUILD/install.log" 2>&1 \
-        || { tail -n 40 "$BUILD/install.log" >&2; die "install of interfaces/ failed (log: $BUILD/install.log)"; }
-    cp "$BUILD/install_manifest.txt" "$MANIFEST"
-    "$PY" -c "$interfaces_import" || die "aastar_interfaces was installed but does not import"
-    printf '%s\n' "$if_hash" >"$IF_STAMP"
-    log "aastar_interfaces built in $((SECONDS - start)) s"
-else
-    log "aastar_interfaces up to date"
-fi
+        "$@" \
+        >"$build/configure.log" 2>&1 \
+        || { tail -n 40 "$build/configure.log" >&2; die "cmake configure of $name failed (log: $build/configure.log)"; }
+    AMENT_PREFIX_PATH="$VENV" "$VENV/bin/cmake" --build "$build" -j "$(nproc)" >"$build/build.log" 2>&1 \
+        || { tail -n 40 "$build/build.log" >&2; die "build of $name failed (log: $build/build.log)"; }
+    "$VENV/bin/cmake" --install "$build" >"$build/install.log" 2>&1 \
+        || { tail -n 40 "$build/install.log" >&2; die "install of $name failed (log: $build/install.log)"; }
+    cp "$build/install_manifest.txt" "$manifest"
+    "$PY" -c "$import_check" || die "$name was installed but does not import"
+    printf '%s\n' "$hash" >"$stamp"
+    log "$name built in $((SECONDS - start)) s"
+}
 
-# 4. aastar_native, the compiled search and checks, built with plain CMake into the venv prefix (about 1.5 min).
+# 3. The message packages of msgs/ that no wheel provides (moveit_msgs and what it needs,
+# control_msgs), in dependency order. A package's hash covers its files, the shared CMake
+# helpers and the hash of the package before it, so a changed dependency rebuilds its dependents.
+# What generated code depends on: the installed ROS wheels, the build tools and numpy (the Python
+# extensions compile against its headers), exactly as installed; other requirements do not count.
+msgs_chain="$("$PY" - <<'PY'
+import hashlib, importlib.metadata as md, sys
+tools = {"numpy", "cmake", "empy", "lark-parser", "catkin-pkg", "setuptools"}
+names = sorted({f"{d.metadata['Name'].lower()}=={d.version}" for d in md.distributions()
+                if d.metadata["Name"].lower().startswith("ros-") or d.metadata["Name"].lower() in tools})
+print(hashlib.sha256("\n".join([sys.version, sys.prefix, *names]).encode()).hexdigest())
+PY
+)"
+for msgs_package in object_recognition_msgs octomap_msgs control_msgs moveit_msgs; do
+    case "$msgs_package" in
+        object_recognition_msgs) msgs_import='from object_recognition_msgs.msg import ObjectType; from object_recognition_msgs.action import ObjectRecognition' ;;
+        octomap_msgs) msgs_import='from octomap_msgs.msg import Octomap; from octomap_msgs.srv import GetOctomap' ;;
+        control_msgs) msgs_import='from control_msgs.action import FollowJointTrajectory, GripperCommand; from control_msgs.msg import JointJog' ;;
+        moveit_msgs) msgs_import='from moveit_msgs.srv import GetMotionPlan; from moveit_msgs.action import MoveGroup, ExecuteTrajectory' ;;
+    esac
+    mapfile -t msgs_files < <(find "$REPO/msgs/cmake" "$REPO/msgs/$msgs_package" -type f | LC_ALL=C sort)
+    msgs_chain="$(printf '%s\n' "$(hash_files "${msgs_files[@]}")" "$msgs_chain" | sha256sum | cut -d' ' -f1)"
+    build_rosidl_package "$msgs_package" "$REPO/msgs/$msgs_package" "$msgs_chain" "$msgs_import"
+done
+
+# 4. aastar_interfaces, built the same way.
+mapfile -t if_files < <(find "$REPO/interfaces" -type f | LC_ALL=C sort)
+build_rosidl_package aastar_interfaces "$REPO/interfaces" "$(hash_files "${if_files[@]}")-$msgs_chain" \
+    'from aastar_interfaces.srv import PlanPath, PlanToPose, SetObstacles; from aastar_interfaces.action import PlanPath, PlanToPose'
+
+# 5. aastar_native, the compiled search and checks, built with plain CMake into the venv prefix (about 1.5 min).
 NATIVE_STAMP="$VENV/.aastar_native.sha256"
 mapfile -t native_files < <(find "$REPO/native" -type f | LC_ALL=C sort)
 native_hash="$(hash_files "${native_files[@]}")-$req_hash-$VENV"
@@ -141,6 +185,6 @@ else
     log "aastar_native up to date"
 fi
 
-"$PY" -c "import aastar_ros, aastar_interfaces.srv, aastar_native._search" \
-    || die "aastar_ros, aastar_interfaces or aastar_native does not import from $VENV"
+"$PY" -c "import aastar_ros, aastar_interfaces.srv, aastar_native._search, moveit_msgs.srv, control_msgs.action" \
+    || die "aastar_ros, aastar_interfaces, aastar_native or the msgs/ packages do not import from $VENV"
 log "ready: $VENV"

@@ -68,3 +68,23 @@ function(aastar_msgs_drop_missing_include_dirs)
     endif()
   endforeach()
 endfunction()
+
+# aastar_msgs_python_only()
+# With -DAASTAR_MSGS_PYTHON_ONLY=ON, drop rosidl's C++ generators and typesupports before
+# rosidl_generate_interfaces(): what is left is the C code, its typesupports and the Python
+# package, all that rclpy uses. Call it after find_package(rosidl_default_generators).
+# The set-up of the venv (scripts/setup_env.sh) uses it to halve the build; OFF (the
+# default, as under colcon) builds the full package.
+macro(aastar_msgs_python_only)
+  option(AASTAR_MSGS_PYTHON_ONLY "Generate the C and Python code only (no C++ headers or typesupports)" OFF)
+  if(AASTAR_MSGS_PYTHON_ONLY)
+    set(_aastar_msgs_kept "")
+    foreach(_aastar_msgs_ext IN LISTS AMENT_EXTENSIONS_rosidl_generate_idl_interfaces)
+      if(NOT _aastar_msgs_ext MATCHES "^rosidl_(generator_cpp|typesupport_cpp|typesupport_fastrtps_cpp|typesupport_introspection_cpp):")
+        list(APPEND _aastar_msgs_kept "${_aastar_msgs_ext}")
+      endif()
+    endforeach()
+    set(AMENT_EXTENSIONS_rosidl_generate_idl_interfaces ${_aastar_msgs_kept})
+    message(STATUS "${PROJECT_NAME}: C and Python only (AASTAR_MSGS_PYTHON_ONLY)")
+  endif()
+endmacro()

@@ -1,0 +1,2 @@
+# AllowedCollisionEntry: One row of an allowed collision matrix.
+bool[] enabled

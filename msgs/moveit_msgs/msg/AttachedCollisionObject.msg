@@ -1,0 +1,6 @@
+# AttachedCollisionObject: A collision object attached to a robot link.
+string link_name
+CollisionObject object
+string[] touch_links
+trajectory_msgs/JointTrajectory detach_posture
+float64 weight

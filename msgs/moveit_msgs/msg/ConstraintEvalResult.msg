@@ -1,0 +1,3 @@
+# ConstraintEvalResult: Outcome of evaluating one constraint.
+bool result
+float64 distance

@@ -1,0 +1,3 @@
+# LinkPadding: Padding of one link's collision geometry.
+string link_name
+float64 padding

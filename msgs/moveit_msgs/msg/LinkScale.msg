@@ -1,0 +1,3 @@
+# LinkScale: Scale of one link's collision geometry.
+string link_name
+float64 scale

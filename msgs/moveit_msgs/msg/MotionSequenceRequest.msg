@@ -1,0 +1,2 @@
+# MotionSequenceRequest: A sequence of motion plan requests.
+MotionSequenceItem[] items

@@ -1,0 +1,3 @@
+# ObjectColor: Colour of a scene object or link.
+string id
+std_msgs/ColorRGBA color

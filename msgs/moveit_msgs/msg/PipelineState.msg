@@ -1,0 +1,4 @@
+# PipelineState: Request and response at a stage of a planning pipeline.
+MotionPlanRequest request
+MotionPlanResponse response
+string pipeline_stage

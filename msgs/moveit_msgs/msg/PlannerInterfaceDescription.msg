@@ -1,0 +1,4 @@
+# PlannerInterfaceDescription: A planning pipeline and its planners.
+string name
+string pipeline_id
+string[] planner_ids

@@ -1,0 +1,3 @@
+# PlanningSceneWorld: The world part of a planning scene.
+CollisionObject[] collision_objects
+octomap_msgs/OctomapWithPose octomap

@@ -1,0 +1,2 @@
+# TrajectoryConstraints: Constraints along a trajectory.
+Constraints[] constraints

@@ -1,0 +1,3 @@
+# ObjectType: Key of an object type in a database.
+string key
+string db

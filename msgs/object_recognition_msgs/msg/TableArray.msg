@@ -1,0 +1,3 @@
+# TableArray: Several table tops.
+std_msgs/Header header
+object_recognition_msgs/Table[] tables

@@ -1,0 +1,28 @@
+<?xml version="1.0"?>
+<?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
+<package format="3">
+  <name>object_recognition_msgs</name>
+  <version>2.0.0</version>
+  <description>Interface definitions of object recognition results and tables: the types of object_recognition_msgs 2.0.0 of wg-perception/object_recognition_msgs (branch ros2),
+    with the same fields, constants and type hashes, for a set-up without a ROS installation.
+    Generates nothing where another installation provides object_recognition_msgs; see docs/setup.md of aastar_ros.</description>
+  <maintainer email="maintainer@aastar-ros.org">aastar_ros maintainers</maintainer>
+  <license>BSD-3-Clause</license>
+
+  <buildtool_depend>ament_cmake</buildtool_depend>
+  <buildtool_depend>rosidl_default_generators</buildtool_depend>
+
+  <depend>action_msgs</depend>
+  <depend>std_msgs</depend>
+  <depend>geometry_msgs</depend>
+  <depend>sensor_msgs</depend>
+  <depend>shape_msgs</depend>
+
+  <exec_depend>rosidl_default_runtime</exec_depend>
+
+  <member_of_group>rosidl_interface_packages</member_of_group>
+
+  <export>
+    <build_type>ament_cmake</build_type>
+  </export>
+</package>

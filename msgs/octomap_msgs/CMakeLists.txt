@@ -1,0 +1,34 @@
+cmake_minimum_required(VERSION 3.10)
+project(octomap_msgs)
+
+include("${CMAKE_CURRENT_SOURCE_DIR}/../cmake/aastar_msgs.cmake")
+
+# Where another installation already has octomap_msgs (a ROS install or an underlay), that package
+# is the one to use: generate nothing. -DAASTAR_MSGS_FORCE_BUILD=ON builds ours regardless.
+aastar_msgs_skip_if_provided_elsewhere()
+if(AASTAR_MSGS_SKIPPED)
+  return()
+endif()
+
+find_package(ament_cmake REQUIRED)
+find_package(rosidl_default_generators REQUIRED)
+find_package(std_msgs REQUIRED)
+find_package(geometry_msgs REQUIRED)
+
+set(interface_files
+  "msg/Octomap.msg"
+  "msg/OctomapWithPose.msg"
+  "srv/BoundingBoxQuery.srv"
+  "srv/GetOctomap.srv"
+)
+
+rosidl_generate_interfaces(${PROJECT_NAME}
+  ${interface_files}
+  DEPENDENCIES
+    std_msgs
+    geometry_msgs
+)
+aastar_msgs_drop_missing_include_dirs()
+
+ament_export_dependencies(rosidl_default_runtime)
+ament_package()

@@ -1,0 +1,6 @@
+# Octomap: A serialised OctoMap octree.
+std_msgs/Header header
+bool binary
+string id
+float64 resolution
+int8[] data
