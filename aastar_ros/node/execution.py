@@ -148,7 +148,7 @@ class TrajectoryExecution:
         index = {n: i for i, n in enumerate(trajectory.joint_names)}
         first = points[0].positions
         for j, name in enumerate(self.joint_names):
-            if name in index:
+            if name in index and self.start_tolerance > 0:     # 0: not checked, as MoveIt
                 start, now = float(first[index[name]]), float(q[j])
                 if not abs(start - now) <= self.start_tolerance:
                     return ExecutionOutcome(codes.CONTROL_FAILED,

@@ -223,6 +223,11 @@ class Pipeline:
         mark = time.perf_counter()
         start = self.start_of(request, out)
         world, checker = self.world.checker()   # one consistent world for the whole request
+        if request.scene_change is not None:
+            try:
+                checker = world.checker.with_scene(request.scene_change(world.scene))
+            except ValueError as exc:
+                raise Refused(codes.INVALID_REQUEST, f"the request's scene change: {exc}") from None
         for k, goal in enumerate(request.joint_goals):
             why = self.robot.limit_violation(goal)
             if why:

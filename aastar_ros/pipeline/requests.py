@@ -4,10 +4,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Callable
 
 import numpy as np
 import pinocchio as pin
 
+from ..robot.scene import Scene
 from ..robot.trajectory import Trajectory
 
 
@@ -34,6 +36,8 @@ class PlanRequest:
     on top of the current state then (MoveIt's is_diff start). joint_goals [rad, robot order] and pose_goals: any
     of them is a goal of one search (every valid IK solution of every pose). timeout [s]: 0 = the node's default.
     velocity_scaling, acceleration_scaling: factors (0, 1] on the robot's limits, 0 = the node's defaults.
+    scene_change: `change(scene) -> scene` for this request only (MoveGroup's planning_scene_diff); the world
+    itself stays as it is. It may raise ValueError to refuse.
     """
 
     start: np.ndarray | None = None
@@ -44,6 +48,7 @@ class PlanRequest:
     velocity_scaling: float = 0.0
     acceleration_scaling: float = 0.0
     start_patch: tuple[tuple[int, float], ...] = ()
+    scene_change: Callable[[Scene], Scene] | None = None
 
 
 @dataclass

@@ -100,6 +100,18 @@ class SceneInterfaces:
         kind = "planning scene diff" if msg.is_diff else "planning scene"
         return self._change(change, f"{kind} of {len(msg.world.collision_objects)} collision objects")
 
+    def scene_with_diff(self, msg: PlanningScene, scene):
+        """Return `scene` with a PlanningScene applied, the world unchanged (a MoveGroup goal's diff, which
+        move_group applies to that goal's planning only). Raise ValueError naming the fault."""
+        self._warn_unsupported(msg)
+        objects = {} if not msg.is_diff else {o.id: o for o in self._objects_of(scene)}
+        try:
+            for co in msg.world.collision_objects:
+                self._operate(objects, co)
+            return sc.scene_of(objects.values(), scene.source)
+        except (ObjectError, SceneError, RobotError) as exc:
+            raise ValueError(f"planning_scene_diff: {exc}") from None
+
     def _change(self, edit, what: str) -> tuple[bool, str]:
         """Run `edit(objects)` (an ordered dict id -> WorldObject, edited in place) as one world change."""
         result = {}

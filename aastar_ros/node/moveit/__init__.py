@@ -1,0 +1,1 @@
+"""MoveIt move_group interfaces over the request pipeline: one file per interface group."""
