@@ -96,6 +96,14 @@ def _plan_probe():
     return request
 
 
+def _empty_diff():
+    """An ApplyPlanningScene request that changes nothing (a full scene, is_diff false, would clear the world)."""
+    from moveit_msgs.msg import PlanningScene
+    from moveit_msgs.srv import ApplyPlanningScene
+
+    return ApplyPlanningScene.Request(scene=PlanningScene(is_diff=True))
+
+
 @pytest.fixture(scope="module")
 def node(domain_id, work):
     """The node as move_group (a child process, table cell) and a client node with the MoveIt clients."""
@@ -114,7 +122,7 @@ def node(domain_id, work):
         alive = lambda: None if child.alive() else child.output()[-3000:]  # noqa: E731
         connect(m.plan, 30.0, alive, probe=_plan_probe())
         connect(m.ik, 30.0, alive, probe=GetPositionIK.Request(ik_request=_ik_request(group="no_such_group")))
-        connect(m.apply, 30.0, alive, probe=ApplyPlanningScene.Request())
+        connect(m.apply, 30.0, alive, probe=_empty_diff())
         connect(m.get_scene, 30.0, alive, probe=GetPlanningScene.Request())
         assert m.execute.wait_for_server(timeout_sec=30.0)
         yield child, clients, m
