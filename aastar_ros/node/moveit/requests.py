@@ -115,7 +115,7 @@ class Planning:
                 continue     # other joints of a bigger robot state (grippers, other arms) are not planned
             if not math.isfinite(value):
                 raise Refused(codes.INVALID_ROBOT_STATE, f"{what}.joint_state: {name} is {value}")
-            if name in patch:
+            if self.names.index(name) in patch:
                 raise Refused(codes.INVALID_ROBOT_STATE, f"{what}.joint_state: {name} is given twice")
             patch[self.names.index(name)] = float(value)
         if state.is_diff or not patch:
