@@ -29,6 +29,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--domain-id", type=int, default=None,
                         help="ROS_DOMAIN_ID of the node and the client (default: $ROS_DOMAIN_ID, else 0..99 by pid)")
     parser.add_argument("--no-learn", action="store_true", help="plan without learning")
+    parser.add_argument("--moves", type=int, default=4,
+                        help="then move the robot to this many task goals in turn through move_action (MoveIt's "
+                             "interface) and the mock controller, each plan from where the robot stands (default 4; "
+                             "0 = none)")
 
 
 def _task_file(value: str) -> Path:
@@ -61,12 +65,12 @@ def _child_env(domain_id: int) -> dict:
 class NodeProcess:
     """The planner node as a child process; stopped with SIGINT (a clean shutdown), killed if it hangs."""
 
-    def __init__(self, ros_args: list[str], domain_id: int, log_path: Path):
+    def __init__(self, ros_args: list[str], domain_id: int, log_path: Path, command: list[str] | None = None):
         log_path.parent.mkdir(parents=True, exist_ok=True)
         self.log_path = log_path
         self._log = open(log_path, "w", encoding="utf-8")
-        self.proc = subprocess.Popen(_node_command() + ["--ros-args", *ros_args], env=_child_env(domain_id),
-                                     stdout=self._log, stderr=subprocess.STDOUT)
+        self.proc = subprocess.Popen((command or _node_command()) + ["--ros-args", *ros_args],
+                                     env=_child_env(domain_id), stdout=self._log, stderr=subprocess.STDOUT)
 
     def alive(self) -> bool:
         return self.proc.poll() is None
@@ -129,8 +133,15 @@ def run(args: argparse.Namespace) -> int:
     from .conversions import joint_state
 
     names = code_names()
+    controller = None
+    if args.moves > 0:
+        start = ",".join(f"{float(v):g}" for v in next(iter(tasks)).start)
+        controller = NodeProcess(["-p", f"initial_positions:=[{start}]"], domain_id,
+                                 log_path.with_name(f"mock_controller_demo_{os.getpid()}.log"),
+                                 command=[*_aastar_command(), "mock-controller"])
     node_proc = NodeProcess(ros_args, domain_id, log_path)
     answered = sent = 0
+    moved = True
     try:
         with spinning_node("aastar_demo_client", domain_id) as client_node:
             client = client_node.create_client(PlanPath, "/aastar_planner/plan")
@@ -162,8 +173,71 @@ def run(args: argparse.Namespace) -> int:
                           f"{response.learning_step:5d} {duration:8.2f}", flush=True)
                     if response.error_code != PlanPath.Response.SUCCESS:
                         print(f"     {response.message}")
+            if controller is not None:
+                moved = _moves(client_node, tasks, args.moves, args.timeout)
     finally:
         code = node_proc.stop()
+        if controller is not None:
+            controller.stop()
     print(f"aastar demo: {answered}/{sent} requests answered; node exited with code {code}; "
           f"learned matrix file: {matrix_file}")
-    return 0 if answered == sent and code == 0 else 1
+    return 0 if answered == sent and code == 0 and moved else 1
+
+
+def _aastar_command() -> list[str]:
+    script = Path(sys.executable).with_name("aastar")
+    return [str(script)] if script.is_file() else [sys.executable, "-m", "aastar_ros.cli"]
+
+
+def _moves(client_node, tasks, count: int, timeout: float) -> bool:
+    """Move the robot to `count` task goals in turn through move_action, each planned from where it stands."""
+    import threading
+    import time
+
+    from moveit_msgs.action import MoveGroup
+    from moveit_msgs.msg import Constraints, JointConstraint, MoveItErrorCodes
+    from rclpy.action import ActionClient
+
+    client = ActionClient(client_node, MoveGroup, "/move_action")
+    if not client.wait_for_server(timeout_sec=30.0):
+        print("aastar demo: no move_action server (is moveit.enabled false?)", file=sys.stderr)
+        return False
+    codes = {getattr(MoveItErrorCodes, n): n for n in dir(MoveItErrorCodes)
+             if n.isupper() and isinstance(getattr(MoveItErrorCodes, n), int)}
+    print(f"\nmove_action through the mock controller: plan from where the robot stands, execute, plan again")
+    print(f"{'#':>3}  {'goal of task':<18} {'result':<20} {'plan [s]':>8} {'motion [s]':>10}")
+    ok = True
+    goals = [t for t in tasks][:count]
+    for k, task in enumerate(goals):
+        goal = MoveGroup.Goal()
+        goal.request.group_name = "manipulator"
+        goal.request.allowed_planning_time = float(timeout)
+        goal.request.goal_constraints.append(Constraints(joint_constraints=[
+            JointConstraint(joint_name=f"joint_{i + 1}", position=float(v), tolerance_above=1e-3,
+                            tolerance_below=1e-3, weight=1.0) for i, v in enumerate(task.goal)]))
+        done = threading.Event()
+        holder = {}
+        started = time.monotonic()
+
+        def on_goal(future, holder=holder, done=done):
+            handle = future.result()
+            if not handle.accepted:
+                done.set()
+                return
+            handle.get_result_async().add_done_callback(lambda f: (holder.update(result=f.result().result),
+                                                                   done.set()))
+
+        client.send_goal_async(goal).add_done_callback(on_goal)
+        if not done.wait(timeout + 120.0) or "result" not in holder:
+            print(f"{k + 1:>3}  {task.name:<18} no result")
+            ok = False
+            continue
+        result = holder["result"]
+        motion = time.monotonic() - started - result.planning_time
+        name = codes.get(result.error_code.val, str(result.error_code.val))
+        print(f"{k + 1:>3}  {task.name:<18} {name:<20} {result.planning_time:8.3f} {motion:10.2f}", flush=True)
+        if result.error_code.val != MoveItErrorCodes.SUCCESS:
+            print(f"     {result.error_code.message}")
+            ok = False
+    client.destroy()
+    return ok
