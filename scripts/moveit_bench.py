@@ -230,6 +230,16 @@ def bench_execution(session: Session, controller: NodeChild | subprocess.Popen, 
         if time.monotonic() > end:
             raise RuntimeError("no /joint_states from the mock controller")
         time.sleep(0.05)
+    # The node must have the controller's /joint_states too (its discovery may lag the client's): wait until a
+    # plan from the current state is answered with something other than ROBOT_STATE_STALE.
+    end = time.monotonic() + 30.0
+    while True:
+        response = call(session.moveit, motion_plan(None, goals[0], 10.0), 40.0)
+        if response is not None and response.motion_plan_response.error_code.val != -23:
+            break
+        if time.monotonic() > end:
+            raise RuntimeError("the node never received /joint_states from the mock controller")
+        time.sleep(0.2)
     motion, results, sent_wall, failures = [], [], [], []
     for k in range(executions):
         goal_q = goals[k % len(goals)]
