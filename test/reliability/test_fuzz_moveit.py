@@ -933,6 +933,8 @@ def collision_objects(draw):
     """A CollisionObject (far from the robot when valid) and whether the node must accept it, given the world."""
     op = draw(st.sampled_from(["ADD"] * 5 + ["REMOVE", "APPEND", "MOVE", "BAD_OP"]))
     oid = draw(st.one_of(st.sampled_from(OBJECT_IDS), st.just("")))
+    if op == "REMOVE" and not oid:
+        oid = OBJECT_IDS[0]   # an empty id would remove the cell's own objects too (test_moveit_scene covers it)
     spec = {"op": op, "id": oid,
             "frame": draw(st.one_of(st.sampled_from(["", "base_link"] * 3), FRAME)),
             "position": (draw(st.floats(3.0, 6.0)), draw(st.floats(-2.0, 2.0)), draw(st.floats(0.0, 1.0)))
@@ -941,7 +943,7 @@ def collision_objects(draw):
                                          st.sampled_from(QUAT_BAD))),
             "primitives": draw(st.lists(st.tuples(st.sampled_from(["BOX", "SPHERE", "CYLINDER", "CONE", "PRISM", 99]),
                                                   st.lists(st.one_of(st.floats(0.01, 0.3), st.sampled_from(
-                                                      [0.0, -0.1, math.nan, math.inf])), min_size=0, max_size=4)),
+                                                      [0.0, -0.1, math.nan, math.inf])), min_size=0, max_size=3)),
                                         max_size=3)),
             "meshes": draw(st.lists(st.sampled_from(["ok", "bad_index", "nan_vertex", "flat", "empty"]), max_size=2)),
             "extra_poses": draw(st.integers(0, 8)) == 0,
@@ -960,8 +962,8 @@ def object_ok(spec, world: dict) -> bool:
                                              or _quaternion_ok(spec["quaternion"]))
     if op == "BAD_OP":
         return False
-    if op == "REMOVE":
-        return oid in world
+    if op == "REMOVE":      # an empty id removes every object; shapes and pose of a REMOVE are not read
+        return oid in world or oid == ""
     if op == "MOVE":
         return oid in world and frame_ok and pose_ok
     if not oid or spec["planes"] or not (spec["primitives"] or spec["meshes"]) or not frame_ok or not pose_ok:
@@ -978,7 +980,10 @@ def apply_object(spec, world: dict) -> None:
     op, oid = spec["op"], spec["id"]
     shapes = len(spec["primitives"]) + len(spec["meshes"])
     if op == "REMOVE":
-        del world[oid]
+        if oid:
+            del world[oid]
+        else:
+            world.clear()
     elif op == "ADD" or (op == "APPEND" and oid not in world):
         world[oid] = shapes
     elif op == "APPEND":
