@@ -53,6 +53,7 @@ setup(
     entry_points={
         "console_scripts": [
             "aastar_planner = aastar_ros.node.planner_node:main",
+            "aastar_mock_controller = aastar_ros.node.mock_controller:main",
             "aastar = aastar_ros.cli:main",
         ],
     },
