@@ -277,3 +277,55 @@ def test_a_move_action_scene_diff_holds_for_that_goal_only(cell, ros):
     dense = np.vstack([np.linspace(a, b, 40) for a, b in zip(positions[:-1], positions[1:])])
     assert all(checker.is_state_valid(q) for q in dense), "the planned trajectory touches the diff's box"
     assert not all(checker.is_state_valid(q) for q in np.linspace(EASY_START, EASY_GOAL, 200))
+
+
+def test_display_planned_path_carries_every_plan(cell, ros):
+    from moveit_msgs.msg import DisplayTrajectory
+
+    planner, controller, moveit2, _ = cell
+    _go_home(moveit2, controller)
+    seen = []
+    sub = ros.client_node.create_subscription(DisplayTrajectory, "/display_planned_path", seen.append, 10)
+    ros.keep(sub)
+    assert wait_for(lambda: planner.count_subscribers("/display_planned_path") > 0, timeout=5.0)
+    trajectory = moveit2.plan(joint_positions=list(EASY_GOAL))
+    assert trajectory is not None
+    assert wait_for(lambda: len(seen) > 0, timeout=5.0), "no DisplayTrajectory after the plan"
+    shown = seen[-1]
+    assert shown.model_id == planner.robot.name
+    assert len(shown.trajectory) == 1
+    assert np.allclose(shown.trajectory[0].joint_trajectory.points[-1].positions, EASY_GOAL, atol=1e-6)
+    assert np.allclose(shown.trajectory_start.joint_state.position, EASY_START, atol=0.01)
+
+
+def test_a_stop_event_stops_the_execution(cell, ros):
+    """trajectory_execution_event "stop": the controller's goal is canceled, the execution answers PREEMPTED."""
+    from moveit_msgs.action import ExecuteTrajectory
+    from moveit_msgs.msg import MoveItErrorCodes, RobotTrajectory
+    from rclpy.action import ActionClient
+    from std_msgs.msg import String
+
+    from node_harness import ActionCall
+
+    planner, controller, moveit2, _ = cell
+    _go_home(moveit2, controller)
+    far = np.array(EASY_START) + np.array([1.2, 0.0, 0.0, 0.0, 0.0, 0.0])
+    trajectory = moveit2.plan(joint_positions=list(far))
+    assert trajectory is not None
+    client = ActionClient(ros.client_node, ExecuteTrajectory, "/execute_trajectory")
+    events = ros.client_node.create_publisher(String, "/trajectory_execution_event", 10)
+    ros.keep(client)
+    ros.keep(events)
+    assert client.wait_for_server(timeout_sec=10.0)
+    assert wait_for(lambda: events.get_subscription_count() > 0, timeout=5.0)
+    call = ActionCall(client, ExecuteTrajectory.Goal(trajectory=RobotTrajectory(joint_trajectory=trajectory)))
+    assert call.accepted
+    assert wait_for(lambda: float(np.max(np.abs(controller.positions() - np.asarray(EASY_START)))) > 0.02,
+                    timeout=10.0), "the robot never started moving"
+    events.publish(String(data="stop"))
+    status, result = call.result(timeout=15.0)
+    assert result.error_code.val == MoveItErrorCodes.PREEMPTED, result.error_code.message
+    stopped = controller.positions()
+    time.sleep(0.3)
+    assert np.allclose(controller.positions(), stopped, atol=1e-6)
+    assert float(np.max(np.abs(stopped - far))) > 0.05
