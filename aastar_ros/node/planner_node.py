@@ -331,13 +331,13 @@ class PlannerNode(Node):
 
     def answered(self, outcome: PlanOutcome, trajectory: JointTrajectory | None) -> None:
         """After a plan's answer is built: publish its trajectory, then log and draw it after the answer has left."""
-        timings = ", ".join(f"{k} {v * 1e3:.1f}" for k, v in outcome.timings.items())
         if trajectory is None:
             return
         self.trajectory_pub.publish(trajectory)
         for listener in self._answer_listeners:
             listener(outcome, trajectory)
         traj = outcome.trajectory
+        timings = ", ".join(f"{k} {v * 1e3:.1f}" for k, v in outcome.timings.items())
         self._after_answer.submit(
             f"plan: {code_name(outcome.code)}, {outcome.expansions} expansions, {outcome.path_points} points, "
             f"answered by {outcome.answered_by}, trajectory attempt {traj.attempts}, {len(traj.times)} points, "

@@ -32,22 +32,14 @@ class _MoveJob(Job):
     """A MoveGroup or ExecuteTrajectory goal: its feedback is move_group's state string, sent on change."""
 
     def __init__(self, stopping, goal_handle, feedback_type):
-        super().__init__(stopping, goal_handle=None)
-        self.handle = goal_handle
-        self.feedback_type = feedback_type
+        super().__init__(stopping, goal_handle)     # no feedback_type: Job's search feedback stays off
+        self.state_type = feedback_type
         self.state = None
 
-    def stop_reason(self) -> str | None:
-        if self.stopping.is_set():
-            return "the node is shutting down"
-        if self.handle is not None and self.handle.is_cancel_requested:
-            return "the goal was canceled"
-        return None
-
     def send(self, state: str) -> None:
-        if state != self.state and self.handle is not None:
+        if state != self.state:
             self.state = state
-            self.handle.publish_feedback(self.feedback_type(state=state))
+            self.goal_handle.publish_feedback(self.state_type(state=state))
 
 
 class MoveItFrontEnd:
