@@ -32,6 +32,7 @@ EXTERNAL = {
     "builtin_interfaces": LAYERS["node"],
     "aastar_interfaces": LAYERS["node"],
     "ompl": LAYERS["bench"],
+    "psycopg": LAYERS["experience"],   # the roadmap store on PostgreSQL (experience/pg_store.py)
     "aastar_native._robot": LAYERS["robot"],   # the compiled checks (Pinocchio + Coal); its _search: any rank
 }
 
