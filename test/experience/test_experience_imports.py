@@ -1,4 +1,5 @@
-"""The experience layer sits between the core and the robot layer: no ROS, no Pinocchio or Coal, no robot layer."""
+"""The experience layer sits between the core and the robot layer: no ROS, no Pinocchio or Coal, no robot layer,
+and no psycopg until a PostgreSQL store is opened."""
 
 import subprocess
 import sys
@@ -12,7 +13,7 @@ def test_experience_imports_neither_ros_nor_the_robot_layer():
             "from aastar_ros.experience import Roadmap\n"
             "Roadmap(2, {1: [0.0, 0.0], 2: [1.0, 0.0]}).nearest([0.0, 0.1], 1)\n"
             "bad = sorted(m for m in sys.modules if m.split('.')[0] in "
-            "{'rclpy', 'pinocchio', 'coal', 'hppfcl', 'rosidl_runtime_py', 'aastar_interfaces'} "
+            "{'rclpy', 'pinocchio', 'coal', 'hppfcl', 'rosidl_runtime_py', 'aastar_interfaces', 'psycopg'} "
             "or m.startswith('aastar_ros.robot') or m.startswith('aastar_ros.node'))\n"
             "print(len([m for m in sys.modules if m.startswith('aastar_ros.experience')]), bad)\n")
     out = subprocess.run([sys.executable, "-c", code], cwd=REPO, capture_output=True, text=True,

@@ -1,4 +1,6 @@
-"""The roadmap's SQLite store: round trips, two writers on one file, bad files moved aside, reset, caps, SIGKILL."""
+"""The roadmap's stores: round trips, two writers on one store, reset, caps on both backends (SQLite and
+PostgreSQL, the `place` fixture of conftest.py); bad files moved aside and SIGKILL on SQLite; a foreign or bad
+schema refused and an unreachable server on PostgreSQL."""
 
 import json
 import random
@@ -13,7 +15,7 @@ import numpy as np
 import pytest
 
 from aastar_ros.experience import (RoadmapOptions, RoadmapStore, RoadmapStoreError, default_roadmap_file,
-                                   roadmap_file_beside)
+                                   open_roadmap_store, roadmap_file_beside)
 
 JOINTS = [f"joint_{i}" for i in range(1, 7)]
 HERE = Path(__file__).resolve().parent
@@ -37,9 +39,8 @@ def test_file_names_beside_the_matrix_and_under_ros_home(monkeypatch, tmp_path):
     assert default_roadmap_file("manutec_r2") == tmp_path / "aastar_ros" / "manutec_r2_roadmap.sqlite"
 
 
-def test_a_path_round_trips_with_ids_usage_and_counters(tmp_path):
-    file = tmp_path / "sub" / "r.sqlite"
-    store = store_at(file)
+def test_a_path_round_trips_with_ids_usage_and_counters(place):
+    store = place.open()
     first = store.add_path(path6((0, 0), (1, 0), (1, 1)))
     assert first.path_nodes == (1, 2, 3) and (first.created, first.nodes, first.edges) == (3, 3, 2)
     again = store.add_path(path6((1.01, 1.0), (2, 2)), used_nodes=[2], used_edges=[(1, 2)])
@@ -51,21 +52,21 @@ def test_a_path_round_trips_with_ids_usage_and_counters(tmp_path):
     assert snap.holds_path(path6((0, 0))[0], path6((2, 2))[0]) and not snap.holds_path(path6((0, 0))[0],
                                                                                        path6((5, 5))[0])
     store.close()
-    back = store_at(file)
+    back = place.open()
     snap2 = back.snapshot()
     assert np.array_equal(snap2.positions, snap.positions) and snap2.edges == snap.edges
     assert snap2.node_usage == snap.node_usage and snap2.edge_usage == snap.edge_usage
     assert (snap2.tick, snap2.paths_added, snap2.generation) == (2, 2, snap.generation)
-    with sqlite3.connect(file) as conn:
-        assert conn.execute("PRAGMA journal_mode").fetchone()[0] == "wal"
-        meta = dict(conn.execute("SELECT key, value FROM meta"))
+    meta = place.meta()
     assert meta["format"] == "aastar_ros/roadmap" and json.loads(meta["joints"]) == JOINTS
+    if place.backend == "sqlite":
+        with sqlite3.connect(place.file) as conn:
+            assert conn.execute("PRAGMA journal_mode").fetchone()[0] == "wal"
     back.close()
 
 
-def test_two_stores_on_one_file_see_and_keep_each_others_paths(tmp_path):
-    file = tmp_path / "r.sqlite"
-    one, two = store_at(file), store_at(file)
+def test_two_stores_on_one_place_see_and_keep_each_others_paths(place):
+    one, two = place.open(), place.open()
     for k in range(5):
         one.add_path(path6((k, 0), (k, 1)))
         two.add_path(path6((k, 2), (k, 3)))
@@ -73,19 +74,20 @@ def test_two_stores_on_one_file_see_and_keep_each_others_paths(tmp_path):
         snap = store.snapshot()
         assert snap.paths_added == 10 and snap.node_count == 20
         assert all(snap.holds_path(path6((k, y))[0], path6((k, y + 1))[0]) for k in range(5) for y in (0, 2))
+        assert store.snapshot() is snap   # nothing written since: not read again
     # One merges into a node the other added: the id is shared, not duplicated.
     assert one.add_path(path6((4, 3.01), (9, 9))).path_nodes[0] == two.snapshot().within(path6((4, 3))[0], 0.05)[0]
+    assert place.count("nodes") == 21
     one.close()
     two.close()
 
 
-def test_a_reader_never_sees_half_of_another_writers_commit(tmp_path):
+def test_a_reader_never_sees_half_of_another_writers_commit(place):
     """Nodes and edges are read in one transaction: read one by one, a commit in between gave edges whose nodes
     were not read (the 50-kill soak once moved a sound file aside for it)."""
     import threading
 
-    file = tmp_path / "r.sqlite"
-    reader, writer = store_at(file), store_at(file)
+    reader, writer = place.open(), place.open()
     stop, errors = threading.Event(), []
 
     def write():
@@ -111,6 +113,7 @@ def test_a_reader_never_sees_half_of_another_writers_commit(tmp_path):
         stop.set()
         thread.join()
     assert errors == [] and reads > 20, (errors, reads)
+    assert reader.snapshot().paths_added == writer.snapshot().paths_added > 0
     reader.close()
     writer.close()
 
@@ -202,18 +205,21 @@ def test_an_unusable_folder_raises_a_store_error(tmp_path):
         store_at(blocker / "r.sqlite")
 
 
-def test_reset_keeps_a_backup_and_starts_a_new_generation(tmp_path):
-    file = tmp_path / "r.sqlite"
-    store = store_at(file)
+def test_reset_keeps_a_backup_and_starts_a_new_generation(place):
+    store = place.open()
     store.add_path(path6((0, 0), (1, 1)))
     generation = store.snapshot().generation
-    other = store_at(file)
+    other = place.open()
     backup = store.reset()
-    assert backup is not None and backup.name.startswith("r.sqlite.backup-")
-    with sqlite3.connect(backup) as conn:
-        assert conn.execute("SELECT COUNT(*) FROM nodes").fetchone()[0] == 2
+    assert backup is not None
+    if place.backend == "sqlite":
+        assert backup.name.startswith("r.sqlite.backup-")
+    else:
+        assert place.schema in backup and "_backup_" in backup
+    assert place.backup_count(backup, "nodes") == 2 and place.backup_count(backup, "edges") == 1
     snap = other.snapshot()
     assert snap.node_count == 0 and snap.generation != generation and snap.paths_added == 0
+    assert place.count("nodes") == 0
     # Ids are never reused, not even after a reset.
     assert store.add_path(path6((0, 0), (1, 1))).path_nodes == (3, 4)
     assert store.reset() is not None and store.reset() is None   # an empty roadmap needs no backup
@@ -221,8 +227,8 @@ def test_reset_keeps_a_backup_and_starts_a_new_generation(tmp_path):
     other.close()
 
 
-def test_the_caps_evict_the_least_used_and_spare_the_new_path(tmp_path):
-    store = store_at(tmp_path / "r.sqlite", max_nodes=10, evict_to=0.5)
+def test_the_caps_evict_the_least_used_and_spare_the_new_path(place):
+    store = place.open(max_nodes=10, evict_to=0.5)
     for k in range(5):
         store.add_path(path6((k, 0), (k, 1)))
     hot = store.snapshot().within(path6((0, 0))[0], 0.05)
@@ -233,9 +239,54 @@ def test_the_caps_evict_the_least_used_and_spare_the_new_path(tmp_path):
     assert snap.holds_path(path6((9, 0))[0], path6((9, 1))[0]), "the path being added was evicted"
     assert snap.holds_path(path6((0, 0))[0], path6((0, 1))[0]) and hot[0] in snap
     assert not snap.holds_path(path6((1, 0))[0], path6((1, 1))[0])
-    with sqlite3.connect(tmp_path / "r.sqlite") as conn:
-        assert conn.execute("SELECT COUNT(*) FROM edges").fetchone()[0] == snap.edge_count
+    assert place.count("edges") == snap.edge_count and place.count("nodes") == snap.node_count
     store.close()
+
+
+def test_a_schema_of_another_joint_set_is_refused_and_kept(pg_place):
+    pg_place.open().add_path(path6((0, 0), (1, 1)))
+    with pytest.raises(RoadmapStoreError, match=r"joints .*joint_6.*kept as it is"):
+        pg_place.open(joints=JOINTS[:5])
+    assert pg_place.count("nodes") == 2 and json.loads(pg_place.meta()["joints"]) == JOINTS
+    store = pg_place.open()   # still the store of its own joint set
+    assert store.snapshot().node_count == 2 and store.quarantined == []
+    store.close()
+
+
+def test_bad_rows_and_meta_of_a_schema_are_named_and_refused(pg_place):
+    pg_place.open().add_path(path6((0, 0), (1, 1)))
+    pg_place.query("UPDATE nodes SET q = %s WHERE id = 1 RETURNING id", (b"\x00" * 8,))
+    with pytest.raises(RoadmapStoreError, match="node 1: q has 8 bytes, expected 48"):
+        pg_place.open()
+    pg_place.query("UPDATE meta SET value = '7' WHERE key = 'version' RETURNING key")
+    with pytest.raises(RoadmapStoreError, match="format version '7' is not supported"):
+        pg_place.open()
+    assert pg_place.count("nodes") == 2   # refused, never deleted
+
+
+def test_the_password_stays_out_of_names_logs_and_errors(postgres_url, pg_place):
+    url = postgres_url.replace("postgres:@", "postgres:s3cret-pw@")   # the socket's trust rule ignores it
+    assert "s3cret-pw" in url
+    logged = []
+    store = open_roadmap_store(url, "manutec_r2", JOINTS, log=lambda level, msg: logged.append(msg),
+                               prefix=pg_place.prefix)
+    store.add_path(path6((0, 0), (1, 1)))
+    assert "s3cret-pw" not in store.path and pg_place.schema in store.path and logged
+    assert not any("s3cret-pw" in m for m in logged), logged
+    store.close()
+    with pytest.raises(RoadmapStoreError, match="closed") as closed:
+        store.snapshot()
+    assert "s3cret-pw" not in str(closed.value)
+
+
+def test_an_unreachable_server_raises_a_store_error_naming_host_and_database_soon():
+    started = time.monotonic()
+    with pytest.raises(RoadmapStoreError) as caught:
+        open_roadmap_store("postgresql://fleet:s3cret-pw@127.0.0.1:1/cells", "manutec_r2", JOINTS,
+                           connect_timeout_s=1.0)
+    message = str(caught.value)
+    assert "127.0.0.1:1/cells" in message and "cannot connect" in message and "s3cret-pw" not in message
+    assert time.monotonic() - started < 5.0
 
 
 def test_sigkill_while_writing_never_corrupts_the_store_or_loses_an_acknowledged_path(tmp_path):
