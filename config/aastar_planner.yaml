@@ -42,6 +42,7 @@ aastar_planner:
     bidirectional_slice: 100      # expansions per turn
     bidirectional_after: 0        # expansions of the forward search alone before the search from the goal starts
     shortcut: true                # straighten the found path between its own points (checked) before timing it
+    experience_url: ""            # postgresql://user@host/db: the roadmap on PostgreSQL (docs/fleet.md); "" = SQLite
     roadmap:
       enabled: true               # answer from the roadmap of solved paths (in turns with the search); add every answer
       file: ""                    # empty = beside the matrix file: <robot>_roadmap.sqlite

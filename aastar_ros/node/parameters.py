@@ -90,6 +90,8 @@ PARAMETERS = {
     "roadmap.enabled": (True, "Answer from the roadmap of solved paths, in turns with the search, and add every "
                               "answered path to it."),
     "roadmap.file": ("", "Roadmap store (SQLite); empty = beside the matrix file, <robot>_roadmap.sqlite."),
+    "experience_url": ("", "Roadmap store on PostgreSQL (postgresql://user@host:port/db); empty = the SQLite "
+                           "file of roadmap.file. Password from PGPASSWORD or ~/.pgpass, never logged."),
     "roadmap.max_nodes": (5000, "Size cap of the roadmap [nodes]; above it the least used nodes are evicted."),
     "roadmap.merge_radius": (0.05, "Points of a path closer than this to a roadmap node become that node "
                                    "[rad, largest joint difference]."),

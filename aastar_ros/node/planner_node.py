@@ -36,7 +36,8 @@ from visualization_msgs.msg import MarkerArray
 
 from .. import paths
 from ..core import LearningRule
-from ..experience import RoadmapOptions, RoadmapStore, RoadmapStoreError, roadmap_file_beside
+from ..experience import (RoadmapOptions, RoadmapStore, RoadmapStoreError, is_database_url, open_roadmap_store,
+                          roadmap_file_beside)
 from ..pipeline import codes
 from ..pipeline.codes import Refused, code_name
 from ..pipeline.matrix_store import MatrixStore, default_matrix_file
@@ -420,7 +421,8 @@ class PlannerNode(Node):
     # -- the roadmap -------------------------------------------------------------------------------------------------
 
     def _open_roadmap(self, p) -> Experience | None:
-        """Open the roadmap store (beside the matrix file unless roadmap.file names one), or None when disabled."""
+        """Open the roadmap store (experience_url's database, else beside the matrix file unless roadmap.file names
+        one), or None when disabled."""
         if not p["roadmap.enabled"]:
             return None
         if p["roadmap.max_nodes"] < 2:
@@ -430,6 +432,14 @@ class PlannerNode(Node):
         path = Path(os.path.expanduser(p["roadmap.file"])) if p["roadmap.file"] \
             else roadmap_file_beside(self.matrix_file)
         options = RoadmapOptions(merge_radius=p["roadmap.merge_radius"], max_nodes=p["roadmap.max_nodes"])
+        url = p["experience_url"].strip()
+        if url:
+            if not is_database_url(url):   # the value itself is not repeated: it may hold a password
+                raise ConfigError("experience_url must be a postgresql:// URL, or empty for the SQLite file")
+            try:
+                return Experience(open_roadmap_store(url, self.robot.name, self.names, options, log=self._log))
+            except RoadmapStoreError as exc:
+                raise ConfigError(f"experience_url: {exc}") from exc
         try:
             store = RoadmapStore(path, self.robot.name, self.names, options, log=self._log)
         except (RoadmapStoreError, sqlite3.Error) as exc:
