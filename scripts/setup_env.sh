@@ -74,11 +74,12 @@ fi
 
 # build_rosidl_package NAME SOURCE_DIR HASH IMPORT_CHECK [CMAKE_ARG...]
 # Build an ament_cmake + rosidl package with plain CMake and install it into the venv prefix,
-# unless $VENV/.aastar_<stamp>.sha256 holds HASH and IMPORT_CHECK runs. The files of the previous
-# install are removed first, so a deleted interface file leaves nothing behind.
+# unless $VENV/.aastar_<stamp>.sha256 holds HASH (and the CMake arguments) and IMPORT_CHECK runs.
+# The files of the previous install are removed first, so a deleted interface file leaves nothing behind.
 build_rosidl_package() {
     local name="$1" source="$2" hash="$3" import_check="$4"
     shift 4
+    hash="$hash${*:+-$(printf '%s\n' "$@" | sha256sum | cut -d' ' -f1)}"
     local stamp_name="${name#aastar_}"
     [[ "$stamp_name" == "$name" ]] && stamp_name="msgs_$name"
     local stamp="$VENV/.aastar_$stamp_name.sha256" manifest="$VENV/.aastar_$stamp_name.manifest"
@@ -120,6 +121,8 @@ build_rosidl_package() {
 # 3. The message packages of msgs/ that no wheel provides (moveit_msgs and what it needs,
 # control_msgs), in dependency order. A package's hash covers its files, the shared CMake
 # helpers and the hash of the package before it, so a changed dependency rebuilds its dependents.
+# AASTAR_MSGS_PYTHON_ONLY: only rclpy uses them here, so rosidl's C++ generators and typesupports
+# are left out (moveit_msgs: about 2 instead of 5.5 minutes on 2 cores; see docs/setup.md).
 # What generated code depends on: the installed ROS wheels, the build tools and numpy (the Python
 # extensions compile against its headers), exactly as installed; other requirements do not count.
 msgs_chain="$("$PY" - <<'PY'
@@ -139,7 +142,8 @@ for msgs_package in object_recognition_msgs octomap_msgs control_msgs moveit_msg
     esac
     mapfile -t msgs_files < <(find "$REPO/msgs/cmake" "$REPO/msgs/$msgs_package" -type f | LC_ALL=C sort)
     msgs_chain="$(printf '%s\n' "$(hash_files "${msgs_files[@]}")" "$msgs_chain" | sha256sum | cut -d' ' -f1)"
-    build_rosidl_package "$msgs_package" "$REPO/msgs/$msgs_package" "$msgs_chain" "$msgs_import"
+    build_rosidl_package "$msgs_package" "$REPO/msgs/$msgs_package" "$msgs_chain" "$msgs_import" \
+        -DAASTAR_MSGS_PYTHON_ONLY=ON
 done
 
 # 4. aastar_interfaces, built the same way.

@@ -238,7 +238,7 @@ def test_cli_rejects_unknown_subcommand(capsys):
     assert "no-such-command" in capsys.readouterr().err
 
 
-# --- colcon build of the three packages -----------------------------------------
+# --- colcon build of the packages -------------------------------------------------
 
 
 def install_env(install_dir):
@@ -256,13 +256,14 @@ def install_env(install_dir):
     return env
 
 
-@pytest.fixture(scope="module")
-def colcon_install(tmp_path_factory):
-    """Build aastar_interfaces, aastar_native and aastar_ros with colcon; return the install dir."""
+MSGS_PACKAGES = ("object_recognition_msgs", "octomap_msgs", "control_msgs", "moveit_msgs")
+
+
+def colcon_build(ws, base_paths, *extra, cmake_args=()):
+    """Run colcon build against the venv (standing in for a ROS installation) in workspace ws."""
     colcon = VENV / "bin" / "colcon"
     if not colcon.exists():
         pytest.fail(f"{colcon} missing: run scripts/setup_env.sh (build-requirements.txt installs colcon)")
-    ws = tmp_path_factory.mktemp("colcon_ws")
     env = clean_env(
         AMENT_PREFIX_PATH=str(VENV),
         CMAKE_PREFIX_PATH=str(VENV),
@@ -273,19 +274,67 @@ def colcon_install(tmp_path_factory):
         str(colcon),
         "--log-base", str(ws / "log"),
         "build",
-        "--base-paths", str(REPO), str(REPO / "interfaces"), str(REPO / "native"),
+        "--base-paths", *map(str, base_paths),
         "--build-base", str(ws / "build"),
         "--install-base", str(ws / "install"),
         "--parallel-workers", "1",
         "--event-handlers", "console_direct-",
+        *extra,
         "--cmake-args",
         f"-DPython3_EXECUTABLE={VENV / 'bin' / 'python'}",
         f"-DCMAKE_PREFIX_PATH={VENV}",
         "-DBUILD_TESTING=OFF",
+        *cmake_args,
     ]
     out = subprocess.run(cmd, cwd=ws, env=env, capture_output=True, text=True, timeout=600)
     assert out.returncode == 0, f"colcon build failed:\n{out.stdout[-4000:]}\n{out.stderr[-4000:]}"
     return ws / "install"
+
+
+@pytest.fixture(scope="module")
+def colcon_install(tmp_path_factory):
+    """Build the workspace as docs/setup.md says, msgs/ included; return the install dir.
+
+    The venv is the underlay here and already has the four message packages (the set-up built
+    them), so colcon finds ours and each generates nothing, as next to a ROS installation that
+    has them: a few seconds, not the many minutes of building moveit_msgs again.
+    test_colcon_builds_a_message_package_in_full covers a build of one of them.
+    """
+    ws = tmp_path_factory.mktemp("colcon_ws")
+    return colcon_build(ws, [REPO, REPO / "interfaces", REPO / "native", REPO / "msgs"])
+
+
+def test_colcon_skips_message_packages_an_underlay_provides(colcon_install):
+    ws = colcon_install.parent
+    for package in MSGS_PACKAGES:
+        log = (ws / "log" / "latest_build" / package / "stdout_stderr.log").read_text()
+        assert f"{package}: already provided by {VENV}" in log, log[-2000:]
+        assert not (colcon_install / package / "share" / package / "package.xml").exists(), package
+        assert not list((colcon_install / package).glob("lib/python*/site-packages/" + package)), package
+    code = "import moveit_msgs.srv, control_msgs.action; print(moveit_msgs.srv.__file__)"
+    out = subprocess.run([str(VENV / "bin" / "python"), "-c", code], env=install_env(colcon_install),
+                         capture_output=True, text=True, timeout=60)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip().startswith(str(VENV)), out.stdout
+
+
+def test_colcon_builds_a_message_package_in_full(tmp_path):
+    """Where no installation provides it (forced here), a message package builds in full under colcon.
+
+    octomap_msgs, the smallest (about half a minute): the C++ headers and typesupports a ROS
+    user's C++ code needs come with it, unlike the venv's C-and-Python-only build.
+    """
+    install = colcon_build(tmp_path, [REPO / "msgs"], "--packages-select", "octomap_msgs",
+                           cmake_args=["-DAASTAR_MSGS_FORCE_BUILD=ON"])
+    prefix = install / "octomap_msgs"
+    assert (prefix / "include" / "octomap_msgs" / "octomap_msgs" / "msg" / "octomap.hpp").is_file()
+    assert list((prefix / "lib").glob("liboctomap_msgs__rosidl_typesupport_fastrtps_cpp.so"))
+    code = ("from octomap_msgs.msg import Octomap; from octomap_msgs.srv import GetOctomap\n"
+            "import octomap_msgs; print(octomap_msgs.__file__)")
+    out = subprocess.run([str(VENV / "bin" / "python"), "-c", code], cwd=tmp_path, env=install_env(install),
+                         capture_output=True, text=True, timeout=60)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip().startswith(str(prefix)), out.stdout
 
 
 def test_colcon_installs_executables_where_ros2_run_looks(colcon_install):

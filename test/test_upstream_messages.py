@@ -61,6 +61,11 @@ def upstream(package, table):
     return {name: value for name, value in DATA[table].items() if name.startswith(package + "/")}
 
 
+def differences(ours, theirs):
+    """Return {key: (ours, theirs)} for every key whose values differ (None where one side lacks it)."""
+    return {k: (ours.get(k), theirs.get(k)) for k in sorted(set(ours) | set(theirs)) if ours.get(k) != theirs.get(k)}
+
+
 def part_classes(interface):
     """Yield (type name, Python class) of a msg, or of a srv's or an action's user-defined parts."""
     package, kind, name = interface.split("/")
@@ -100,16 +105,15 @@ def test_the_types_are_upstreams(package):
 def test_type_hashes_equal_upstreams(package):
     """Every type, the Request/Response/Event and action parts included, hashes as upstream's."""
     ours = {name: entry[0] for name, entry in installed_descriptions(package).items()}
-    theirs = upstream(package, "hashes")
-    assert set(ours) == set(theirs), sorted(set(ours) ^ set(theirs))
-    wrong = sorted(name for name in theirs if ours[name] != theirs[name])
-    assert not wrong, f"{len(wrong)} type hashes differ from upstream's: {wrong[:10]}"
+    wrong = differences(ours, upstream(package, "hashes"))
+    assert not wrong, f"{len(wrong)} types (ours, upstream's): {wrong}"
 
 
 @pytest.mark.parametrize("package", PACKAGES)
 def test_default_values_equal_upstreams(package):
     ours = {name: entry[1] for name, entry in installed_descriptions(package).items() if entry[1]}
-    assert ours == upstream(package, "default_values")
+    wrong = differences(ours, upstream(package, "default_values"))
+    assert not wrong, f"default values (ours, upstream's): {wrong}"
 
 
 @pytest.mark.parametrize("package", PACKAGES)
@@ -121,7 +125,9 @@ def test_constants_equal_upstreams(package):
             values = constants_of(cls)
             if values:
                 ours[name] = values
-    assert ours == theirs
+    wrong = {name: differences(ours.get(name, {}), theirs.get(name, {})) for name in set(ours) | set(theirs)}
+    wrong = {name: diff for name, diff in sorted(wrong.items()) if diff}
+    assert not wrong, f"constants (ours, upstream's): {wrong}"
 
 
 def test_defaults_and_constants_in_python():
@@ -157,8 +163,8 @@ def test_message_hashes_on_the_wire():
             node.destroy_node()
     finally:
         rclpy.shutdown(context=context)
-    expected = {name: DATA["hashes"][name] for name in messages}
-    assert announced == expected
+    wrong = differences(announced, {name: DATA["hashes"][name] for name in messages})
+    assert not wrong, f"announced type hashes (ours, upstream's): {wrong}"
 
 
 def test_pymoveit2_imports():

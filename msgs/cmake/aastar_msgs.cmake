@@ -73,8 +73,9 @@ endfunction()
 # With -DAASTAR_MSGS_PYTHON_ONLY=ON, drop rosidl's C++ generators and typesupports before
 # rosidl_generate_interfaces(): what is left is the C code, its typesupports and the Python
 # package, all that rclpy uses. Call it after find_package(rosidl_default_generators).
-# The set-up of the venv (scripts/setup_env.sh) uses it to halve the build; OFF (the
-# default, as under colcon) builds the full package.
+# The venv's set-up (scripts/setup_env.sh) uses it: less than half the compile time. OFF
+# (the default, as under colcon) builds the full package. A package built this way has no
+# C++ headers, so a package built in full against it fails: build all of them the same way.
 macro(aastar_msgs_python_only)
   option(AASTAR_MSGS_PYTHON_ONLY "Generate the C and Python code only (no C++ headers or typesupports)" OFF)
   if(AASTAR_MSGS_PYTHON_ONLY)

@@ -18,6 +18,7 @@ find_package(geometry_msgs REQUIRED)
 find_package(sensor_msgs REQUIRED)
 find_package(std_msgs REQUIRED)
 find_package(trajectory_msgs REQUIRED)
+aastar_msgs_python_only()
 
 set(interface_files
   "action/ExecuteMotionPrimitiveSequence.action"

@@ -21,6 +21,7 @@ find_package(shape_msgs REQUIRED)
 find_package(object_recognition_msgs REQUIRED)
 find_package(octomap_msgs REQUIRED)
 find_package(trajectory_msgs REQUIRED)
+aastar_msgs_python_only()
 
 set(interface_files
   "action/ExecuteTrajectory.action"
