@@ -931,6 +931,16 @@ OBJECT_IDS = [f"fz_{k}" for k in range(5)]
 @st.composite
 def collision_objects(draw):
     """A CollisionObject (far from the robot when valid) and whether the node must accept it, given the world."""
+    if draw(st.integers(0, 2)) == 0:
+        # A valid ADD, APPEND or MOVE, so that the storm also changes the world (hostile fields rarely leave one
+        # valid) and later operations meet existing objects.
+        kind = draw(st.sampled_from(["BOX", "SPHERE", "CYLINDER"]))
+        return {"op": draw(st.sampled_from(["ADD", "ADD", "APPEND", "MOVE"])), "id": draw(st.sampled_from(OBJECT_IDS)),
+                "frame": "base_link",
+                "position": (draw(st.floats(3.0, 6.0)), draw(st.floats(-2.0, 2.0)), draw(st.floats(0.0, 1.0))),
+                "quaternion": (0.0, 0.0, 0.0, 1.0),
+                "primitives": [(kind, [draw(st.floats(0.01, 0.3)) for _ in range(_DIMS[kind])])],
+                "meshes": draw(st.lists(st.just("ok"), max_size=1)), "extra_poses": False, "planes": False}
     op = draw(st.sampled_from(["ADD"] * 5 + ["REMOVE", "APPEND", "MOVE", "BAD_OP"]))
     oid = draw(st.one_of(st.sampled_from(OBJECT_IDS), st.just("")))
     if op == "REMOVE" and not oid:
