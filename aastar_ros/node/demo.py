@@ -174,7 +174,8 @@ def run(args: argparse.Namespace) -> int:
                     if response.error_code != PlanPath.Response.SUCCESS:
                         print(f"     {response.message}")
             if controller is not None:
-                moved = _moves(client_node, tasks, args.moves, args.timeout)
+                moved = _wait_for_joint_states(client, joints, next(iter(tasks)).start) and \
+                    _moves(client_node, tasks, args.moves, args.timeout)
     finally:
         code = node_proc.stop()
         if controller is not None:
@@ -182,6 +183,28 @@ def run(args: argparse.Namespace) -> int:
     print(f"aastar demo: {answered}/{sent} requests answered; node exited with code {code}; "
           f"learned matrix file: {matrix_file}")
     return 0 if answered == sent and code == 0 and moved else 1
+
+
+def _wait_for_joint_states(client, joints, q, timeout: float = 30.0) -> bool:
+    """Wait until the node has the mock controller's joint states: a plan without a start is not ROBOT_STATE_STALE.
+
+    DDS discovery between the two processes can take a few seconds on a loaded machine.
+    """
+    import time
+
+    from aastar_interfaces.srv import PlanPath
+
+    from .client import call
+    from .conversions import joint_state
+
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        response = call(client, PlanPath.Request(goal=joint_state(joints, q), timeout=5.0), 30.0)
+        if response is not None and response.error_code != PlanPath.Response.ROBOT_STATE_STALE:
+            return True
+        time.sleep(0.2)
+    print(f"aastar demo: the node had no joint state of the mock controller after {timeout:.0f} s", file=sys.stderr)
+    return False
 
 
 def _aastar_command() -> list[str]:
