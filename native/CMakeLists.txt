@@ -4,6 +4,9 @@ project(aastar_native LANGUAGES CXX)
 # The compiled search and checks of aastar_ros, as two Python extension modules of the package aastar_native:
 #   _search  the search (no dependency beyond Python)
 #   _robot   the state and motion checks and the workspace guide (Pinocchio + Coal)
+#   _clearance  the distance queries of the trajectory step (Pinocchio + Coal)
+#   _trajectory the replay of the trajectory step (no dependency beyond Python)
+#   _cartesian  the loops of a straight tool move (Pinocchio)
 # Built by scripts/setup_env.sh into the project venv, or by colcon in a ROS workspace.
 
 if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
@@ -42,10 +45,18 @@ find_package(coal REQUIRED)
 nanobind_add_module(_search NB_STATIC src/search.cpp)
 nanobind_add_module(_robot NB_STATIC src/robot.cpp)
 target_link_libraries(_robot PRIVATE pinocchio::pinocchio_default pinocchio::pinocchio_collision coal::coal)
+# The trajectory step's distance queries (Pinocchio + Coal).
+nanobind_add_module(_clearance NB_STATIC src/clearance.cpp)
+target_link_libraries(_clearance PRIVATE pinocchio::pinocchio_default pinocchio::pinocchio_collision coal::coal)
+# The trajectory step's replay (no dependency beyond Python).
+nanobind_add_module(_trajectory NB_STATIC src/trajectory.cpp)
+# The straight tool move's loops: the steps' Newton solutions, the link's positions, the chord test (Pinocchio).
+nanobind_add_module(_cartesian NB_STATIC src/cartesian.cpp)
+target_link_libraries(_cartesian PRIVATE pinocchio::pinocchio_default)
 
 set(AASTAR_NATIVE_PYTHON_DIR "lib/python${Python_VERSION_MAJOR}.${Python_VERSION_MINOR}/site-packages"
     CACHE STRING "Install folder of the Python package, relative to the prefix")
-install(TARGETS _search _robot DESTINATION "${AASTAR_NATIVE_PYTHON_DIR}/aastar_native")
+install(TARGETS _search _robot _clearance _trajectory _cartesian DESTINATION "${AASTAR_NATIVE_PYTHON_DIR}/aastar_native")
 install(FILES aastar_native/__init__.py DESTINATION "${AASTAR_NATIVE_PYTHON_DIR}/aastar_native")
 
 if(ament_cmake_FOUND)

@@ -156,6 +156,9 @@ class NativeSearch:
     def reopen(self, eps: float) -> None:
         self._s.reopen(float(eps))
 
+    def know_connect(self, goal: int, ok: bool) -> None:
+        self._s.know_connect(int(goal), bool(ok))
+
     def frontier_bound(self) -> float:
         return self._s.frontier_bound()
 

@@ -13,6 +13,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <map>
 #include <memory>
 #include <stdexcept>
@@ -24,6 +25,7 @@
 #include <pinocchio/algorithm/frames.hpp>
 #include <pinocchio/algorithm/geometry.hpp>
 #include <pinocchio/algorithm/kinematics.hpp>
+#include <pinocchio/spatial/explog.hpp>
 #include <pinocchio/collision/broadphase.hpp>
 #include <pinocchio/collision/broadphase-manager.hpp>
 #include <pinocchio/multibody/data.hpp>
@@ -102,6 +104,7 @@ class Checker final : public Validity {
   }
 
   int dof() const override { return dof_; }
+  std::shared_ptr<const pinocchio::Model> model() const { return model_; }
 
   bool state(const double* q) override {
     ++state_checks;
@@ -198,6 +201,138 @@ class Checker final : public Validity {
   int dof_ = 0;
   Eigen::VectorXd q_;
   std::map<int, std::vector<double>> fractions_;
+};
+
+// A Checker whose validity includes path constraints: a transcription of aastar_ros/robot/constraints.py
+// (ConstrainedChecker with PathConstraints): joint bands, then orientation constraints of links (the absolute XYZ
+// Euler angles or rotation-vector components of Rd^T R within tolerances), then the checker's own state check; a
+// motion's interior states every `rotation_step` of summed joint motion, then the checker's motion check.
+class Constrained final : public Validity {
+ public:
+  Constrained(const Checker& base, std::vector<int> frames, std::vector<double> inverses,
+              std::vector<double> tolerances, std::vector<int> parameterizations, std::vector<double> lower,
+              std::vector<double> upper, double rotation_step)
+      : checker_(base), frames_(std::move(frames)), inverses_(std::move(inverses)),
+        tolerances_(std::move(tolerances)), parameterizations_(std::move(parameterizations)),
+        lower_(std::move(lower)), upper_(std::move(upper)), rotation_step_(rotation_step) {
+    model_ = base.model();
+    dof_ = base.dof();
+    size_t n = frames_.size();
+    if (inverses_.size() != 9 * n || tolerances_.size() != 3 * n || parameterizations_.size() != n)
+      throw std::invalid_argument("Constrained: 9 rotation values, 3 tolerances and a parameterization per frame");
+    if (int(lower_.size()) != dof_ || int(upper_.size()) != dof_)
+      throw std::invalid_argument("Constrained: one band per joint");
+    for (int f : frames_)
+      if (f < 0 || f >= int(model_->nframes)) throw std::invalid_argument("Constrained: no such frame");
+    if (!(rotation_step_ > 0.0)) throw std::invalid_argument("Constrained: rotation_step must be > 0");
+    data_ = std::make_unique<pinocchio::Data>(*model_);
+    q_.resize(dof_);
+  }
+
+  Constrained(const Constrained& other)
+      : Validity(), checker_(other.checker_), model_(other.model_), frames_(other.frames_),
+        inverses_(other.inverses_), tolerances_(other.tolerances_), parameterizations_(other.parameterizations_),
+        lower_(other.lower_), upper_(other.upper_), rotation_step_(other.rotation_step_), dof_(other.dof_) {
+    data_ = std::make_unique<pinocchio::Data>(*model_);
+    q_.resize(dof_);
+  }
+
+  int dof() const override { return dof_; }
+
+  bool satisfied(const double* q) {
+    for (int j = 0; j < dof_; ++j)
+      if (q[j] < lower_[j] || q[j] > upper_[j]) return false;
+    if (frames_.empty()) return true;
+    for (int j = 0; j < dof_; ++j) q_[j] = q[j];
+    pinocchio::forwardKinematics(*model_, *data_, q_);
+    const double eps = std::numeric_limits<double>::epsilon();
+    for (size_t k = 0; k < frames_.size(); ++k) {
+      pinocchio::updateFramePlacement(*model_, *data_, pinocchio::FrameIndex(frames_[k]));
+      const Eigen::Matrix3d& r = data_->oMf[frames_[k]].rotation();
+      Eigen::Matrix3d diff;
+      const double* inv = &inverses_[9 * k];
+      for (int i = 0; i < 3; ++i)
+        for (int c = 0; c < 3; ++c) {
+          double sum = 0.0;
+          for (int m = 0; m < 3; ++m) sum += inv[3 * i + m] * r(m, c);
+          diff(i, c) = sum;
+        }
+      double angles[3];
+      if (parameterizations_[k] == 0) {
+        double s02 = std::max(-1.0, std::min(1.0, diff(0, 2)));
+        angles[1] = std::asin(s02);
+        if (std::fabs(diff(0, 2)) < 1.0 - 1e-12) {
+          angles[0] = std::atan2(-diff(1, 2), diff(2, 2));
+          angles[2] = std::atan2(-diff(0, 1), diff(0, 0));
+        } else {
+          angles[0] = std::atan2(diff(2, 1), diff(1, 1));
+          angles[2] = 0.0;
+        }
+      } else {
+        Eigen::Vector3d v = pinocchio::log3(diff);
+        angles[0] = v[0];
+        angles[1] = v[1];
+        angles[2] = v[2];
+      }
+      for (int a = 0; a < 3; ++a)
+        if (std::fabs(angles[a]) > tolerances_[3 * k + a] + eps) return false;
+    }
+    return true;
+  }
+
+  bool state(const double* q) override {
+    ++state_checks;
+    return satisfied(q) && checker_.state(q);
+  }
+
+  bool motion(const double* a, const double* b) override {
+    ++motion_checks;
+    return interior(a, b) && checker_.motion(a, b);
+  }
+
+  int64_t first_invalid(const double* qs, size_t n) {
+    for (size_t i = 0; i < n; ++i)
+      if (!state(qs + i * dof_)) return int64_t(i);
+    return -1;
+  }
+
+  int64_t base_state_checks() const { return checker_.state_checks; }
+  int64_t base_motion_checks() const { return checker_.motion_checks; }
+  double collision_time() const { return checker_.collision_time; }
+  int64_t state_checks = 0, motion_checks = 0;
+
+ private:
+  // The interior states of a -> b at most rotation_step of summed joint motion apart (constraints.py
+  // rotation_samples and ConstrainedChecker._interior_ok: the midpoint first, then the others).
+  bool interior(const double* a, const double* b) {
+    double total = 0.0;
+    for (int j = 0; j < dof_; ++j) total += std::fabs(b[j] - a[j]);
+    int n = std::max(1, int(std::ceil(total / rotation_step_ - 1e-9)));
+    if (n < 2) return true;
+    std::vector<double> sample(dof_), delta(dof_);
+    for (int j = 0; j < dof_; ++j) delta[j] = b[j] - a[j];
+    int middle = n / 2;
+    auto at = [&](int k) {
+      double f = double(k) / double(n);
+      for (int j = 0; j < dof_; ++j) sample[j] = a[j] + f * delta[j];
+      return satisfied(sample.data());
+    };
+    if (!at(middle)) return false;
+    for (int k = 1; k < n; ++k)
+      if (k != middle && !at(k)) return false;
+    return true;
+  }
+
+  Checker checker_;
+  std::shared_ptr<const pinocchio::Model> model_;
+  std::unique_ptr<pinocchio::Data> data_;
+  std::vector<int> frames_;
+  std::vector<double> inverses_, tolerances_;
+  std::vector<int> parameterizations_;
+  std::vector<double> lower_, upper_;
+  double rotation_step_;
+  int dof_ = 0;
+  Eigen::VectorXd q_;
 };
 
 // The tool point's route length to the goal around the obstacles, in cost units (robot/guide.py WorkspaceGuide).
@@ -380,47 +515,44 @@ void need_dof(const Checker& c, size_t n) {
   if (int(n) != c.dof()) throw std::invalid_argument("Checker: configuration of another dimension");
 }
 
-}  // namespace
-}  // namespace aastar
+void need_dof(const Constrained& c, size_t n) {
+  if (int(n) != c.dof()) throw std::invalid_argument("Constrained: configuration of another dimension");
+}
 
-NB_MODULE(_robot, mod) {
-  using aastar::Checker;
-  using aastar::Guide;
-  mod.doc() = "The compiled checks of aastar_ros (see aastar_ros/robot/native_checker.py).";
-  nb::class_<Checker>(mod, "Checker")
-      .def(nb::init<const std::string&, const std::string&, const std::vector<double>&, const std::vector<double>&,
-                    std::vector<double>, std::vector<double>, std::vector<double>, double, double>(),
-           "model"_a, "geometry"_a, "margins"_a, "upper_bounds"_a, "lower"_a, "upper"_a, "levers"_a, "resolution"_a,
-           "max_displacement"_a)
-      .def(
-          "is_state_valid",
-          [](Checker& c, aastar::Vec q) {
-            aastar::need_dof(c, q.shape(0));
-            nb::gil_scoped_release release;
-            return c.state(q.data());
-          },
-          "q"_a)
+// The bindings every checker class shares (Checker, Constrained): the checks of one state, one motion and many
+// states, a copy with data of its own, the Validity capsule the compiled search takes, the counters and dof.
+// `copy_doc` (nothing or one docstring) goes to copy.
+template <class C, class... CopyDoc>
+void bind_validity(nb::class_<C>& cls, const CopyDoc&... copy_doc) {
+  cls.def(
+         "is_state_valid",
+         [](C& c, Vec q) {
+           need_dof(c, q.shape(0));
+           nb::gil_scoped_release release;
+           return c.state(q.data());
+         },
+         "q"_a)
       .def(
           "is_motion_valid",
-          [](Checker& c, aastar::Vec a, aastar::Vec b) {
-            aastar::need_dof(c, a.shape(0));
-            aastar::need_dof(c, b.shape(0));
+          [](C& c, Vec a, Vec b) {
+            need_dof(c, a.shape(0));
+            need_dof(c, b.shape(0));
             nb::gil_scoped_release release;
             return c.motion(a.data(), b.data());
           },
           "q0"_a, "q1"_a)
       .def(
           "first_invalid",
-          [](Checker& c, aastar::Mat qs) {
-            aastar::need_dof(c, qs.shape(1));
+          [](C& c, Mat qs) {
+            need_dof(c, qs.shape(1));
             nb::gil_scoped_release release;
             return c.first_invalid(qs.data(), qs.shape(0));
           },
           "qs"_a)
       .def(
           "states_valid",
-          [](Checker& c, aastar::Mat qs) {
-            aastar::need_dof(c, qs.shape(1));
+          [](C& c, Mat qs) {
+            need_dof(c, qs.shape(1));
             size_t n = qs.shape(0);
             bool* out = new bool[n];
             nb::capsule owner(out, [](void* p) noexcept { delete[] static_cast<bool*>(p); });
@@ -431,14 +563,51 @@ NB_MODULE(_robot, mod) {
             return nb::ndarray<nb::numpy, bool, nb::ndim<1>>(out, {n}, owner);
           },
           "qs"_a)
-      .def("copy", [](const Checker& c) { return new Checker(c); }, nb::rv_policy::take_ownership,
-           "A checker of the same model and geometry with data of its own (another thread), counters at 0.")
+      .def("copy", [](const C& c) { return new C(c); }, nb::rv_policy::take_ownership, copy_doc...)
       .def("validity_capsule",
-           [](Checker& c) { return nb::capsule(static_cast<aastar::Validity*>(&c), aastar::kValidityCapsule); })
-      .def_rw("state_checks", &Checker::state_checks)
-      .def_rw("motion_checks", &Checker::motion_checks)
-      .def_rw("collision_time", &Checker::collision_time)
-      .def_prop_ro("dof", &Checker::dof);
+           [](C& c) { return nb::capsule(static_cast<Validity*>(&c), kValidityCapsule); })
+      .def_rw("state_checks", &C::state_checks)
+      .def_rw("motion_checks", &C::motion_checks)
+      .def_prop_ro("dof", &C::dof);
+}
+
+}  // namespace
+}  // namespace aastar
+
+NB_MODULE(_robot, mod) {
+  using aastar::Checker;
+  using aastar::Constrained;
+  using aastar::Guide;
+  mod.doc() = "The compiled checks of aastar_ros (see aastar_ros/robot/native_checker.py).";
+  auto constrained =
+      nb::class_<Constrained>(mod, "Constrained")
+          .def(nb::init<const Checker&, std::vector<int>, std::vector<double>, std::vector<double>, std::vector<int>,
+                        std::vector<double>, std::vector<double>, double>(),
+               "checker"_a, "frames"_a, "inverses"_a, "tolerances"_a, "parameterizations"_a, "lower"_a, "upper"_a,
+               "rotation_step"_a);
+  aastar::bind_validity(constrained);
+  constrained
+      .def(
+          "satisfied",
+          [](Constrained& c, aastar::Vec q) {
+            aastar::need_dof(c, q.shape(0));
+            nb::gil_scoped_release release;
+            return c.satisfied(q.data());
+          },
+          "q"_a)
+      .def_prop_ro("base_state_checks", &Constrained::base_state_checks)
+      .def_prop_ro("base_motion_checks", &Constrained::base_motion_checks)
+      .def_prop_ro("collision_time", &Constrained::collision_time);
+  auto checker =
+      nb::class_<Checker>(mod, "Checker")
+          .def(nb::init<const std::string&, const std::string&, const std::vector<double>&,
+                        const std::vector<double>&, std::vector<double>, std::vector<double>, std::vector<double>,
+                        double, double>(),
+               "model"_a, "geometry"_a, "margins"_a, "upper_bounds"_a, "lower"_a, "upper"_a, "levers"_a,
+               "resolution"_a, "max_displacement"_a);
+  aastar::bind_validity(checker,
+                        "A checker of the same model and geometry with data of its own (another thread), counters at 0.");
+  checker.def_rw("collision_time", &Checker::collision_time);
   mod.def("free_voxels", &aastar::free_voxels, "origin"_a, "voxel"_a, "n"_a, "kinds"_a, "params"_a, "rotations"_a,
           "translations"_a, "inflate"_a);
   mod.def("wavefront", &aastar::wavefront, "free"_a, "origin"_a, "voxel"_a, "goals"_a, "clearance"_a);

@@ -205,6 +205,7 @@ class Search {
   void begin(double eps) {
     std::vector<int64_t> zero(k_, 0);
     int32_t origin = find_or_add(zero.data());
+    origin_ = origin;
     state_[origin] = 1;
     if (!seen_[origin]) seen_[origin] = 1;
     generated = 1;
@@ -247,6 +248,15 @@ class Search {
       case Stop::Canceled: return nb::str("canceled");
     }
     return nb::none();
+  }
+
+  // The verdict of the motion from the origin to goal `goal` (in this search's direction), checked by the caller
+  // before the search: the CONNECT step between them takes it instead of checking the motion again (counted as a
+  // motion check when it is used, as the check it replaces).
+  void know_connect(int goal, bool ok) {
+    if (goal < 0 || goal >= n_goals_) throw std::invalid_argument("Search: know_connect of no such goal");
+    known_.resize(size_t(n_goals_), -1);
+    known_[size_t(goal)] = ok ? 1 : 0;
   }
 
   void reopen(double eps) {
@@ -387,6 +397,11 @@ class Search {
     auto it = edges_.find(edge);
     if (it != edges_.end()) return it->second;
     ++motion_checks;
+    if (row == kConnect && from == origin_ && !known_.empty() && known_[size_t(node)] >= 0) {
+      bool ok = known_[size_t(node)] == 1;
+      edges_.emplace(edge, ok);
+      return ok;
+    }
     config(from, scratch_q_.data());
     config(node, scratch_q2_.data());
     bool ok = reverse_ ? validity_->motion(scratch_q2_.data(), scratch_q_.data())
@@ -694,6 +709,8 @@ class Search {
   std::vector<int32_t> table_;
   size_t lattice_count_ = 0;
   std::unordered_map<uint64_t, bool> edges_;
+  int32_t origin_ = kNone;
+  std::vector<int8_t> known_;   // per goal: the verdict of know_connect (1 valid, 0 invalid), -1 none
   // open lists
   std::vector<Entry> anchor_, guided_, incons_;
   bool guided_active_ = false;
@@ -742,6 +759,7 @@ NB_MODULE(_search, mod) {
       .def("begin", &Search::begin, "eps"_a)
       .def("improve", &Search::improve, "eps"_a)
       .def("reopen", &Search::reopen, "eps"_a)
+      .def("know_connect", &Search::know_connect, "goal"_a, "ok"_a)
       .def("frontier_bound", &Search::frontier_bound)
       .def("extract", &Search::extract)
       .def_prop_ro("solved", &Search::solved)
