@@ -284,7 +284,7 @@ def current_and_initial(learned: LearnedMatrix | AdaptiveMatrix) -> tuple[Adapti
 def portfolio_run(learned: LearnedMatrix | AdaptiveMatrix, start, goal, is_state_valid: Callable,
                   is_motion_valid: Callable, options: SearchOptions = SearchOptions(),
                   guide: Callable | None = None, reverse_guide: Callable | None = None, monitor=None,
-                  backend: str = "auto", slice_expansions: int = PORTFOLIO_SLICE):
+                  backend: str = "auto", slice_expansions: int = PORTFOLIO_SLICE, known_motions: dict | None = None):
     """Return the run (PlanRun or Portfolio, see `run`) of a plan with a learned matrix and its initial matrix.
 
     Learning must never make a solvable task unsolvable, nor much slower: long learned rows can skip over the
@@ -292,17 +292,18 @@ def portfolio_run(learned: LearnedMatrix | AdaptiveMatrix, start, goal, is_state
     matrix differs from the initial one, both search in turns (`run.Portfolio`: the one that has spent less goes
     next, turns of at least `slice_expansions`) under one budget; the first path answers, and its result's
     `matrix` says which matrix found it ("adaptive" or "initial"), and `extra["portfolio"]` what each spent and
-    how it ended. An unchanged matrix plans alone.
+    how it ended. An unchanged matrix plans alone. known_motions: as for PlanRun (given to every run).
     """
     current, initial = current_and_initial(learned)
     if current == initial:
         return PlanRun(current, start, goal, is_state_valid, is_motion_valid, options, guide, reverse_guide,
-                       monitor, backend)
+                       monitor, backend, known_motions=known_motions)
     started = time.perf_counter()
     probe = PlanRun(current, start, goal, is_state_valid, is_motion_valid, options, guide, reverse_guide,
-                    None, backend, started=started)
+                    None, backend, started=started, known_motions=known_motions)
     runs = [probe, PlanRun(initial, start, goal, is_state_valid, is_motion_valid, options, guide, reverse_guide,
-                           None, backend, label="initial", clock=probe.clock, started=started)]
+                           None, backend, label="initial", clock=probe.clock, started=started,
+                           known_motions=known_motions)]
     folio = Portfolio(runs, slice_expansions, started=started)
     if monitor is not None:
         probe.clock.poll = lambda: monitor(folio.progress()) is not False

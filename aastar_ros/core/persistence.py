@@ -95,13 +95,20 @@ def dumps(learned: LearnedMatrix) -> str:
 
 def save_matrix(path, learned: LearnedMatrix) -> None:
     """Write `learned` to `path` atomically (temporary file, fsync, rename, fsync of the folder)."""
+    text = dumps(learned)
+    write_atomically(path, lambda handle: handle.write(text.encode("utf-8")))
+
+
+def write_atomically(path, write) -> None:
+    """Write a file so that `path` holds either its old content or all of the new, also after a crash or a power
+    loss: `write(handle)` fills a temporary file beside it (binary), which is fsync'ed and renamed onto `path`,
+    then the folder is fsync'ed. The temporary file is removed if anything fails."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    text = dumps(learned)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:
-        with os.fdopen(fd, "w", encoding="utf-8") as handle:
-            handle.write(text)
+        with os.fdopen(fd, "wb") as handle:
+            write(handle)
             handle.flush()
             os.fsync(handle.fileno())
         os.replace(tmp, path)

@@ -68,6 +68,9 @@ class PlanRun:
         label: the `matrix` field of the result ("adaptive" or "initial").
         clock: a Clock shared with other runs (their common deadline and monitor); replaces timeout and monitor.
         started: perf_counter() time the plan counts from (default: now).
+        known_motions: {goal index: verdict} of straight motions start -> goal the caller has checked already
+            (with the same is_motion_valid): the searches take each verdict for that straight step instead of
+            checking the motion again, and count it as the check it replaces (the answer is unchanged).
 
     Raises (at construction): InvalidInputError, InvalidStartError, InvalidGoalError.
     """
@@ -75,7 +78,7 @@ class PlanRun:
     def __init__(self, matrix: AdaptiveMatrix, start, goal, is_state_valid, is_motion_valid,
                  options: SearchOptions = SearchOptions(), guide=None, reverse_guide=None,
                  monitor: Monitor | None = None, backend: str = "auto", label: str = "adaptive",
-                 clock: Clock | None = None, started: float | None = None):
+                 clock: Clock | None = None, started: float | None = None, known_motions: dict | None = None):
         self.started = time.perf_counter() if started is None else started
         if not isinstance(matrix, AdaptiveMatrix):
             raise InvalidInputError(f"matrix must be an AdaptiveMatrix, got {type(matrix).__name__}")
@@ -99,16 +102,21 @@ class PlanRun:
         self._solutions: list = []
         self.searches: list = []
         lattice = Lattice.of(matrix, float(options.quantum))
+        known = known_motions or {}
         for i in self._valid:
             if np.all(np.abs((goals[i] - start) / options.quantum) < 0.5):
                 # Start and goal share a reference point: the path is the direct segment (or nothing).
                 self._ends.motion_checks += 1
-                if np.array_equal(start, goals[i]) or is_motion_valid(start, goals[i]):
+                ok = known.get(i)
+                if np.array_equal(start, goals[i]) or (is_motion_valid(start, goals[i]) if ok is None else ok):
                     self._direct(lattice, start, goals[i], i)
                     return
         cls = search_backend(backend)
         self.searches.append(cls(lattice, start, goals[self._valid], is_state_valid, is_motion_valid, options,
                                  clock, guide))
+        for j, i in enumerate(self._valid):
+            if i in known:
+                self.searches[0].know_connect(j, known[i])
         self._goal_of = [None]   # original goal index per search (None: the forward search, by its own index)
         if options.bidirectional:
             # A search from each of the nearest goals; its edge a -> b is the forward motion b -> a.
@@ -118,6 +126,8 @@ class PlanRun:
             for i in near[:MAX_REVERSE_GOALS]:
                 self.searches.append(cls(lattice.reversed(), goals[i], start[None, :], is_state_valid,
                                          is_motion_valid, options, clock, reverse_guide, reverse=True))
+                if i in known:   # its straight step goal -> start is the forward motion start -> goal
+                    self.searches[-1].know_connect(0, known[i])
                 self._goal_of.append(i)
         self._eps = float(options.epsilon)
         for each in self.searches:

@@ -330,6 +330,7 @@ class Search:
         self.parent: dict = {}     # point -> (parent point, row)
         self.state_cache: dict = {}
         self.edge_cache: dict = {}
+        self.known_connect: dict = {}   # goal index -> verdict of the motion from the origin (know_connect)
         self.seen: set = set()
         self.guide_values: dict = {}   # point -> guide value (a guide is a pure function of the point)
         self.configs: dict = {}        # point -> its configuration (read-only), computed once
@@ -379,9 +380,20 @@ class Search:
         ok = self.edge_cache.get(edge)
         if ok is None:
             self.count.motion_checks += 1
-            ok = bool(self.motion_ok(self.config(parent), self.config(key)))
+            if is_goal and self.known_connect and row == CONNECT and not any(parent):   # from the origin
+                ok = self.known_connect.get(key.index)
+            if ok is None:
+                ok = bool(self.motion_ok(self.config(parent), self.config(key)))
             self.edge_cache[edge] = ok
         return ok
+
+    def know_connect(self, goal: int, ok: bool) -> None:
+        """Take the verdict of the motion from the origin to goals[goal] (in this search's direction), checked by the
+        caller before the search: the CONNECT step between them uses it instead of checking the motion again (counted
+        as a motion check when it is used, as the check it replaces)."""
+        if not 0 <= goal < len(self.goals):
+            raise InvalidInputError(f"know_connect: no goal {goal} (the search has {len(self.goals)})")
+        self.known_connect[goal] = bool(ok)
 
     def goals_near(self, base: np.ndarray) -> list:
         """Return the indices of the goals whose goal region holds the point with lattice key `base`."""

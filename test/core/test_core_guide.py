@@ -11,7 +11,7 @@ from collections import deque
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, Phase, find, given, settings
 from hypothesis import strategies as st
 
 from aastar_ros.core import AdaptiveMatrix, SearchExhaustedError, SearchOptions, plan, plan_learned
@@ -187,23 +187,21 @@ def test_a_guide_keeps_the_proved_bounds_in_larger_worlds(p):
 
 
 def test_the_guided_generator_covers_both_outcomes_and_every_guide():
-    """The drawn problems include solvable and unsolvable ones and all four kinds of guide."""
-    seen = []
+    """The drawn problems include solvable and unsolvable ones and all four kinds of guide.
 
-    # More examples than the property tests draw: the draws are not the same from run to run, and this
-    # test must not depend on which of them come up.
-    @settings(GUIDE_PROPERTY, max_examples=200)
-    @given(guided_problems())
-    def collect(p):
+    Each is searched for on its own (hypothesis.find), so the test does not depend on which problems one run of a
+    fixed number of draws happens to produce (a full suite under load once drew no unsolvable one in 200).
+    """
+    def unsolvable(p) -> bool:
         matrix, world = build(p)
         graph = Graph(matrix, p["start"], p["goal"], world.cell_free, world.is_motion_valid, p["quantum"])
-        seen.append((math.isinf(graph.dijkstra()), p["guide"][0]))
+        return math.isinf(graph.dijkstra())
 
-    collect()
-    outcomes = {o for o, _ in seen}
-    kinds = {kind for _, kind in seen}
-    assert outcomes == {True, False}
-    assert kinds == {"hash", "repel", "decoy", "zero"}
+    search = settings(GUIDE_PROPERTY, max_examples=2000, phases=[Phase.generate])   # the first found, unshrunk
+    assert unsolvable(find(guided_problems(), unsolvable, settings=search))
+    assert not unsolvable(find(guided_problems(), lambda p: not unsolvable(p), settings=search))
+    for kind in ("hash", "repel", "decoy", "zero"):
+        assert find(guided_problems(), lambda p, kind=kind: p["guide"][0] == kind, settings=search)["guide"][0] == kind
 
 
 # -- guide_after ---------------------------------------------------------------------------------------
