@@ -14,7 +14,7 @@ import pinocchio as pin
 
 from .errors import SceneError
 from .model import RobotModel
-from .scene import Scene
+from .scene import Scene, UnknownLinkError, attached_pair_checked, check_attached_links
 from .verify import dense_samples
 
 #: Obstacle margin [m] above half the default max_displacement (0.02 m): with it, a motion whose samples are all
@@ -44,14 +44,31 @@ def _bisection_order(n: int) -> np.ndarray:
 
 @dataclass(frozen=True)
 class BodyContact:
-    """Two bodies closer than their margin: a robot link and another link or an obstacle (`obstacle` True)."""
+    """Two bodies closer than their margin: a robot link or an attached body, and a link, an attached body or an
+    obstacle."""
 
-    body_1: str                                        # robot link
-    body_2: str                                        # robot link, or the obstacle's name
+    body_1: str                                        # robot link, or the attached body's name (attached_link set)
+    body_2: str                                        # robot link, attached body (attached_link_2 set), obstacle
     obstacle: bool
     point: tuple[float, float, float] | None = None    # m, base frame (None: no contact point from Coal)
     normal: tuple[float, float, float] | None = None
     depth: float = 0.0                                 # m, as Coal reports it
+    attached_link: str | None = None                   # the link carrying body_1 when body_1 is an attached body
+    attached_link_2: str | None = None                 # the link carrying body_2 when body_2 is an attached body
+
+    @property
+    def text_1(self) -> str:
+        """Return body 1 as the explanations name it."""
+        return _body_text(self.body_1, self.attached_link)
+
+    @property
+    def text_2(self) -> str:
+        """Return body 2 as the explanations name it ('obstacle ...' for an obstacle)."""
+        return f"obstacle {self.body_2!r}" if self.obstacle else _body_text(self.body_2, self.attached_link_2)
+
+
+def _body_text(body: str, attached_link: str | None) -> str:
+    return body if attached_link is None else f"attached part {body!r} on link {attached_link!r}"
 
 
 #: Backends of the checks (see CollisionChecker).
@@ -115,8 +132,8 @@ class CollisionChecker:
         self._lower_list, self._upper_list = self._lower.tolist(), self._upper.tolist()
         self._model = robot.model
         self._data = robot.model.createData()
-        self.levers = self._lever_arms()
         self._geom, self._pair_labels = self._build_geometry()
+        self.levers = self._lever_arms()   # over the robot's and the attached bodies' geometry
         self._gdata = pin.GeometryData(self._geom)
         for k, cp in enumerate(self._geom.collisionPairs):
             obstacle_pair = self._pair_labels[k][2]
@@ -136,21 +153,77 @@ class CollisionChecker:
     # -- construction -----------------------------------------------------------------------------------------------
 
     def _build_geometry(self):
-        """Copy the robot geometry, add the obstacles, and pair every moving link with every obstacle."""
+        """Copy the robot geometry, add the obstacles and the attached bodies, and pair them.
+
+        Every moving link is paired with every obstacle. An attached body's shapes are geometries on the parent
+        joint of their link (the link frame's placement in that joint times the shape's pose), paired with every
+        obstacle and with every robot link but its own link and its touch links. Two attached bodies are paired
+        shape by shape (after all other pairs, the earlier body first) unless they are on the same link (they
+        never move relative to each other) or one's touch links name the other's link (a touch link lets a body
+        touch that link and what is attached to it; docs/manipulation.md#carried-objects). Labels per pair:
+        (body 1, body 2, body 2 is an obstacle, link of body 1 when body 1 is an attached body else None,
+        link of body 2 when body 2 is an attached body else None). Pairs without an obstacle keep self_margin.
+        """
         geom = self.robot.geometry.copy()
         n_robot = geom.ngeoms
-        labels = [(self.robot.link_of(cp.first), self.robot.link_of(cp.second), False) for cp in geom.collisionPairs]
+        labels = [(self.robot.link_of(cp.first), self.robot.link_of(cp.second), False, None, None)
+                  for cp in geom.collisionPairs]
         moving = [i for i in range(n_robot) if geom.geometryObjects[i].parentJoint != 0]
         fixed = [i for i in range(n_robot) if geom.geometryObjects[i].parentJoint == 0]
+        obstacle_ids = []
         for obs in self.scene.obstacles:
             shape = obs.geometry()
             go = pin.GeometryObject(f"obstacle/{obs.name}", 0, 0, obs.placement(), shape)
             gid = geom.addGeometryObject(go)
+            obstacle_ids.append((gid, obs.name))
             for i in fixed:
                 self._check_fixed(obs, shape, i)
             for i in moving:
                 geom.addCollisionPair(pin.CollisionPair(i, gid))
-                labels.append((self.robot.link_of(i), obs.name, True))
+                labels.append((self.robot.link_of(i), obs.name, True, None, None))
+        model = self._model
+        seen = set()
+        body_gids = []   # (body, geometry ids of its shapes), in the scene's order
+        for body in self.scene.attached:
+            label = f"attached body {body.name!r}"
+            if body.name in seen:
+                raise SceneError(f"{label}: the name is attached twice")
+            seen.add(body.name)
+            try:
+                check_attached_links(body, self.robot)
+            except UnknownLinkError as exc:
+                raise SceneError(f"{label}: {exc}") from None
+            if not body.shapes:
+                raise SceneError(f"{label}: no shapes (an attached body needs a shape)")
+            frame = model.frames[model.getFrameId(body.link)]
+            allowed = {body.link, *body.touch_links}
+            gids = []
+            for shape_obs in body.shapes:
+                try:
+                    shape = shape_obs.geometry()
+                except SceneError as exc:
+                    raise SceneError(f"{label}: {exc}") from None
+                go = pin.GeometryObject(f"attached/{body.name}/{shape_obs.name}", frame.parentJoint,
+                                        model.getFrameId(body.link), frame.placement * shape_obs.placement(), shape)
+                gid = geom.addGeometryObject(go)
+                gids.append(gid)
+                for gid_obs, name in obstacle_ids:
+                    geom.addCollisionPair(pin.CollisionPair(gid, gid_obs))
+                    labels.append((body.name, name, True, body.link, None))
+                for i in range(n_robot):
+                    link = self.robot.link_of(i)
+                    if link not in allowed:
+                        geom.addCollisionPair(pin.CollisionPair(i, gid))
+                        labels.append((body.name, link, False, body.link, None))
+            body_gids.append((body, gids))
+        for k, (first, first_gids) in enumerate(body_gids):
+            for second, second_gids in body_gids[k + 1:]:
+                if not attached_pair_checked(first, second):
+                    continue
+                for g1 in first_gids:
+                    for g2 in second_gids:
+                        geom.addCollisionPair(pin.CollisionPair(g1, g2))
+                        labels.append((first.name, second.name, False, first.link, second.link))
         return geom, labels
 
     def _broad_phase(self):
@@ -184,9 +257,16 @@ class CollisionChecker:
         """Return the compiled checks for the compiled search (a capsule), or None for the Python checks."""
         return None if self._native is None else self._native.validity_capsule()
 
+    def compiled_checks(self):
+        """Return the compiled twin of these checks (aastar_native._robot.Checker), or None for the Python ones."""
+        return self._native
+
     def _lever_arms(self) -> np.ndarray:
-        """Return per joint an upper bound [m per rad, or 1 for prismatic] of how fast any robot point moves."""
-        model, geom = self._model, self.robot.geometry
+        """Return per joint an upper bound [m per rad, or 1 for prismatic] of how fast any robot point moves.
+
+        Over the robot's geometry and the attached bodies' (a long part moves faster than the link carrying it).
+        """
+        model, geom = self._model, self._geom
         levers = np.zeros(model.nv)
         for j in range(1, model.njoints):
             prismatic = "P" in model.joints[j].shortname().replace("JointModel", "")[:1]
@@ -398,13 +478,15 @@ class CollisionChecker:
         return None
 
     def colliding_pairs(self, q: Sequence[float]) -> list[tuple[str, str]]:
-        """Return every colliding (body, body) pair at `q`; obstacle names are prefixed with 'obstacle '."""
-        return [(c.body_1, f"obstacle {c.body_2!r}" if c.obstacle else c.body_2) for c in self.contacts(q)]
+        """Return every colliding (body, body) pair at `q`; obstacle names are prefixed with 'obstacle ', attached
+        bodies named as "attached part 'name' on link 'link'"."""
+        return [(c.text_1, c.text_2) for c in self.contacts(q)]
 
     def contacts(self, q: Sequence[float]) -> list["BodyContact"]:
         """Return every pair of bodies at `q` closer than its margin (in collision when the margin is 0).
 
-        Each names the robot link, the other body (a link, or an obstacle's name when `obstacle`) and Coal's
+        Each names the robot link or attached body, the other body (a link, an attached body when
+        `attached_link_2` is set, or an obstacle's name when `obstacle`) and Coal's
         contact point [m, base frame], normal and penetration depth [m] when the narrow phase gave a contact.
         The same pairs, in the same order, as `explain` and `colliding_pairs` see.
         """
@@ -413,7 +495,7 @@ class CollisionChecker:
         out = []
         for k, res in enumerate(self._gdata.collisionResults):
             if res.isCollision():
-                a, b, obstacle = self._pair_labels[k]
+                a, b, obstacle, link, link_2 = self._pair_labels[k]
                 point = normal = None
                 depth = 0.0
                 if res.numContacts() > 0:
@@ -421,16 +503,17 @@ class CollisionChecker:
                     values = [*map(float, contact.pos), *map(float, contact.normal), float(contact.penetration_depth)]
                     if all(math.isfinite(v) for v in values):   # a pair within its margin only has none
                         point, normal, depth = tuple(values[:3]), tuple(values[3:6]), values[6]
-                out.append(BodyContact(a, b, obstacle, point, normal, depth))
+                out.append(BodyContact(a, b, obstacle, point, normal, depth, link, link_2))
         return out
 
     def _describe(self, k: int) -> str:
-        a, b, obstacle = self._pair_labels[k]
+        a, b, obstacle, link, link_2 = self._pair_labels[k]
         margin = self.margin if obstacle else self.self_margin
-        other = f"obstacle {b!r}" if obstacle else b
+        other = f"obstacle {b!r}" if obstacle else _body_text(b, link_2)
+        a = _body_text(a, link)
         if margin > 0:
             # Distinguish real contact from a margin violation: tell the user how close it is.
             dist = pin.computeDistance(self._geom, self._gdata, k).min_distance
             if dist > 0:
                 return f"{a} is {dist:.3f} m from {other}, inside the {margin:.3f} m safety margin"
-        return f"{a} collides with {other}"
+        return f"{a} {'collides with' if link is None else 'touches'} {other}"

@@ -9,7 +9,7 @@ planner, the paper's "local planner within a probabilistic roadmap frame") joins
 The path found is shortcut (core/shortcut.py), and each of its segments is a motion checked in the current
 scene, so a roadmap answer passes the same checks as a searched one.
 
-Validity is cached per scene: the key holds the obstacles and the checker's margins and resolutions (and the
+Validity is cached per scene: the key holds the obstacles, the attached bodies and the checker's margins and resolutions (and the
 store's generation, so that cached ids never outlive a reset). An obstacle added across a stored path makes its
 edges invalid under the new key only; when the obstacle goes, the old key's answers apply again.
 
@@ -94,15 +94,21 @@ class ExperienceOptions:
 
 
 def matrix_answer(matrix: AdaptiveMatrix | LearnedMatrix, result: PlanResult) -> str:
-    """Return which matrix found a search's path: "initial_matrix", or "learned_matrix" when it differs."""
+    """Return which matrix found a search's path: "initial_matrix", or "learned_matrix" when it differs
+    ("rrtconnect" for the planner's sampling member, PlannerOptions.sampler)."""
+    if result.matrix == "sampler":
+        return "rrtconnect"
     current, initial = current_and_initial(matrix)
     return "initial_matrix" if result.matrix == "initial" or current == initial else "learned_matrix"
 
 
 def scene_key(checker: CollisionChecker) -> tuple:
-    """Return what a validity answer depends on: the obstacles, the margins and the checker's resolutions."""
-    return (checker.scene.obstacles, checker.margin, checker.self_margin, checker.resolution,
-            checker.max_displacement)
+    """Return what a validity answer depends on: the obstacles, the attached bodies, the margins and the checker's
+    resolutions (an edge valid with an empty gripper is checked again with a part in it), and the path constraints
+    of a constrained request (an edge is reused only if it keeps the request's constraints)."""
+    constraints = getattr(checker, "constraints_key", None)    # a ConstrainedChecker's path constraints
+    return (checker.scene.obstacles, checker.scene.attached, checker.margin, checker.self_margin,
+            checker.resolution, checker.max_displacement, constraints() if constraints is not None else ())
 
 
 def straight_runs(path: np.ndarray, tolerance: float = 1e-9) -> np.ndarray:
@@ -338,9 +344,11 @@ class RoadmapQuery:
         checker = self.checker
         cut = None
         extra_checks = 0
+        t0 = time.perf_counter()
         if self.experience.options.shortcut:
             deadline = None if self.deadline is None else (lambda: time.monotonic() > self.deadline)
             cut, extra_checks = shortcut(straight_runs(path), checker.is_motion_valid, deadline)
+        spent = time.perf_counter() - t0
         roadmap_nodes = [u for u in nodes if u >= 0]
         roadmap_edges = [edge_key(u, v) for u, v in zip(nodes[:-1], nodes[1:]) if u >= 0 and v >= 0]
         return PlanResult(path=path, rows=(CONNECT,) * (len(path) - 1), cost=path_length(path), epsilon=math.inf,
@@ -348,7 +356,8 @@ class RoadmapQuery:
                           expansions=self.checks["local_expansions"], state_checks=0, motion_checks=0,
                           time=0.0, termination="roadmap", matrix="roadmap", direction="forward",
                           extra={"answered_by": "roadmap", "roadmap_nodes": roadmap_nodes,
-                                 "roadmap_edges": roadmap_edges, "shortcut_checks": extra_checks},
+                                 "roadmap_edges": roadmap_edges, "shortcut_checks": extra_checks,
+                                 "shortcut_time": spent},
                           shortcut_path=cut)
 
 
@@ -385,7 +394,8 @@ class Experience:
         The plain search makes its first `plain_first` expansions alone (the first tries the straight motion to the
         goal); then the roadmap query works for `head_start` seconds; then the two take turns: `slice_expansions`
         of the search, then the query until it has had `share` of the time. With plain_first 0 the query comes
-        first, unless the straight motion is valid (a task the search answers at its first expansion).
+        first, unless the straight motion is valid (a task the search answers at its first expansion, taking the
+        verdict of that check rather than checking the motion again).
         overrides replace PlannerOptions fields of the plain search (timeout: the budget of the whole request);
         monitor as for JointSpacePlanner.plan (also asked between the query's turns). Several goals (an (n, dof)
         array) go to the plain search alone.
@@ -398,15 +408,15 @@ class Experience:
         timeout = overrides.get("timeout", planner.options.timeout)
         deadline = None if timeout is None else began + timeout
         wanted = np.ndim(goal) == 1   # several goals go to the plain search alone
-        query = None
+        query, straight = None, None
         if wanted and (opts.plain_first == 0 or self._familiar(planner, start, goal)):
-            query = self._roadmap_first(planner, start, goal, deadline)
+            query, straight = self._roadmap_first(planner, start, goal, deadline)
             wanted = query is not None
             if wanted and query.answer is not None:
                 return self._answered(query, None, began)
         if timeout is not None:
             overrides = {**overrides, "timeout": max(1e-6, deadline - time.monotonic())}
-        run = planner.start(start, goal, monitor, **overrides)
+        run = planner.start(start, goal, monitor, straight, **overrides)
         done = run.advance(opts.plain_first) if opts.plain_first > 0 else False
         if query is None and not done and wanted:
             query = self.query(planner, planner.robot.as_vector(start, "start"),
@@ -453,25 +463,27 @@ class Experience:
                 return False
         return True
 
-    def _roadmap_first(self, planner, start, goal, deadline) -> RoadmapQuery | None:
-        """Run the query's head start before the plain search exists; None when the query has nothing to do.
+    def _roadmap_first(self, planner, start, goal, deadline) -> tuple[RoadmapQuery | None, bool | None]:
+        """Run the query's head start before the plain search exists; return (the query, None when it has nothing
+        to do; the verdict of the straight motion start -> goal, None when it was not checked).
 
         Ends that are not valid states, and a valid straight motion, are left to the plain search (its errors
-        explain the ends; its first expansion takes the straight motion).
+        explain the ends; its first expansion takes the straight motion, with the verdict checked here).
         """
         robot, checker = planner.robot, planner.checker
         try:
             start, goal = robot.as_vector(start, "start"), robot.as_vector(goal, "goal")
         except Exception:  # noqa: BLE001 - the plain search raises the proper error for malformed ends
-            return None
-        if not (checker.is_state_valid(start) and checker.is_state_valid(goal)) or \
-                checker.is_motion_valid(start, goal):
-            return None
+            return None, None
+        if not (checker.is_state_valid(start) and checker.is_state_valid(goal)):
+            return None, None
+        if checker.is_motion_valid(start, goal):
+            return None, True
         query = self.query(planner, start, goal, deadline)
         if query.snapshot.node_count == 0:
-            return None
+            return None, False
         query.run_for(self._capped(self.options.head_start, deadline))
-        return query
+        return query, False
 
     def _finish(self, query: RoadmapQuery, deadline) -> bool:
         """Run the query to its end (the plain search has failed); return True if it answered."""

@@ -8,9 +8,11 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from ..core import (AdaptiveMatrix, InvalidGoalError, InvalidInputError, InvalidStartError, LearnedMatrix,
-                    PlanCanceledError, PlanResult, Progress, SearchOptions, portfolio_run, shortcut)
+from ..core import (CONNECT, AdaptiveMatrix, InvalidGoalError, InvalidInputError, InvalidStartError,
+                    LearnedMatrix, PlanCanceledError, PlanResult, Progress, SearchOptions, path_length,
+                    portfolio_run, shortcut)
 from ..core.learning import PORTFOLIO_SLICE
+from ..core.rrt import RRTConnect
 from ..core.run import BACKENDS, MONITOR_PERIOD
 from .checker import CollisionChecker
 from .guide import GuideOptions, WorkspaceGrid
@@ -47,6 +49,16 @@ class PlannerOptions:
         anytime search otherwise uses the whole budget).
     backend: search backend, "auto" (the compiled one when installed), "python" or "native" (core.run).
     portfolio_slice: expansions per turn of a learned matrix and its initial matrix (core.learning.portfolio_run).
+    sampler: a sampling member (core/rrt.py RRTConnect, on the same checks) takes turns with the search once it
+        has made `sampler_after` expansions without a path: after each turn of `bidirectional_slice` expansions,
+        `sampler_samples` samples per expansion of that turn; the first path answers (result.matrix "sampler",
+        extra["answered_by"] "rrtconnect") and is shortcut like the search's. Turns counted in expansions and
+        samples, not seconds: the same task gives the same answer on any machine. Single goals only.
+    sampler_step: the sampler's longest edge [rad, Euclidean in joint space]; 0 = a fifth of the joint-limit
+        box's diagonal (OMPL's default range).
+        Off by default: on tune seeds 1000-1023 (docs/tuning.md) the Python member cut the worst task's ratio to
+        RRTConnect in some runs but not the median or the 90th percentile beyond the machine's noise, and its
+        paths were 2-4 % longer.
     """
 
     joint_step: float = 0.3
@@ -70,6 +82,10 @@ class PlannerOptions:
     shortcut_reserve: float = 0.1
     backend: str = "auto"
     portfolio_slice: int = PORTFOLIO_SLICE
+    sampler: bool = False
+    sampler_after: int = 200
+    sampler_samples: float = 2.0
+    sampler_step: float = 0.0
 
     def search_options(self) -> SearchOptions:
         """Return the core search options (and check the planner's own fields)."""
@@ -117,8 +133,12 @@ class JointSpacePlanner:
         """Return a planner with the same matrix and options and another checker (e.g. another scene)."""
         return JointSpacePlanner(self.robot, checker, self.matrix, self.options)
 
-    def start(self, start, goal, monitor=None, **overrides) -> "PlannerRun":
+    def start(self, start, goal, monitor=None, straight: bool | None = None, **overrides) -> "PlannerRun":
         """Return a plan in progress (see PlannerRun); arguments as for `plan`.
+
+        straight: with one goal, the verdict of `checker.is_motion_valid(start, goal)` when the caller has checked
+        it already (Experience.plan): the search takes it for its straight step to the goal instead of checking that
+        motion again (the result is the same). None: unknown.
 
         Raises (at once) InvalidStartError / InvalidGoalError and malformed-input errors, as `plan` does.
         """
@@ -142,11 +162,14 @@ class JointSpacePlanner:
         search = opts.search_options()
         if opts.shortcut and opts.anytime and opts.timeout is not None:
             search = replace(search, timeout=opts.timeout * (1.0 - opts.shortcut_reserve))
+        known = {0: bool(straight)} if straight is not None and len(goals) == 1 else None
         run = portfolio_run(self.matrix, start, goals[valid], self.checker.is_state_valid,
                             self.checker.is_motion_valid, search, guide, reverse_guide, monitor, opts.backend,
-                            opts.portfolio_slice)
+                            opts.portfolio_slice, known)
         invalid = {i: why for i, why in reasons.items() if why}
-        return PlannerRun(self, run, opts, began, monitor, valid, invalid)
+        out = PlannerRun(self, run, opts, began, monitor, valid, invalid)
+        out.run_start, out.run_goal = start, goals[valid[0]]
+        return out
 
     def plan(self, start, goal, monitor=None, **overrides) -> PlanResult:
         """Plan from start to goal (joint vectors in robot.joint_names order); overrides replace PlannerOptions fields.
@@ -189,6 +212,8 @@ class PlannerRun:
         self.planner, self.run, self.opts, self.began, self.monitor = planner, run, opts, began, monitor
         self._valid, self._invalid = valid, invalid
         self._result = None
+        self._sampler = None
+        self.run_start, self.run_goal = None, None    # set by JointSpacePlanner.start (the sampler's ends)
 
     @property
     def done(self) -> bool:
@@ -205,6 +230,8 @@ class PlannerRun:
         """Run the search at most `max_expansions` more expansions; on its end, shortcut; return whether done."""
         if self.done:
             return True
+        if self.opts.sampler and len(self._valid) == 1:
+            return self._advance_in_turns(max_expansions)
         if not self.run.advance(max_expansions):
             return False
         if self.run.has_solution:
@@ -215,6 +242,57 @@ class PlannerRun:
         if self._result is not None:
             return self._result
         return self.run.result()   # raises the search's error (or that it has not ended)
+
+    def _advance_in_turns(self, max_expansions: int | None) -> bool:
+        """The search in turns with the sampling member (PlannerOptions.sampler); return whether done."""
+        opts, left = self.opts, max_expansions
+        while True:
+            if self.run.expansions < opts.sampler_after:
+                step = opts.sampler_after - self.run.expansions
+            else:
+                step = max(1, opts.bidirectional_slice)
+            if left is not None:
+                if left <= 0:
+                    return False
+                step = min(step, left)
+            before = self.run.expansions
+            if self.run.advance(step):
+                if self.run.has_solution:
+                    self._result = self._finish(self.run.result())
+                return True
+            spent = self.run.expansions - before
+            if left is not None:
+                left -= spent
+            if self.run.expansions < opts.sampler_after:
+                continue
+            if self._sampler is None:
+                self._sampler = self._make_sampler()
+            deadline = None if opts.timeout is None else \
+                time.perf_counter() + (self.began + opts.timeout - time.monotonic())
+            if self._sampler.run_samples(max(1, int(math.ceil(spent * opts.sampler_samples))), deadline):
+                self._result = self._finish(self._sampled())
+                return True
+
+    def _make_sampler(self) -> RRTConnect:
+        planner, opts = self.planner, self.opts
+        lower, upper = planner.robot.lower, planner.robot.upper
+        step = opts.sampler_step or 0.2 * float(np.linalg.norm(upper - lower))
+        goal = self.run_goal
+        return RRTConnect(self.run_start, goal, planner.checker.is_state_valid, planner.checker.is_motion_valid,
+                          lower, upper, step, seed=0)
+
+    def _sampled(self) -> PlanResult:
+        """Return the sampler's path as a PlanResult (no matrix rows: nothing for the learning rule)."""
+        sampler, path = self._sampler, self._sampler.path
+        progress = self.run.progress()
+        return PlanResult(path=path, rows=(CONNECT,) * (len(path) - 1), cost=path_length(path),
+                          epsilon=math.inf, path_points=len(path), reference_points=0,
+                          expansions=int(self.run.expansions), state_checks=sampler.states,
+                          motion_checks=sampler.motions, time=progress.elapsed, termination="sampler",
+                          matrix="sampler", direction="both",
+                          extra={"answered_by": "rrtconnect", "sampler_samples": sampler.iterations,
+                                 "sampler_time": sampler.time,
+                                 "sampler_nodes": sum(t.n for t in sampler.trees)})
 
     def finish(self) -> PlanResult:
         self.advance(None)
@@ -243,7 +321,8 @@ class PlannerRun:
                     stopped.append(True)
             return bool(stopped)
 
-        rounds = opts.anytime_shortcut_rounds if opts.anytime else opts.shortcut_rounds
+        # A sampled path wanders: it gets the corner-cutting rounds of an anytime plan.
+        rounds = opts.anytime_shortcut_rounds if opts.anytime or result.matrix == "sampler" else opts.shortcut_rounds
         fine = checker.resolution / 4
         path, checks = shortcut(result.path, checker.is_motion_valid, stop, rounds,
                                 lambda a, b: checker.is_segment_valid(a, b, fine))

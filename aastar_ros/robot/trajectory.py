@@ -21,10 +21,15 @@ from typing import Protocol, Sequence
 import numpy as np
 import yaml
 
+from .clearance import borrowed, clearance_of
+
 #: Shortest piece [s] between two trajectory points, about a controller's period. Times go out in whole
 #: nanoseconds, and a cubic through two points h apart turns a time error of 0.5 ns at v rad/s into an
 #: acceleration error of about 6 v 0.5 ns / h^2: 0.02 rad/s^2 at 1 ms and 5 rad/s, 45 rad/s^2 at 10 us.
 MIN_PIECE_S = 1e-3
+
+#: Unit [m] a corner's clearance is rounded down to before it widens the blend (corner_deviations).
+CLEARANCE_QUANTUM = 1e-4
 
 #: Interior path points closer than this [rad] to the previous point are dropped; a path shorter than this in
 #: all is a move of two points at rest.
@@ -65,13 +70,15 @@ class StateChecker(Protocol):
 
 @dataclass(frozen=True)
 class JointLimits:
-    """Per-joint limits in planned-joint order: position [rad], velocity [rad/s], acceleration [rad/s^2]."""
+    """Per-joint limits in planned-joint order: position [rad], velocity [rad/s], acceleration [rad/s^2], and
+    jerk [rad/s^3] where the limits file gives one (None: no jerk limit; scaled() leaves it as it is)."""
 
     names: tuple[str, ...]
     lower: np.ndarray
     upper: np.ndarray
     velocity: np.ndarray
     acceleration: np.ndarray
+    jerk: np.ndarray | None = None
 
     def scaled(self, velocity_scaling: float, acceleration_scaling: float) -> "JointLimits":
         """Return the limits with velocity and acceleration multiplied by the scaling factors (0, 1]."""
@@ -85,7 +92,8 @@ class JointLimits:
 def load_joint_limits(path: str | Path, names: Sequence[str], lower, upper, urdf_velocity) -> JointLimits:
     """Combine URDF limits with a ROS joint_limits YAML file (the smaller velocity wins).
 
-    Every planned joint needs an acceleration limit in the file: the URDF has none.
+    Every planned joint needs an acceleration limit in the file: the URDF has none. A jerk limit (has_jerk_limits:
+    true, max_jerk) is optional; given for one planned joint, it is needed for all (JointLimits.jerk).
     """
     path = Path(path)
     try:
@@ -109,13 +117,24 @@ def load_joint_limits(path: str | Path, names: Sequence[str], lower, upper, urdf
         if not entry.get("has_acceleration_limits") or "max_acceleration" not in entry:
             raise LimitsFileError(f"{path}: joint {name!r} has no max_acceleration (has_acceleration_limits: true)")
         acceleration[i] = float(entry["max_acceleration"])
+    jerky = [name for name in names if table[name].get("has_jerk_limits") and "max_jerk" in table[name]]
+    jerk = None
+    if jerky:
+        missing = [name for name in names if name not in jerky]
+        if missing:
+            raise LimitsFileError(f"{path}: joint {missing[0]!r} has no max_jerk (has_jerk_limits: true) while "
+                                  f"{jerky[0]!r} has one: give a jerk limit for every planned joint or none")
+        jerk = np.array([float(table[name]["max_jerk"]) for name in names])
+        for name, value in zip(names, jerk):
+            if not (math.isfinite(value) and value > 0):
+                raise LimitsFileError(f"{path}: joint {name!r}: max_jerk {value} must be > 0")
     for i, name in enumerate(names):
         if not (math.isfinite(velocity[i]) and velocity[i] > 0):
             raise LimitsFileError(f"joint {name!r}: velocity limit {velocity[i]} rad/s must be > 0")
         if not (math.isfinite(acceleration[i]) and acceleration[i] > 0):
             raise LimitsFileError(f"{path}: joint {name!r}: max_acceleration {acceleration[i]} must be > 0")
     return JointLimits(tuple(names), np.asarray(lower, dtype=float), np.asarray(upper, dtype=float),
-                       velocity, acceleration)
+                       velocity, acceleration, jerk)
 
 
 @dataclass(frozen=True)
@@ -134,6 +153,24 @@ class TrajectoryOptions:
         blend_retries: smaller blends (a quarter of the deviation each) tried at a corner whose blend fails the
             check.
         stop_at_corners: after those, stop at such a corner (the motion then follows the checked path there).
+        clearance_blends: widen a corner's blend beyond max_deviation_m as far as the clearance at the corner
+            allows (a Coal distance query, robot/clearance.py: every robot point of the blend stays within the
+            corner's clearance of where it is at the corner); False = max_deviation_m everywhere. Only where
+            max_deviation_m > 0 and the checker answers distance queries.
+        clearance_share: the share of that clearance a blend may use (0, 1].
+        skip_far_checks: leave out replay states that a distance query at a nearby replayed state proves to keep
+            every margin (clearance_of); the report is the same as with every state checked.
+        smooth_rounds: rounds of corner cutting before the timing (smooth_path: each corner replaced by two
+            points on its segments where the new segments pass the checker's motion check, then the greedy
+            shortcut again when smooth_greedy); 0 = the path's own corners. A path that must be followed as
+            given (a straight tool move) wants 0 here, and clearance_blends off.
+        smooth_greedy: the greedy shortcut after each round of corner cutting (fewer points, more motion checks).
+        compiled: replay with the compiled twin of replay (aastar_native._trajectory) where it is built; the
+            same states (test_trajectory_clearance); False = the Python reference.
+        max_jerk: jerk limit [rad/s^3] of every joint, 0 = none (the limits file's max_jerk, if any, applies as
+            well, the smaller one wins). With a jerk limit the motion stops at every corner and follows the
+            checked polyline exactly, each segment a Ruckig jerk-limited rest-to-rest profile
+            (jerk_limited_polyline); without, the blends above.
     """
 
     max_deviation_m: float = 0.011   # the node's obstacle margin, robot.checker.SAFE_MARGIN
@@ -141,6 +178,13 @@ class TrajectoryOptions:
     limit_tolerance: float = 0.01
     blend_retries: int = 1
     stop_at_corners: bool = True
+    clearance_blends: bool = True
+    clearance_share: float = 1.0
+    skip_far_checks: bool = True
+    max_jerk: float = 0.0
+    smooth_rounds: int = 0
+    smooth_greedy: bool = False
+    compiled: bool = True
 
     def __post_init__(self):
         if not (math.isfinite(self.max_deviation_m) and self.max_deviation_m >= 0):
@@ -151,6 +195,12 @@ class TrajectoryOptions:
             raise ValueError(f"limit_tolerance must be in [0, 0.5), got {self.limit_tolerance}")
         if not (isinstance(self.blend_retries, int) and self.blend_retries >= 0):
             raise ValueError(f"blend_retries must be an integer >= 0, got {self.blend_retries!r}")
+        if not (math.isfinite(self.clearance_share) and 0.0 < self.clearance_share <= 1.0):
+            raise ValueError(f"clearance_share must be in (0, 1], got {self.clearance_share}")
+        if not (isinstance(self.smooth_rounds, int) and self.smooth_rounds >= 0):
+            raise ValueError(f"smooth_rounds must be an integer >= 0, got {self.smooth_rounds!r}")
+        if not (math.isfinite(self.max_jerk) and self.max_jerk >= 0):
+            raise ValueError(f"max_jerk must be a finite jerk >= 0 rad/s^3 (0 = none), got {self.max_jerk}")
 
 
 @dataclass(frozen=True)
@@ -218,6 +268,97 @@ def corner_deviation_factors(polyline: np.ndarray, levers: np.ndarray) -> np.nda
     turn = np.abs(u[1:] - u[:-1]) @ levers / 4.0
     sides = w_in * w_out / (np.sqrt(w_in) + np.sqrt(w_out)) ** 2
     return np.minimum(turn, sides)
+
+
+def clearance_deviations(polyline: np.ndarray, levers: np.ndarray, clearance: np.ndarray, base: float,
+                         share: float = 1.0) -> np.ndarray:
+    """Return per interior corner the deviation bound [m] for blend_polyline: `base`, or wider where the
+    corner's clearance [m] (clearance.Clearance, one per interior corner) allows.
+
+    The blend reaching `a` along both segments is corner + a (t^2 u_out - (1 - t)^2 u_in) at parameter t, so
+    no robot point of it is farther than a max(W_in, W_out) from where it is at the corner (W(x) =
+    sum(levers * |x|)): a reach of share * clearance / max(W_in, W_out) keeps every margin the corner keeps.
+    That reach is given as a deviation through corner_deviation_factors (blend_polyline's cap deviation / G).
+    A corner with base 0 (a stop) stays one.
+    """
+    p = np.asarray(polyline, dtype=float)
+    u = np.diff(p, axis=0)
+    u /= np.linalg.norm(u, axis=1)[:, None]
+    w = np.maximum(np.abs(u[:-1]) @ levers, np.abs(u[1:]) @ levers)
+    g = corner_deviation_factors(p, levers)
+    c = np.clip(np.asarray(clearance, dtype=float), -1.0, 1e3)   # no pairs at all: a clearance of 1 km
+    wide = np.where((c > 0) & (w > 0), g * share * c / np.where(w > 0, w, 1.0), 0.0)
+    base = np.broadcast_to(np.asarray(base, dtype=float), wide.shape)
+    return np.where(base > 0, np.maximum(base, wide), 0.0)
+
+
+def corner_deviations(polyline: np.ndarray, checker: StateChecker, options: TrajectoryOptions) -> np.ndarray:
+    """Return the deviation bound [m] per interior corner of `polyline` that time_parameterize starts from:
+    options.max_deviation_m, widened by the corner's clearance (clearance_deviations) when options.clearance_blends
+    and the checker answers distance queries (clearance.clearance_of)."""
+    deviation = np.full(max(len(polyline) - 2, 0), options.max_deviation_m)
+    clear = clearance_of(checker) if options.clearance_blends and options.max_deviation_m > 0 else None
+    if clear is None or not len(deviation):
+        return deviation
+    # Whole tenths of a millimetre: Coal's distances vary in their last digits with the order of queries (its
+    # GJK tolerance), and the same path must get the same trajectory.
+    clearance = np.floor(np.asarray(clear(polyline[1:-1]), dtype=float) / CLEARANCE_QUANTUM) * CLEARANCE_QUANTUM
+    return clearance_deviations(polyline, np.asarray(checker.levers, dtype=float), clearance,
+                                options.max_deviation_m, options.clearance_share)
+
+
+#: Fractions of a corner's two segments tried when it is cut (smooth_path), largest cut first.
+SMOOTH_FRACTIONS = (0.5, 0.25, 0.125)
+
+
+def smooth_path(path: np.ndarray, checker: StateChecker, rounds: int, greedy: bool = True) -> np.ndarray:
+    """Return `path` (a checked polyline, the planner's shortcut path) with gentler corners: `rounds` rounds of
+    corner cutting, each followed by the greedy shortcut (core.shortcut.greedy_shortcut) when `greedy`.
+
+    A corner w between u (the last point kept, on the segment into w) and v (the next point) is replaced by
+    p = w + f (u' - w) and r = w + f (v - w) (u' the point before w in the round's input) for the first f of
+    SMOOTH_FRACTIONS whose new segment p -> r passes a motion check; u -> p and r -> v lie on segments already
+    checked. The motion check: two distance queries when the clearances at its ends cover it
+    (W(r - p) <= c(p) + c(r): every point of the segment is within c(p) of p or c(r) of r, through the lever
+    arms), else the checker's is_motion_valid. The ends stay exactly as given; the replay check of the
+    trajectory is the proof of the result either way.
+    """
+    from ..core.shortcut import greedy_shortcut
+
+    if rounds <= 0 or len(path) <= 2 or not hasattr(checker, "is_motion_valid"):
+        return path
+    clear = clearance_of(checker)
+    levers = np.asarray(checker.levers, dtype=float)
+
+    def valid(a: np.ndarray, b: np.ndarray) -> bool:
+        if clear is not None:
+            ca, cb = clear(np.vstack([a, b]))
+            if ca > 0 and cb > 0 and float(np.abs(b - a) @ levers) <= ca + cb - 2e-6:
+                return True
+        return bool(checker.is_motion_valid(a, b))
+
+    out = np.asarray(path, dtype=float)
+    for _ in range(rounds):
+        new = [out[0]]
+        for i in range(1, len(out) - 1):
+            w, before, v = out[i], out[i - 1], out[i + 1]
+            for f in SMOOTH_FRACTIONS:
+                p, r = w + f * (before - w), w + f * (v - w)
+                if valid(p, r):
+                    if not np.array_equal(p, new[-1]):
+                        new.append(p)
+                    new.append(r)
+                    break
+            else:
+                new.append(w)
+        new.append(out[-1])
+        cut = np.array(new)
+        if len(cut) == len(out) and np.array_equal(cut, out):
+            break
+        out = greedy_shortcut(cut, valid)[0] if greedy else cut
+    out = out.copy()
+    out[0], out[-1] = path[0], path[-1]
+    return out
 
 
 # -- timing ------------------------------------------------------------------------------------------------------
@@ -348,6 +489,70 @@ def blend_polyline(polyline: np.ndarray, limits: JointLimits, levers: np.ndarray
                    np.array(segments, dtype=int), speed, reach)
 
 
+def jerk_limits(limits: JointLimits, options: TrajectoryOptions) -> np.ndarray | None:
+    """Return the jerk limit [rad/s^3] per joint that applies (limits file and options.max_jerk), or None."""
+    jerk = limits.jerk
+    if options.max_jerk > 0:
+        jerk = np.full(len(limits.names), options.max_jerk) if jerk is None else np.minimum(jerk, options.max_jerk)
+    return jerk
+
+
+def jerk_limited_polyline(polyline: np.ndarray, limits: JointLimits, jerk: np.ndarray) -> Profile:
+    """Time `polyline` (m + 1, dof) with a stop at every corner, each segment a jerk-limited rest-to-rest motion.
+
+    Ruckig computes the segment's time-optimal profile of the path parameter (one degree of freedom: the path
+    speed, acceleration and jerk at which the first joint reaches its velocity, acceleration or jerk limit).
+    Every joint moves along the segment in proportion, so the motion stays on the checked polyline. The profile is
+    piecewise cubic (constant jerk) and the points sit at its switches, where a controller's cubic Hermite
+    interpolation reproduces it exactly; a phase shorter than MIN_PIECE_S is merged into the next one (the
+    replay check then bounds the jerk of the merged piece).
+    """
+    from ruckig import InputParameter, Result, Ruckig
+    from ruckig import Trajectory as RuckigTrajectory
+
+    p = np.asarray(polyline, dtype=float)
+    m = len(p) - 1
+    d = np.diff(p, axis=0)
+    lengths = np.linalg.norm(d, axis=1)
+    if m < 1 or np.any(lengths <= 0):
+        raise TrajectoryError("a polyline needs at least two points and no repeated neighbours")
+    u = d / lengths[:, None]
+    v_line = 1.0 / np.max(np.abs(u) / limits.velocity, axis=1)
+    a_line = 1.0 / np.max(np.abs(u) / limits.acceleration, axis=1)
+    j_line = 1.0 / np.max(np.abs(u) / np.asarray(jerk, dtype=float), axis=1)
+    otg = Ruckig(1)
+    times, points, velocities, segments = [0.0], [p[0]], [np.zeros(p.shape[1])], []
+    t = 0.0
+    for i in range(m):
+        inp = InputParameter(1)
+        inp.current_position, inp.current_velocity, inp.current_acceleration = [0.0], [0.0], [0.0]
+        inp.target_position, inp.target_velocity, inp.target_acceleration = [float(lengths[i])], [0.0], [0.0]
+        inp.max_velocity, inp.max_acceleration, inp.max_jerk = [float(v_line[i])], [float(a_line[i])], \
+            [float(j_line[i])]
+        out = RuckigTrajectory(1)
+        result = otg.calculate(inp, out)
+        if result not in (Result.Working, Result.Finished):
+            raise TrajectoryError(f"segment {i}: Ruckig found no jerk-limited profile ({result})")
+        prof = out.profiles[0][0]
+        pending = 0.0
+        for k, dt in enumerate(prof.t):
+            pending += dt
+            if pending <= 0.0 or (pending < MIN_PIECE_S and k < len(prof.t) - 1):
+                continue
+            t += pending
+            pending = 0.0
+            times.append(t)
+            points.append(p[i] + u[i] * min(max(prof.p[k + 1], 0.0), lengths[i]))
+            velocities.append(u[i] * max(prof.v[k + 1], 0.0))
+            segments.append(i)
+        points[-1], velocities[-1] = p[i + 1].copy(), np.zeros(p.shape[1])
+    positions = np.array(points)
+    positions[0], positions[-1] = p[0], p[-1]
+    return Profile(Trajectory(np.array(times), positions, np.array(velocities), stops=m - 1),
+                   np.full(len(segments), -1, dtype=int), np.array(segments, dtype=int), np.zeros(m + 1),
+                   np.zeros(m + 1))
+
+
 # -- interpolation as a controller does it -----------------------------------------------------------------------
 
 
@@ -374,6 +579,7 @@ class Replay:
     s: np.ndarray
     velocity_peak: np.ndarray
     acceleration_peak: np.ndarray
+    jerk: np.ndarray | None = None   # (k, dof) [rad/s^3] the cubic's (constant) jerk per interval
 
 
 def replay(traj: Trajectory, max_step: float, levers: np.ndarray | None = None,
@@ -426,13 +632,68 @@ def replay(traj: Trajectory, max_step: float, levers: np.ndarray | None = None,
     pos = p0[interval] + f * (m0[interval] + f * (c2[interval] + f * c3[interval]))
     pos[np.cumsum(counts) - 1] = p1                                       # interval ends exactly at the points
     return Replay(np.vstack([p[:1], pos]), np.concatenate([[0], interval]), np.concatenate([[0.0], s]),
-                  velocity_peak, acceleration_peak)
+                  velocity_peak, acceleration_peak, 6.0 * c3 / (h * h * h))
+
+
+def _compiled_trajectory():
+    global _NATIVE_TRAJECTORY
+    if _NATIVE_TRAJECTORY is None:
+        try:
+            from aastar_native import _trajectory
+        except ImportError:
+            _NATIVE_TRAJECTORY = False
+        else:
+            _NATIVE_TRAJECTORY = _trajectory
+    return _NATIVE_TRAJECTORY or None
+
+
+_NATIVE_TRAJECTORY = None
+
+
+def _compiled_blend(polyline: np.ndarray, limits: JointLimits, levers: np.ndarray, deviation_m) -> Profile:
+    """blend_polyline() in compiled code (aastar_native._trajectory): the same Profile."""
+    p = np.ascontiguousarray(polyline, dtype=float)
+    m = len(p) - 1
+    deviation = np.ascontiguousarray(np.broadcast_to(np.asarray(deviation_m, dtype=float), (max(m - 1, 0),)))
+    try:
+        times, positions, velocities, tags, segments, speed, reach = _compiled_trajectory().blend(
+            p, np.ascontiguousarray(limits.velocity, dtype=float), np.ascontiguousarray(limits.acceleration, dtype=float),
+            np.ascontiguousarray(levers, dtype=float), deviation, MIN_PIECE_S)
+    except ValueError as exc:
+        raise TrajectoryError(str(exc)) from None
+    stops = int(np.count_nonzero(speed[1:-1] == 0))
+    return Profile(Trajectory(times, positions, velocities, stops=stops), tags.astype(int), segments.astype(int),
+                   speed, reach)
+
+
+def _compiled_replay(traj: Trajectory, max_step: float, levers: np.ndarray | None = None,
+                     max_displacement: float | None = None) -> Replay:
+    """replay() in compiled code (aastar_native._trajectory), 8 cells per interval: the same Replay."""
+    native = _compiled_trajectory()
+    use = levers is not None and max_displacement is not None
+    out = native.replay(np.ascontiguousarray(traj.times, dtype=float),
+                        np.ascontiguousarray(traj.positions, dtype=float),
+                        np.ascontiguousarray(traj.velocities, dtype=float), float(max_step),
+                        np.ascontiguousarray(levers if use else np.zeros(0), dtype=float),
+                        float(max_displacement) if use else -1.0)
+    return Replay(*out)
+
+
+def verified_replay(traj: Trajectory, checker: StateChecker, options: TrajectoryOptions = TrajectoryOptions()
+                    ) -> Replay:
+    """Return the replay verify_trajectory checks: at options.verify_step_rad with the checker's lever arms and
+    largest displacement, compiled (options.compiled, aastar_native installed) or in Python (the same Replay)."""
+    replayer = _compiled_replay if options.compiled and _compiled_trajectory() is not None else replay
+    return replayer(traj, options.verify_step_rad, getattr(checker, "levers", None),
+                    getattr(checker, "max_displacement", None))
 
 
 @dataclass(frozen=True)
 class VerifyReport:
     """Outcome of verify_trajectory: ok, or the first problem found, and how many states were checked.
 
+    checked_states: replayed states verified, by a state check or by a distance query near them;
+    state_checks: of those, the ones given to the checker's states_valid (all with options.skip_far_checks off).
     On a collision, bad_states (k, dof) holds every invalid replayed state and bad_intervals the interval
     between points each lies in.
     """
@@ -443,15 +704,17 @@ class VerifyReport:
     kind: str | None = None   # "rate" (velocity/acceleration), "position", "collision" or "shape"
     bad_intervals: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))
     bad_states: np.ndarray | None = None
+    state_checks: int = 0
 
     def __bool__(self) -> bool:
         return self.ok
 
 
 def verify_trajectory(traj: Trajectory, limits: JointLimits, checker: StateChecker,
-                      options: TrajectoryOptions = TrajectoryOptions()) -> VerifyReport:
-    """Check the controller's interpolation of `traj`: shape, position, velocity and acceleration limits, and
-    every replayed state against `checker` in one states_valid call."""
+                      options: TrajectoryOptions = TrajectoryOptions(), jerk: np.ndarray | None = None) -> VerifyReport:
+    """Check the controller's interpolation of `traj`: shape, position, velocity and acceleration limits (and
+    `jerk` [rad/s^3] per joint when given), and every replayed state against `checker` in one states_valid call
+    (states a distance query proves valid left out: options.skip_far_checks)."""
     names = limits.names
     if traj.positions.ndim != 2 or traj.positions.shape[1] != len(names) or \
             traj.velocities.shape != traj.positions.shape or traj.times.shape != traj.positions.shape[:1]:
@@ -466,8 +729,7 @@ def verify_trajectory(traj: Trajectory, limits: JointLimits, checker: StateCheck
     if np.any(traj.velocities[-1] != 0.0):
         return VerifyReport(False, 0, "the last point does not come to rest (velocity must be 0)", "shape")
     kind = "cubic interpolation"
-    rep = replay(traj, options.verify_step_rad, getattr(checker, "levers", None),
-                 getattr(checker, "max_displacement", None))
+    rep = verified_replay(traj, checker, options)
     pos = rep.positions
     outside = (pos < limits.lower - 1e-9) | (pos > limits.upper + 1e-9)
     if np.any(outside):
@@ -475,21 +737,76 @@ def verify_trajectory(traj: Trajectory, limits: JointLimits, checker: StateCheck
         return VerifyReport(False, 0, f"{kind}: {names[j]} reaches {pos[i, j]:.4f} rad, outside its limits "
                                       f"[{limits.lower[j]:.3f}, {limits.upper[j]:.3f}] rad", "position")
     tol = 1.0 + options.limit_tolerance
-    for label, peak, limit, unit in (("velocity", rep.velocity_peak, limits.velocity, "rad/s"),
-                                     ("acceleration", rep.acceleration_peak, limits.acceleration, "rad/s^2")):
+    rates = [("velocity", rep.velocity_peak, limits.velocity, "rad/s"),
+             ("acceleration", rep.acceleration_peak, limits.acceleration, "rad/s^2")]
+    if jerk is not None:
+        rates.append(("jerk", np.abs(rep.jerk), np.asarray(jerk, dtype=float), "rad/s^3"))
+    for label, peak, limit, unit in rates:
         over = peak > limit * tol
         if np.any(over):
             k, j = (int(a[0]) for a in np.nonzero(over))
             return VerifyReport(False, 0, f"{kind}: {names[j]} {label} {peak[k, j]:.3f} {unit} exceeds its limit "
                                           f"{limit[j]:.3f} {unit} (between points {k} and {k + 1})", "rate")
-    valid = np.asarray(checker.states_valid(pos), dtype=bool)
+    clear = clearance_of(checker) if options.skip_far_checks else None
+    if clear is None:
+        todo = None
+        valid = np.asarray(checker.states_valid(pos), dtype=bool)
+    else:
+        levers = np.asarray(checker.levers, dtype=float)
+        travel = options.verify_step_rad * float(np.sum(levers))
+        if getattr(checker, "max_displacement", None) is not None:
+            travel = min(travel, float(checker.max_displacement))
+        lower = getattr(getattr(checker, "robot", None), "lower", limits.lower)
+        upper = getattr(getattr(checker, "robot", None), "upper", limits.upper)
+        forced = np.any((pos < lower) | (pos > upper), axis=1)
+        if hasattr(clear, "states_to_check"):   # the compiled twin of states_to_check
+            todo = clear.states_to_check(pos, travel, forced, NEAR_RUN)
+        else:
+            todo = states_to_check(pos, clear, travel, forced)
+        valid = np.ones(len(pos), dtype=bool)
+        valid[todo] = np.asarray(checker.states_valid(pos[todo]), dtype=bool)
+    checks = len(pos) if todo is None else len(todo)
     if not np.all(valid):
         bad = np.flatnonzero(~valid)
         q, k = pos[bad[0]], int(rep.interval[bad[0]])
         return VerifyReport(False, len(pos), f"{kind} passes an invalid state between points {k} and {k + 1}: "
                                              f"{checker.explain(q) or 'state check failed'}", "collision",
-                            rep.interval[bad], pos[bad])
-    return VerifyReport(True, len(pos))
+                            rep.interval[bad], pos[bad], checks)
+    return VerifyReport(True, len(pos), state_checks=checks)
+
+
+#: States checked in a row, without a distance query, after a query found the robot near something.
+NEAR_RUN = 8
+
+
+def states_to_check(states: np.ndarray, clearance, travel: float, forced: np.ndarray | None = None) -> np.ndarray:
+    """Return the indices (ascending) of the replayed `states` that a state check must see; the others keep
+    every margin of the checker, proven by a distance query at a state near them.
+
+    Consecutive states are at most `travel` [m] of robot-point motion apart along the interpolation (the
+    replay's max_displacement, or its joint step through the lever arms). A query at state a with clearance
+    c > 0 (clearance.Clearance) proves every state within floor(c / travel) states of a (either side), a
+    included. After a query that proves nothing beyond its own state, the next NEAR_RUN states are checked
+    without one. `forced` (bool per state): states checked in any case (outside the joint limits).
+    """
+    n = len(states)
+    need = np.zeros(n, dtype=bool)
+    p, guess = 0, 0
+    while p < n:
+        a = min(p + guess, n - 1)
+        c = float(clearance(states[a:a + 1])[0]) - 1e-6
+        k = int(c // travel) if c > 0 and math.isfinite(c) else (n if c == math.inf else -1)
+        if k < 1:
+            end = min(n, max(a, p) + NEAR_RUN)
+            need[p:end] = True
+            p, guess = end, 0
+            continue
+        if a - k > p:
+            need[p:a - k] = True
+        p, guess = a + k + 1, k
+    if forced is not None:
+        need |= forced
+    return np.flatnonzero(need)
 
 
 # -- the trajectory step -----------------------------------------------------------------------------------------
@@ -528,6 +845,27 @@ def time_parameterize(path: np.ndarray, limits: JointLimits, checker: StateCheck
         raise TrajectoryError(f"path must have shape (n >= 1, {len(limits.names)}), got {path.shape}")
     if not np.all(np.isfinite(path)):
         raise TrajectoryError("path holds a NaN or infinite joint value")
+    with borrowed(checker):   # one instance of the distance queries for the whole step (clearance.borrowed)
+        return _smoothed_or_planned(path, limits, checker, options)
+
+
+def _smoothed_or_planned(path: np.ndarray, limits: JointLimits, checker: StateChecker,
+                         options: TrajectoryOptions) -> Trajectory:
+    if options.smooth_rounds > 0 and len(path) > 2:
+        smoothed = smooth_path(path, checker, options.smooth_rounds, options.smooth_greedy)
+        if not (len(smoothed) == len(path) and np.array_equal(smoothed, path)):
+            try:
+                return _time_parameterize(smoothed, limits, checker, options)
+            except TrajectoryError as exc:   # the path as planned, whose segments the planner checked
+                traj = _time_parameterize(path, limits, checker, options)
+                return replace(traj, notes=(f"smoothed path refused ({exc}); the planned path timed instead",)
+                               + traj.notes)
+    return _time_parameterize(path, limits, checker, options)
+
+
+def _time_parameterize(path: np.ndarray, limits: JointLimits, checker: StateChecker,
+                       options: TrajectoryOptions) -> Trajectory:
+    """time_parameterize of a validated path as it is (no smoothing)."""
     start, goal = path[0].copy(), path[-1].copy()
     polyline = corners(path)
     if float(np.sum(np.linalg.norm(np.diff(polyline, axis=0), axis=1))) < MIN_SEGMENT_RAD:
@@ -539,12 +877,16 @@ def time_parameterize(path: np.ndarray, limits: JointLimits, checker: StateCheck
         zeros = np.zeros((2, path.shape[1]))
         return Trajectory(np.array([0.0, duration]), np.vstack([start, goal]), zeros)
     levers = np.asarray(checker.levers, dtype=float)
-    deviation = np.full(len(polyline) - 2, options.max_deviation_m)
+    jerk = jerk_limits(limits, options)
+    if jerk is not None:
+        return _jerk_limited(polyline, limits, checker, options, jerk)
+    deviation = corner_deviations(polyline, checker, options)
     shrunk = np.zeros(len(deviation), dtype=int)
     problems, checked, attempt = [], 0, 0
     while True:
         attempt += 1
-        profile = blend_polyline(polyline, limits, levers, deviation)
+        timer = _compiled_blend if options.compiled and _compiled_trajectory() is not None else blend_polyline
+        profile = timer(polyline, limits, levers, deviation)
         report = verify_trajectory(profile.trajectory, limits, checker, options)
         checked += report.checked_states
         if report.ok:
@@ -573,3 +915,21 @@ def time_parameterize(path: np.ndarray, limits: JointLimits, checker: StateCheck
             else:
                 raise TrajectoryError("no trajectory within limits and collision-free: " + "; ".join(problems))
     raise TrajectoryError("no trajectory within limits and collision-free: " + "; ".join(problems))
+
+
+def _jerk_limited(polyline: np.ndarray, limits: JointLimits, checker: StateChecker, options: TrajectoryOptions,
+                  jerk: np.ndarray) -> Trajectory:
+    """time_parameterize with a jerk limit: jerk_limited_polyline, its replay checked like any other (jerk too)."""
+    profile = jerk_limited_polyline(polyline, limits, jerk)
+    report = verify_trajectory(profile.trajectory, limits, checker, options, jerk=jerk)
+    if report.ok:
+        return replace(profile.trajectory, checked_states=report.checked_states)
+    problem = f"jerk-limited, {len(polyline) - 2} corners at rest: {report.reason}"
+    if report.kind == "collision":
+        segments = sorted({int(i) for i in profile.interval_segment[report.bad_intervals]})
+        if _margin_only(checker, polyline, segments, report.bad_states):
+            return replace(profile.trajectory, checked_states=report.checked_states, margin_segments=tuple(segments),
+                           notes=(f"accepted: {problem} (inside the margin only, on segments {segments} whose "
+                                  f"motion check passes)",))
+        problem += "; the planned path itself fails the check there"
+    raise TrajectoryError("no jerk-limited trajectory within limits and collision-free: " + problem)
