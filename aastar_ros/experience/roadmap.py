@@ -223,7 +223,19 @@ class Roadmap:
     # -- changes ------------------------------------------------------------------------------------------------
 
     def apply(self, change: Change) -> "Roadmap":
-        """Return the roadmap with `change` applied (this snapshot stays as it is)."""
+        """Return the roadmap with `change` applied (this snapshot stays as it is).
+
+        A change that adds only ids above every id held (what the stores give: their ids grow) is applied by
+        copying this snapshot's arrays and dicts and touching only what changed (_applied); any other by
+        building the roadmap again (_rebuilt). Both give the same roadmap (test_roadmap_graph.py).
+        """
+        out = self._applied(change)
+        if out is None:
+            out = self._rebuilt(change)
+        out._candidates = self._carried_candidates(change, out)
+        return out
+
+    def _rebuilt(self, change: Change) -> "Roadmap":
         nodes = {int(i): self.positions[r] for i, r in self.row.items() if i not in change.removed_nodes}
         for i, q in change.added_nodes.items():
             nodes[int(i)] = np.asarray(q, dtype=float)
@@ -231,13 +243,81 @@ class Roadmap:
                  if k not in change.removed_edges and k[0] in nodes and k[1] in nodes}
         edges.update(change.added_edges)
         node_usage = {i: u for i, u in self.node_usage.items() if i in nodes}
-        node_usage.update(change.node_usage)
+        node_usage.update({i: u for i, u in change.node_usage.items() if i in nodes})
         edge_usage = {k: u for k, u in self.edge_usage.items() if k in edges}
         edge_usage.update({k: u for k, u in change.edge_usage.items() if k in edges})
-        out = Roadmap(self.dof, nodes, edges, node_usage, edge_usage,
-                      self.tick if change.tick is None else change.tick, self.generation,
-                      self.paths_added + change.paths_added, self.options)
-        out._candidates = self._carried_candidates(change, out)
+        return Roadmap(self.dof, nodes, edges, node_usage, edge_usage,
+                       self.tick if change.tick is None else change.tick, self.generation,
+                       self.paths_added + change.paths_added, self.options)
+
+    def _applied(self, change: Change) -> "Roadmap | None":
+        """The roadmap after `change` from copies of this one's containers (the inner adjacency dicts of the nodes
+        the change touches are copied, the others shared: a snapshot never changes); None when the change adds
+        an id that is held already or not above every id held."""
+        added = {int(i): q for i, q in change.added_nodes.items()}
+        if added and (any(i in self.row for i in added) or (self.node_count and min(added) <= int(self.ids[-1]))):
+            return None
+        removed = {int(i) for i in change.removed_nodes if int(i) in self.row}
+        out = Roadmap.__new__(Roadmap)
+        out.dof, out.options, out.generation = self.dof, self.options, self.generation
+        out.tick = self.tick if change.tick is None else int(change.tick)
+        out.paths_added = self.paths_added + int(change.paths_added)
+        out._tree, out._candidates = None, {}
+        ids, positions = self.ids, self.positions
+        if removed:
+            keep = ~np.isin(ids, np.fromiter(removed, dtype=np.int64, count=len(removed)))
+            ids, positions = ids[keep], positions[keep]
+        new_ids = sorted(added)
+        if new_ids:
+            ids = np.concatenate([ids, np.array(new_ids, dtype=np.int64)])
+            positions = np.vstack([positions, np.array([np.asarray(added[i], dtype=float) for i in new_ids],
+                                                       dtype=float).reshape(-1, self.dof)])
+        out.ids, out.positions = ids, positions
+        if removed:
+            out.row = dict(zip(ids.tolist(), range(len(ids))))
+        else:
+            out.row = dict(self.row)
+            out.row.update(zip(new_ids, range(len(self.ids), len(ids))))
+        # Edges: those of removed nodes and the removed ones go, the added ones come (they may replace a length).
+        adjacency, copied = dict(self.adjacency), set()
+
+        def inner(u):
+            if u not in copied:
+                adjacency[u] = dict(adjacency[u])
+                copied.add(u)
+            return adjacency[u]
+
+        edges = dict(self.edges)
+        edge_usage = dict(self.edge_usage)
+        gone = {k for k in change.removed_edges if k in edges}
+        for u in removed:
+            gone.update(edge_key(u, v) for v in self.adjacency[u])
+        for a, b in gone:
+            del edges[(a, b)]
+            edge_usage.pop((a, b), None)
+            if a not in removed:
+                inner(a).pop(b, None)
+            if b not in removed:
+                inner(b).pop(a, None)
+        for u in removed:
+            del adjacency[u]
+        for i in new_ids:
+            adjacency[i] = {}
+            copied.add(i)
+        for (a, b), length in change.added_edges.items():
+            if a not in out.row or b not in out.row:
+                raise ValueError(f"edge ({a}, {b}) refers to a node that is not in the roadmap")
+            edges[(a, b)] = length
+            inner(a)[b] = length
+            inner(b)[a] = length
+        out.edges, out.adjacency = edges, adjacency
+        edge_usage.update({k: u for k, u in change.edge_usage.items() if k in edges})
+        out.edge_usage = edge_usage
+        node_usage = dict(self.node_usage)
+        for u in removed:
+            node_usage.pop(u, None)
+        node_usage.update({i: u for i, u in change.node_usage.items() if i in out.row})
+        out.node_usage = node_usage
         return out
 
     def _carried_candidates(self, change: Change, new: "Roadmap") -> dict:
@@ -297,20 +377,37 @@ def merge_path(roadmap: Roadmap, path, radius: float, max_edge_length: float = m
     A point takes the nearest node [inf-norm] among the roadmap's and the ones this path created before it,
     when that node is closer than `radius`; otherwise it becomes a new node.
     """
+    path = checked_path(path, roadmap.dof, max_edge_length)
+    nearest = []
+    for q in path:
+        found = roadmap.nearest(q, 1, p=np.inf)
+        nearest.append(found[0] if found else None)
+    return merge_onto(path, nearest, roadmap.position, radius)
+
+
+def checked_path(path, dof: int, max_edge_length: float) -> np.ndarray:
+    """Return `path` as an (n, dof) array of finite values, its segments longer than `max_edge_length` split;
+    InvalidInputError otherwise."""
     path = np.asarray(path, dtype=float)
-    if path.ndim != 2 or path.shape[1] != roadmap.dof:
-        raise InvalidInputError(f"a path must have shape (n, {roadmap.dof}), got {path.shape}")
+    if path.ndim != 2 or path.shape[1] != dof:
+        raise InvalidInputError(f"a path must have shape (n, {dof}), got {path.shape}")
     if not np.all(np.isfinite(path)):
         raise InvalidInputError("a path has a non-finite value")
     if math.isfinite(max_edge_length):
         path = subdivide(path, max_edge_length)
+    return path
+
+
+def merge_onto(path: np.ndarray, nearest, position, radius: float) -> MergePlan:
+    """The merge rule for a checked `path`, given per point its nearest held node, `nearest[r]` = (distance
+    [inf-norm], id) or None, and `position(id)` of a held node: each point takes the nearest of that node and the
+    nodes this path created before it when closer than `radius`, else becomes a new node."""
     new_points: list[np.ndarray] = []
     sequence: list[tuple] = []
-    for q in path:
+    for q, found in zip(path, nearest):
         best, best_d = None, radius
-        found = roadmap.nearest(q, 1, p=np.inf)
-        if found and found[0][0] < best_d:
-            best_d, best = found[0][0], ("node", found[0][1])
+        if found is not None and found[0] < best_d:
+            best_d, best = float(found[0]), ("node", int(found[1]))
         if new_points:
             d = np.max(np.abs(np.asarray(new_points) - q), axis=1)
             j = int(np.argmin(d))
@@ -322,11 +419,10 @@ def merge_path(roadmap: Roadmap, path, radius: float, max_edge_length: float = m
         if not sequence or sequence[-1] != best:
             sequence.append(best)
 
-    def position(ref):
-        return roadmap.position(ref[1]) if ref[0] == "node" else new_points[ref[1]]
+    def at(ref):
+        return position(ref[1]) if ref[0] == "node" else new_points[ref[1]]
 
-    edges = tuple((a, b, float(np.linalg.norm(position(b) - position(a))))
-                  for a, b in zip(sequence[:-1], sequence[1:]))
+    edges = tuple((a, b, float(np.linalg.norm(at(b) - at(a)))) for a, b in zip(sequence[:-1], sequence[1:]))
     return MergePlan(tuple(new_points), tuple(sequence), edges)
 
 

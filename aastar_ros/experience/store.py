@@ -23,15 +23,12 @@ At opening (under `<file>.lock`, so that processes never quarantine a file at on
 
 from __future__ import annotations
 
-import json
 import logging
-import math
 import os
 import sqlite3
 import threading
 import uuid
 from contextlib import contextmanager
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable, Iterable, Sequence
 
@@ -39,10 +36,8 @@ import numpy as np
 
 from ..core.persistence import aside_name, exclusive_lock, utc_stamp
 from .errors import RoadmapStoreError
-from .roadmap import Change, Roadmap, RoadmapOptions, Usage, edge_key, merge_path, plan_eviction
-
-FORMAT = "aastar_ros/roadmap"
-VERSION = 1
+from .roadmap import Roadmap, RoadmapOptions
+from .rows import FORMAT, VERSION, Added, Foreign, check_meta, new_meta, plan_addition, roadmap_of
 SCHEMA = """
 CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
 CREATE TABLE IF NOT EXISTS nodes (
@@ -77,22 +72,6 @@ def roadmap_file_beside(matrix_file: str | os.PathLike) -> Path:
     path = Path(matrix_file)
     stem = path.stem[:-len("_matrix")] if path.stem.endswith("_matrix") else path.stem
     return path.with_name(f"{stem}_roadmap.sqlite")
-
-
-class _Foreign(RoadmapStoreError):
-    """The file is a sound roadmap of another robot or joint set."""
-
-
-@dataclass(frozen=True)
-class Added:
-    """What one addition did: node ids of the path in order, nodes created, nodes and edges evicted."""
-
-    path_nodes: tuple
-    created: int
-    evicted_nodes: int
-    evicted_edges: int
-    nodes: int
-    edges: int
 
 
 class RoadmapStore:
@@ -167,7 +146,7 @@ class RoadmapStore:
             self._conn = None
             if attempt > 0:
                 raise RoadmapStoreError(self.path, f"a fresh store cannot be created: {exc}") from exc
-            foreign = isinstance(exc, _Foreign)
+            foreign = isinstance(exc, Foreign)
             problem = exc.problem if isinstance(exc, RoadmapStoreError) else f"not a readable SQLite file ({exc})"
             moved = self._move_aside("foreign" if foreign else "corrupt")
             self.log("error", f"roadmap file unusable: {problem}; moved {self.path} aside to {moved} (kept) "
@@ -193,37 +172,15 @@ class RoadmapStore:
                 for statement in SCHEMA.split(";"):
                     if statement.strip():
                         conn.execute(statement)
-                meta = {"format": FORMAT, "version": str(VERSION), "robot": self.robot,
-                        "joints": json.dumps(list(self.joints)), "dof": str(self.dof),
-                        "generation": uuid.uuid4().hex, "tick": "0", "paths_added": "0",
-                        "created": utc_stamp()}
+                meta = new_meta(self.robot, self.joints, uuid.uuid4().hex, utc_stamp())
                 conn.executemany("INSERT OR IGNORE INTO meta (key, value) VALUES (?, ?)", meta.items())
                 conn.execute("COMMIT")
             except BaseException:
                 conn.execute("ROLLBACK")
                 raise
         meta = dict(conn.execute("SELECT key, value FROM meta").fetchall())
-        if meta.get("format") != FORMAT:
-            raise RoadmapStoreError(self.path, f"field 'format' is {meta.get('format')!r}, expected {FORMAT!r}")
-        if meta.get("version") != str(VERSION):
-            raise RoadmapStoreError(self.path, f"format version {meta.get('version')!r} is not supported "
-                                               f"(this build reads {VERSION})")
-        try:
-            joints = tuple(json.loads(meta.get("joints", "null")) or ())
-        except (TypeError, ValueError):
-            raise RoadmapStoreError(self.path, "field 'joints' is not a JSON list") from None
-        if meta.get("robot") != self.robot or joints != self.joints:
-            raise _Foreign(self.path, f"it belongs to robot {meta.get('robot')!r} with joints {list(joints)}, "
-                                      f"not {self.robot!r} with {list(self.joints)}")
-        for key in ("tick", "paths_added"):
-            try:
-                if int(meta.get(key, "x")) < 0:
-                    raise ValueError
-            except ValueError:
-                raise RoadmapStoreError(self.path, f"field '{key}' is {meta.get(key)!r}, "
-                                                   "must be an integer >= 0") from None
-        if not meta.get("generation"):
-            raise RoadmapStoreError(self.path, "field 'generation' is missing")
+        check_meta(meta, self.robot, self.joints, lambda problem: RoadmapStoreError(self.path, problem),
+                   lambda problem: Foreign(self.path, problem))
 
     def _move_aside(self, kind: str) -> Path:
         moved = aside_name(self.path, kind)
@@ -281,28 +238,9 @@ class RoadmapStore:
         """Read the whole file into a snapshot; raise RoadmapStoreError naming the first bad row."""
         conn = self._conn
         meta = dict(conn.execute("SELECT key, value FROM meta").fetchall())
-        nodes, node_usage = {}, {}
-        width = 8 * self.dof
-        for node_id, blob, uses, last_used in conn.execute("SELECT id, q, uses, last_used FROM nodes"):
-            if not isinstance(blob, bytes) or len(blob) != width:
-                size = len(blob) if isinstance(blob, bytes) else repr(blob)
-                raise RoadmapStoreError(self.path, f"node {node_id}: q has {size} bytes, expected {width} "
-                                                   f"({self.dof} float64)")
-            q = np.frombuffer(blob, dtype="<f8").copy()
-            if not np.all(np.isfinite(q)):
-                raise RoadmapStoreError(self.path, f"node {node_id}: q has a non-finite value")
-            nodes[int(node_id)] = q
-            node_usage[int(node_id)] = Usage(int(uses), int(last_used))
-        edges, edge_usage = {}, {}
-        for a, b, length, uses, last_used in conn.execute("SELECT a, b, length, uses, last_used FROM edges"):
-            if not (isinstance(length, float) and math.isfinite(length) and length >= 0):
-                raise RoadmapStoreError(self.path, f"edge ({a}, {b}): length {length!r} is not a distance >= 0")
-            if a not in nodes or b not in nodes:
-                raise RoadmapStoreError(self.path, f"edge ({a}, {b}) refers to a missing node")
-            edges[(int(a), int(b))] = float(length)
-            edge_usage[(int(a), int(b))] = Usage(int(uses), int(last_used))
-        return Roadmap(self.dof, nodes, edges, node_usage, edge_usage, int(meta["tick"]), meta["generation"],
-                       int(meta["paths_added"]), self.options)
+        return roadmap_of(meta, conn.execute("SELECT id, q, uses, last_used FROM nodes"),
+                          conn.execute("SELECT a, b, length, uses, last_used FROM edges"), self.dof, self.options,
+                          lambda problem: RoadmapStoreError(self.path, problem))
 
     # -- use ----------------------------------------------------------------------------------------------------
 
@@ -358,61 +296,28 @@ class RoadmapStore:
         used_nodes, used_edges: roadmap nodes and edges the answer came through; their usage is counted too.
         The addition is committed before this returns. Raises RoadmapStoreError / sqlite3.Error on a failed write.
         """
-        path = np.asarray(path, dtype=float)
         with self._mutex, self._write() as conn:
-            old = self._snapshot
-            tick = old.tick + 1
-            plan = merge_path(old, path, self.options.merge_radius, self.options.max_edge_length)
-            ids = {}
-            for j, q in enumerate(plan.new_points):
-                cur = conn.execute("INSERT INTO nodes (q, uses, last_used, created) VALUES (?, 1, ?, ?)",
-                                   (np.asarray(q, dtype="<f8").tobytes(), tick, tick))
-                ids[("new", j)] = int(cur.lastrowid)
-            sequence = tuple(ids[r] if r[0] == "new" else r[1] for r in plan.sequence)
-            node_usage = {}
-            touched = [i for i in dict.fromkeys(list(sequence) + [int(i) for i in used_nodes]) if i > 0]
-            for i in touched:
-                if i in ids.values():
-                    node_usage[i] = Usage(1, tick)
-                elif i in old:
-                    u = old.usage(i)
-                    node_usage[i] = Usage(u.uses + 1, tick)
-                    conn.execute("UPDATE nodes SET uses = uses + 1, last_used = ? WHERE id = ?", (tick, i))
-            added_edges, edge_usage = {}, {}
-            for (ra, rb, length) in plan.edges:
-                a, b = (ids[r] if r[0] == "new" else r[1] for r in (ra, rb))
-                key = edge_key(a, b)
-                if key in old.edges or key in added_edges:
-                    continue   # counted below with the used edges
-                added_edges[key] = length
-                edge_usage[key] = Usage(1, tick)
-                conn.execute("INSERT INTO edges (a, b, length, uses, last_used, created) VALUES (?, ?, ?, 1, ?, ?)",
-                             (key[0], key[1], length, tick, tick))
-            existing = [edge_key(a, b) for a, b in zip(sequence[:-1], sequence[1:])] + \
-                [edge_key(int(a), int(b)) for a, b in used_edges]
-            for key in dict.fromkeys(existing):
-                if key in old.edges and key not in edge_usage:
-                    u = old.edge_usage.get(key, Usage())
-                    edge_usage[key] = Usage(u.uses + 1, tick)
-                    conn.execute("UPDATE edges SET uses = uses + 1, last_used = ? WHERE a = ? AND b = ?",
-                                 (tick, key[0], key[1]))
-            grown = old.apply(Change(added_nodes={ids[r]: q for r, q in
-                                                  ((("new", j), q) for j, q in enumerate(plan.new_points))},
-                                     added_edges=added_edges, node_usage=node_usage, edge_usage=edge_usage,
-                                     tick=tick, paths_added=1))
-            path_edges = {edge_key(a, b) for a, b in zip(sequence[:-1], sequence[1:])}
-            gone_nodes, gone_edges = plan_eviction(grown, set(sequence), path_edges)
-            if gone_nodes:
-                conn.executemany("DELETE FROM nodes WHERE id = ?", [(i,) for i in sorted(gone_nodes)])
-            if gone_edges:
-                conn.executemany("DELETE FROM edges WHERE a = ? AND b = ?", sorted(gone_edges))
+            def insert(points, tick):
+                return [int(conn.execute("INSERT INTO nodes (q, uses, last_used, created) VALUES (?, 1, ?, ?)",
+                                         (np.asarray(q, dtype="<f8").tobytes(), tick, tick)).lastrowid)
+                        for q in points]
+
+            step = plan_addition(self._snapshot, path, self.options, used_nodes, used_edges, insert)
+            tick = step.tick
+            conn.executemany("UPDATE nodes SET uses = uses + 1, last_used = ? WHERE id = ?",
+                             [(tick, i) for i in step.node_updates])
+            conn.executemany("INSERT INTO edges (a, b, length, uses, last_used, created) VALUES (?, ?, ?, 1, ?, ?)",
+                             [(a, b, length, tick, tick) for (a, b), length in step.edge_rows])
+            conn.executemany("UPDATE edges SET uses = uses + 1, last_used = ? WHERE a = ? AND b = ?",
+                             [(tick, a, b) for a, b in step.edge_updates])
+            if step.gone_nodes:
+                conn.executemany("DELETE FROM nodes WHERE id = ?", [(i,) for i in sorted(step.gone_nodes)])
+            if step.gone_edges:
+                conn.executemany("DELETE FROM edges WHERE a = ? AND b = ?", sorted(step.gone_edges))
             conn.executemany("UPDATE meta SET value = ? WHERE key = ?",
-                             [(str(tick), "tick"), (str(grown.paths_added), "paths_added")])
-            new = grown.apply(Change(removed_nodes=gone_nodes, removed_edges=gone_edges)) \
-                if gone_nodes or gone_edges else grown
-        self._snapshot = new
-        return Added(sequence, len(plan.new_points), len(gone_nodes),
-                     old.edge_count + len(added_edges) - new.edge_count, new.node_count, new.edge_count)
+                             [(str(tick), "tick"), (str(step.new.paths_added), "paths_added")])
+        self._snapshot = step.new
+        return step.added
 
     def reset(self) -> Path | None:
         """Empty the roadmap (a new generation); return the backup copy of the old content (or None if empty)."""

@@ -300,3 +300,54 @@ def test_candidate_lists_carried_over_a_change_equal_fresh_ones(points, more, da
     fresh = new.with_options(opts)
     for u in new.row:
         assert sorted(new.candidates(u)) == sorted(fresh.candidates(u)), u
+
+
+def test_a_change_applied_in_place_gives_the_roadmap_built_again():
+    """Roadmap.apply copies and touches only what a change changes when its new ids are above the held ones
+    (_applied); the result must equal the roadmap built from scratch (_rebuilt), over random changes."""
+    import random
+
+    from aastar_ros.experience.roadmap import Change, Roadmap, Usage, edge_key
+
+    rng, pick = np.random.default_rng(21), random.Random(21)
+    nodes = {i: rng.uniform(-1, 1, 3) for i in range(1, 41)}
+    edges = {edge_key(i, i + 1): 0.5 for i in range(1, 40)}
+    road = Roadmap(3, nodes, edges, {i: Usage(1, 1) for i in nodes}, {k: Usage(1, 1) for k in edges}, 1, "g", 1)
+    next_id, fast = 41, 0
+    for step in range(300):
+        held = road.ids.tolist()
+        removed = frozenset(pick.sample(held, min(len(held), pick.randrange(0, 4)))) if step % 3 == 0 else frozenset()
+        added = {next_id + j: rng.uniform(-1, 1, 3) for j in range(pick.randrange(0, 4))}
+        next_id += len(added) + pick.randrange(0, 2)
+        alive = [i for i in held if i not in removed] + list(added)
+        added_edges = {}
+        for _ in range(pick.randrange(0, 5)):
+            if len(alive) >= 2:
+                a, b = pick.sample(alive, 2)
+                added_edges[edge_key(a, b)] = float(rng.uniform(0.1, 2.0))
+        old_edges = list(road.edges)
+        removed_edges = frozenset(pick.sample(old_edges, min(len(old_edges), pick.randrange(0, 3))))
+        node_usage = {i: Usage(pick.randrange(1, 9), step) for i in pick.sample(alive, min(len(alive), 3))}
+        node_usage[10 ** 6] = Usage(1, step)   # a node that is not there: no usage kept for it
+        edge_usage = {k: Usage(pick.randrange(1, 9), step) for k in list(added_edges)[:2] + old_edges[:2]}
+        change = Change(added_nodes=added, removed_nodes=removed, added_edges=added_edges,
+                        removed_edges=removed_edges, node_usage=node_usage, edge_usage=edge_usage, tick=step + 2,
+                        paths_added=1)
+        quick, slow = road._applied(change), road._rebuilt(change)
+        assert quick is not None
+        fast += 1
+        assert np.array_equal(quick.ids, slow.ids) and np.array_equal(quick.positions, slow.positions)
+        assert quick.row == slow.row and quick.edges == slow.edges and quick.adjacency == slow.adjacency
+        assert quick.node_usage == slow.node_usage and quick.edge_usage == slow.edge_usage
+        assert (quick.tick, quick.paths_added, quick.generation) == (slow.tick, slow.paths_added, slow.generation)
+        prev = road
+        before = ({u: dict(v) for u, v in prev.adjacency.items()}, dict(prev.edges), dict(prev.node_usage),
+                  prev.ids.copy(), prev.positions.copy())
+        road = road.apply(change)
+        assert road.nearest(rng.uniform(-1, 1, 3), 1) or road.node_count == 0
+        after = ({u: dict(v) for u, v in prev.adjacency.items()}, dict(prev.edges), dict(prev.node_usage))
+        assert after == before[:3], "applying a change altered the snapshot it was applied to"
+        assert np.array_equal(prev.ids, before[3]) and np.array_equal(prev.positions, before[4])
+    assert fast == 300
+    # An id not above the held ones is built again.
+    assert road._applied(Change(added_nodes={int(road.ids[0]) - 1 if road.ids[0] > 1 else 0: np.zeros(3)})) is None
