@@ -26,6 +26,9 @@ from ..robot.planner import JointSpacePlanner, PlannerOptions
 from ..robot.trajectory import JointLimits, TrajectoryError, TrajectoryOptions, time_parameterize
 from . import codes
 from .codes import Refused
+from .constraints import constrained, path_constraints
+from .ik_memory import IKMemory
+from .plan_memory import PlanMemory
 from .matrix_store import MatrixStore, MatrixStoreClosed
 from .requests import PlanOutcome, PlanRequest, PoseTarget
 from .world import WorldModel
@@ -73,7 +76,8 @@ class PipelineOptions:
 
     limits: the robot's joint limits, unscaled; velocity_scaling, acceleration_scaling: the defaults (0, 1] of a
     request that gives 0. max_timeout [s]: the largest budget a request may ask for. joint_state_max_age [s]: the
-    oldest current state a request without a start plans from. planning_frame: the robot's root frame's name
+    oldest current state a request without a start plans from; joint_state_wait [s]: how long such a request waits
+    for one when there is none that young. planning_frame: the robot's root frame's name
     (poses given in it, or in "" or the root link, need no transform).
     """
 
@@ -85,6 +89,7 @@ class PipelineOptions:
     acceleration_scaling: float = 0.5
     max_timeout: float = 60.0
     joint_state_max_age: float = 1.0
+    joint_state_wait: float = 0.0
     learning_enabled: bool = True
     planning_frame: str = "base_link"
     tool_frame: str = ""
@@ -93,13 +98,16 @@ class PipelineOptions:
 class Pipeline:
     """Plan requests for one robot in one world, with one learned matrix and one roadmap (both optional to use).
 
-    current_state(max_age_s) returns the CurrentState or raises Refused(ROBOT_STATE_STALE) with the reason.
+    current_state(max_age_s, wait_s=0) returns the CurrentState, waiting up to wait_s for one no older than max_age_s,
+    or raises Refused(ROBOT_STATE_STALE) with the reason.
     log(level, text) reports what the answer does not carry (a failed roadmap write).
+    roadmap_writer: a RoadmapWriter (pipeline/roadmap_writer.py) of `experience`: the answer waits only for its
+    journal line and the path is added to the store after the answer; None = added before the answer.
     """
 
     def __init__(self, robot: RobotModel, options: PipelineOptions, world: WorldModel, store: MatrixStore,
-                 experience: Experience | None, current_state: Callable[[float], CurrentState],
-                 log: Callable[[str, str], None] = lambda level, text: None):
+                 experience: Experience | None, current_state: Callable[..., CurrentState],
+                 log: Callable[[str, str], None] = lambda level, text: None, roadmap_writer=None):
         self.robot = robot
         self.names = robot.joint_names
         self.options = options
@@ -108,12 +116,15 @@ class Pipeline:
         self.experience = experience
         self.current_state = current_state
         self.log = log
+        self.roadmap_writer = roadmap_writer
         self.links = tuple(robot.link_names())
         self.tool_frame = options.tool_frame or robot.tip_link
         self._limits = {}
         self.limits(0.0, 0.0)     # validates the default scaling now
         self._ik_memory: dict[str, list] = {}
         self._ik_lock = threading.Lock()
+        self.ik_answers = IKMemory()   # the answers of pose goals asked before, checked again at each reuse
+        self.plan_answers = PlanMemory()   # the answered paths of pose-goal tasks, checked again at each reuse
         self._in_flight = 0
         self._idle = threading.Condition()
 
@@ -169,27 +180,40 @@ class Pipeline:
     def serve(self, build: Callable[[], PlanRequest], job: JobLike | None = None) -> PlanOutcome:
         """Plan the request `build()` returns (a front end's conversion, which may raise Refused); never raise."""
         job = job or Unstoppable()
+        outcome = self.run_request(build, lambda request, out, started: self._plan(job, request, out, started))
+        outcome.learning_step = max(outcome.learning_step, 0)
+        return outcome
+
+    def run_request(self, build: Callable[[], object], body: Callable[[object, PlanOutcome, float], None],
+                    outcome: Callable[[], PlanOutcome] = PlanOutcome, what: str = "plan") -> PlanOutcome:
+        """Serve one request of any kind as every request is served; never raise.
+
+        The request counts as in flight (`wait_idle` waits for it: the node, at shutdown) from before `build()`
+        (the front end's conversion, timed as "convert") until `body(request, out, started)` has filled the
+        outcome `out` (a new `outcome()`; `started`: the request's perf_counter start). A Refused is answered with
+        its code and message, anything else with PLANNING_FAILED and logged as "<what> failed unexpectedly"; the
+        outcome's planning_time is the whole of it.
+        """
         started = time.perf_counter()
-        outcome = PlanOutcome()
+        out = outcome()
         with self._idle:
             self._in_flight += 1
         try:
             request = build()
-            outcome.timings["convert"] = time.perf_counter() - started
-            self._plan(job, request, outcome, started)
+            out.timings["convert"] = time.perf_counter() - started
+            body(request, out, started)
         except Refused as refused:
-            self._refuse(outcome, refused.code, str(refused))
+            self._refuse(out, refused.code, str(refused))
         except Exception as exc:  # noqa: BLE001 - the answer carries every failure as a code
             import traceback
-            self.log("error", f"plan failed unexpectedly: {traceback.format_exc()}")
-            self._refuse(outcome, codes.PLANNING_FAILED, f"internal error: {type(exc).__name__}: {exc}")
+            self.log("error", f"{what} failed unexpectedly: {traceback.format_exc()}")
+            self._refuse(out, codes.PLANNING_FAILED, f"internal error: {type(exc).__name__}: {exc}")
         finally:
             with self._idle:
                 self._in_flight -= 1
                 self._idle.notify_all()
-        outcome.planning_time = time.perf_counter() - started
-        outcome.learning_step = max(outcome.learning_step, 0)
-        return outcome
+        out.planning_time = time.perf_counter() - started
+        return out
 
     def _refuse(self, outcome: PlanOutcome, code: int, message: str) -> None:
         outcome.code, outcome.message = code, message
@@ -200,7 +224,7 @@ class Pipeline:
     def start_of(self, request: PlanRequest, outcome: PlanOutcome) -> np.ndarray:
         """Return the start [rad]: the request's, or the current joint state (with the request's patch on it)."""
         if request.start is None:
-            current = self.current_state(self.options.joint_state_max_age)
+            current = self.current_state(self.options.joint_state_max_age, self.options.joint_state_wait)
             start = np.array(current.q, dtype=float)
             for index, value in request.start_patch:
                 start[index] = value
@@ -233,6 +257,7 @@ class Pipeline:
             if why:
                 which = f"goal #{k + 1}" if len(request.joint_goals) + len(request.pose_goals) > 1 else "goal"
                 raise Refused(codes.GOAL_STATE_INVALID, f"{which} is outside the joint limits: {why}")
+        checker = self._constrained(request, start, checker)
         timings["start"] = time.perf_counter() - mark
         goals = [np.asarray(g, dtype=float) for g in request.joint_goals]
         targets: list[PoseTarget | None] = [None] * len(goals)
@@ -248,7 +273,8 @@ class Pipeline:
                 # A pose in a robot link's frame is taken where that link is at the start (the node has no TF).
                 placement = target.placement if target.frame is None else \
                     self.robot.frame_placement(start, target.frame) * target.placement
-                solutions, why = self._solve_ik(job, placement, target, start, checker, deadline)
+                solutions, why = self._solve_ik(job, placement, target, start, checker, deadline,
+                                               request.path_constraints)
                 if why:
                     failures.append(why)
                 for s in solutions:
@@ -262,12 +288,24 @@ class Pipeline:
         reason = job.stop_reason()
         if reason:
             raise Refused(codes.PREEMPTED, f"canceled before the search: {reason}; nothing learned")
+        if request.pose_goals and not request.learn and \
+                self._recalled(request, out, start, goals, targets, placements, checker, limits):
+            return
 
         learned = self.store.learned
-        planner = JointSpacePlanner(self.robot, checker, learned, self.options.planner)
+        planner = JointSpacePlanner(self.robot, checker, self._lattice(checker, learned, (start, *goals)),
+                                    self.options.planner)
         job.set_phase("search")
         mark = time.perf_counter()
         goal_array = goals[0] if len(goals) == 1 else np.array(goals)
+        writer = self.roadmap_writer
+        if writer is not None and writer.pending() and \
+                writer.near_pending(start, goals, self.experience.options.familiar_radius):
+            # A path answered just before, journaled but not yet in the store, passes near this task's ends: the
+            # task is answered from it, as it would have been with the write before the answer.
+            wait = time.perf_counter()
+            writer.drain(max(0.0, min(0.5, deadline - time.perf_counter())))
+            timings["roadmap_wait"] = time.perf_counter() - wait
         try:
             budget = max(1e-9, deadline - time.perf_counter())
             if self.experience is not None:
@@ -293,7 +331,11 @@ class Pipeline:
             raise Refused(codes.INVALID_REQUEST, str(exc)) from None
         except AAStarError as exc:
             raise Refused(codes.PLANNING_FAILED, f"{type(exc).__name__}: {exc}") from None
-        timings["search"] = time.perf_counter() - mark
+        searched = time.perf_counter() - mark - timings.get("roadmap_wait", 0.0)
+        # The shortcut runs inside the plan call (the planner's or the roadmap answer's): its time is split out.
+        cut = float(result.extra.get("shortcut_time") or 0.0)
+        timings["roadmap_query" if result.extra.get("answered_by") == "roadmap" else "search"] = searched - cut
+        timings["shortcut"] = cut
 
         out.expansions = int(result.expansions)
         out.reference_points = int(result.reference_points)
@@ -321,6 +363,9 @@ class Pipeline:
         if reason:
             raise Refused(codes.PREEMPTED, f"canceled while timing the trajectory: {reason}; nothing learned")
         out.trajectory = traj
+        if request.pose_goals and not request.learn:
+            self.plan_answers.remember(self._task_key(request), start, goals, index, result.final_path, result.cost,
+                                       traj, limits, self.options.trajectory)
 
         step = learned.step
         code, message = codes.SUCCESS, f"planned {result.path_points} points, trajectory {traj.duration:.3f} s"
@@ -333,11 +378,21 @@ class Pipeline:
         if self.experience is not None:
             mark = time.perf_counter()
             code, message = self._add_to_roadmap(result, out, code, message)
-            timings["roadmap"] = time.perf_counter() - mark
+            timings["roadmap_write"] = time.perf_counter() - mark
+            degraded = getattr(self.experience.store, "degraded", None)   # the fleet store (experience/fleet.py)
+            if degraded:
+                message += (f"; roadmap store degraded ({degraded.splitlines()[0]}): planned from the copy in "
+                            "memory, the path queued until the server answers")
         if by == "roadmap":
             message += ", answered by the roadmap"
             if request.learn:
                 message += " (no search, so no learning step)"
+        elif by == "rrtconnect":
+            message += ", answered by the planner's sampling member"
+            if request.learn:
+                message += " (a sampled path uses no matrix rows: no learning step)"
+        elif request.learn and planner.matrix is not learned:
+            message += " (a constrained plan searches a finer unit lattice: no learning step)"
         elif request.learn and self.options.learning_enabled:
             mark = time.perf_counter()
             try:
@@ -355,8 +410,92 @@ class Pipeline:
         out.learning_step = step
         out.code, out.message = code, message
 
+    def _lattice(self, checker, learned, states=()):
+        """Return the matrix a plan searches with: the learned one, or for orientation constraints tighter than
+        its rows allow, the unit rows at a step set by the tightest tolerance the search keeps and the moves that
+        keep the constrained axes at the task's `states` (start and goals) at the matrix's step
+        (robot/constraints.py ConstrainedChecker.search_matrix)."""
+        matrix_of = getattr(checker, "search_matrix", None)
+        if matrix_of is None:
+            return learned
+        matrix = matrix_of(self.options.planner.joint_step, states)
+        return learned if matrix is None else matrix
+
+    def _constrained(self, request: PlanRequest, start: np.ndarray, checker):
+        """Return the checker with the request's path constraints in its validity; Refused when the start or a
+        joint goal violates them (MoveIt's START_STATE_ / GOAL_VIOLATES_PATH_CONSTRAINTS)."""
+        constraints = path_constraints(self.robot, request.path_constraints, start)
+        if not constraints:
+            return checker
+        checker = constrained(checker, constraints)
+        why = checker.search_violation(start)
+        if why:
+            raise Refused(codes.START_STATE_VIOLATES_PATH_CONSTRAINTS, f"start violates the path constraints: {why}")
+        for k, goal in enumerate(request.joint_goals):
+            why = checker.search_violation(goal)
+            if why:
+                which = f"goal #{k + 1}" if len(request.joint_goals) > 1 else "goal"
+                raise Refused(codes.GOAL_VIOLATES_PATH_CONSTRAINTS, f"{which} violates the path constraints: {why}")
+        return checker
+
+    @staticmethod
+    def _task_key(request: PlanRequest) -> tuple:
+        return (repr(tuple(request.path_constraints)),)
+
+    def _recalled(self, request: PlanRequest, out: PlanOutcome, start, goals, targets, placements, checker,
+                  limits: JointLimits) -> bool:
+        """Answer a pose-goal task asked before from the plan memory (pipeline/plan_memory.py) and return True: the
+        remembered path checked again in this request's world (every state and segment, its end within the pose's
+        tolerances), its trajectory replay-checked (or the path timed again); False = plan it (nothing filled)."""
+        mark = time.perf_counter()
+        recall = self.plan_answers.recall(self._task_key(request), start, goals, checker, limits,
+                                          self.options.trajectory)
+        out.timings["plan_memory"] = time.perf_counter() - mark
+        if recall is None:
+            return False
+        index, path = recall.goal_index, recall.path
+        target = targets[index]
+        position_error, orientation_error = pose_error(self.robot.frame_placement(path[-1], target.tool),
+                                                       placements[index])
+        options = self.ik_options(target)
+        if position_error > options.position_tolerance or (
+                options.orientation_tolerance < math.pi and orientation_error > options.orientation_tolerance):
+            return False
+        traj = recall.trajectory
+        if traj is None:
+            mark = time.perf_counter()
+            try:
+                traj = time_parameterize(path, limits, checker, self.options.trajectory)
+            except TrajectoryError:
+                return False
+            out.timings["trajectory"] = time.perf_counter() - mark
+        out.path_points, out.path_cost, out.validity_checks = len(path), recall.cost, recall.checks
+        out.goal_index, out.goal, out.pose_goal = index, path[-1], target
+        out.position_error, out.orientation_error = position_error, orientation_error
+        out.trajectory, out.answered_by = traj, "plan_memory"
+        out.learning_step = self.store.learned.step
+        out.roadmap_nodes, out.roadmap_edges = self.roadmap_size()
+        out.code = codes.SUCCESS
+        out.message = (f"planned {len(path)} points, trajectory {traj.duration:.3f} s, tool frame {target.tool!r} "
+                       f"within {position_error:.4f} m / {orientation_error:.4f} rad of the pose "
+                       f"({out.ik_solutions} IK solution{'s' if out.ik_solutions > 1 else ''} searched for), "
+                       "answered from the plan memory (the path of this task asked before, checked again in this "
+                       f"world{'' if recall.trajectory is not None else ', timed again'}; no search)")
+        return True
+
     def _add_to_roadmap(self, result, out: PlanOutcome, code: int, message: str) -> tuple[int, str]:
-        """Add the answered path to the roadmap before the answer leaves; fill the roadmap's size."""
+        """Add the answered path to the roadmap (journaled, after the answer with a writer); fill the roadmap's size."""
+        if self.roadmap_writer is not None:
+            try:
+                self.roadmap_writer.submit(result)
+            except OSError as exc:
+                self.log("error", f"roadmap journal write failed: {type(exc).__name__}: {exc}")
+                out.roadmap_nodes, out.roadmap_edges = self.roadmap_size()
+                return codes.ROADMAP_FILE_ERROR, (message + ", but the path could not be journaled for the roadmap "
+                                                  f"{self.experience.store.path}: {exc}")
+            out.roadmap_nodes, out.roadmap_edges = self.roadmap_size()
+            return code, message + (f", roadmap {out.roadmap_nodes} nodes, {out.roadmap_edges} edges before this "
+                                    "path (journaled, added after the answer)")
         try:
             added = self.experience.add(result)
             out.roadmap_nodes, out.roadmap_edges = added.nodes, added.edges
@@ -378,8 +517,13 @@ class Pipeline:
             tolerances["orientation_tolerance"] = target.orientation_tolerance
         return replace(self.options.ik, **tolerances)
 
-    def _solve_ik(self, job: JobLike, placement, target: PoseTarget, start, checker, deadline: float):
-        """Return (the distinct valid IK solutions of the pose, why there are none or "")."""
+    def _solve_ik(self, job: JobLike, placement, target: PoseTarget, start, checker, deadline: float,
+                  path_constraints=()):
+        """Return (the distinct valid IK solutions of the pose, why there are none or "").
+
+        A pose asked before is answered from the IK memory (pipeline/ik_memory.py): its remembered solutions checked
+        again in this request's world (limits, collisions with the scene and attached bodies, path constraints, the
+        pose error), or a full solve when they are not the answer a full solve could give now."""
         options = self.ik_options(target)
         seeds = []
         try:
@@ -390,8 +534,11 @@ class Pipeline:
         with self._ik_lock:
             seeds += [(f"stored solution #{k + 1}", q) for k, q in enumerate(self._ik_memory.get(target.tool, []))]
         options = replace(options, timeout=max(1e-3, min(options.timeout, deadline - time.perf_counter())))
-        found = IKSolver(self.robot, target.tool).solve(placement, seeds, options, explain=checker.explain,
-                                                         rng=np.random.default_rng(0), stop=job.should_stop)
+        world = (checker.scene, repr(tuple(path_constraints)))   # what decides validity besides the robot
+        recall = self.ik_answers.solve(IKSolver(self.robot, target.tool), placement, seeds, options,
+                                       explain=checker.explain, scene=world,
+                                       rng_factory=lambda: np.random.default_rng(0), stop=job.should_stop)
+        found = recall.result
         reason = job.stop_reason()
         if reason:
             raise Refused(codes.PREEMPTED, f"canceled during inverse kinematics: {reason}; nothing learned")

@@ -37,7 +37,8 @@ class PlanRequest:
     of them is a goal of one search (every valid IK solution of every pose). timeout [s]: 0 = the node's default.
     velocity_scaling, acceleration_scaling: factors (0, 1] on the robot's limits, 0 = the node's defaults.
     scene_change: `change(scene) -> scene` for this request only (MoveGroup's planning_scene_diff); the world
-    itself stays as it is. It may raise ValueError to refuse.
+    itself stays as it is. It may raise ValueError to refuse. path_constraints: pipeline.constraints requirements
+    (orientation and joint constraints) every state of the path keeps.
     """
 
     start: np.ndarray | None = None
@@ -49,6 +50,7 @@ class PlanRequest:
     acceleration_scaling: float = 0.0
     start_patch: tuple[tuple[int, float], ...] = ()
     scene_change: Callable[[Scene], Scene] | None = None
+    path_constraints: tuple = ()
 
 
 @dataclass
@@ -58,7 +60,13 @@ class PlanOutcome:
     code: one of pipeline.codes. start: the start planned from [rad] (None when refused before it was known);
     start_stamp: the joint state's stamp when the start was the current state (a front end's time object).
     trajectory: the timed, checked trajectory (SUCCESS, or a code from a failed roadmap or matrix write).
-    timings [s]: time spent per phase of the request (convert, start, ik, search, trajectory, roadmap, learning).
+    timings [s]: time spent per phase of the request, in order: convert (the front end's request conversion), start
+    (start state, world, limits), ik, plan_memory (a pose-goal task asked before: its remembered path and
+    trajectory checked again, pipeline/plan_memory.py; when they answer, the phases below are left out, but for
+    trajectory when the path had to be timed again), roadmap_wait (a path answered just before, near this task's
+    ends, waited for into the roadmap), search (or roadmap_query when the roadmap answered; its shortcut excluded), shortcut,
+    trajectory (timing and replay check), roadmap_write (its journal line, or the store's write), learning; a front end adds its own after the
+    pipeline (the node: response, the response message's conversion; callback, the whole service callback).
     """
 
     code: int = 0

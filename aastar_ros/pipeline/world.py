@@ -3,7 +3,9 @@
 Obstacles set by the node's own service, a scene file, MoveIt's collision objects or a planning scene diff all
 change this one world. A change builds a new scene and checker and swaps them in as a whole under a lock, so a
 plan holds one consistent world from its start to its answer and the next plan sees the change. Every change
-raises the version, which the roadmap's validity caches and the planning scene messages carry.
+raises the version, which the roadmap's validity caches and the planning scene messages carry. The scene holds the
+bodies attached to robot links too (carried parts: ~/attach_object, MoveIt's AttachedCollisionObject), so attaching
+or detaching is a change like any other: a new checker, a new version, and validity cached per scene key.
 """
 
 from __future__ import annotations
@@ -32,6 +34,7 @@ class WorldModel:
         self._world = World(checker.scene, checker)
         self._lock = threading.Lock()
         self._listeners: list[Callable[[World], None]] = []
+        self._local = threading.local()     # per thread: (world, its checker copy)
 
     @property
     def current(self) -> World:
@@ -58,6 +61,18 @@ class WorldModel:
         return world
 
     def checker(self) -> tuple[World, CollisionChecker]:
-        """Return the current world and a checker of its own for one request (Coal data are per thread)."""
+        """Return the current world and a checker of its own for one request (Coal data are per thread).
+
+        The copy is kept per thread and world (a request runs on one thread from its start to its answer): the
+        next request on that thread in the same world reuses it, its counters reset, instead of copying again
+        (about 0.5 ms a request)."""
         world = self._world
-        return world, world.checker.with_scene(world.scene)
+        local = self._local
+        cached = getattr(local, "entry", None)
+        if cached is not None and cached[0] is world:
+            checker = cached[1]
+            checker.reset_counters()
+            return world, checker
+        checker = world.checker.with_scene(world.scene)
+        local.entry = (world, checker)
+        return world, checker
