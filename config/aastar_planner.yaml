@@ -12,6 +12,7 @@ aastar_planner:
     matrix_file: ""               # empty = $ROS_HOME/aastar_ros/<robot>_matrix.json ($ROS_HOME: ~/.ros)
     frame_id: "base_link"           # the robot's root frame: trajectories, markers, pose goals
     joint_state_max_age: 1.0      # s, oldest joint state a request without a start plans from
+    joint_state_wait: 1.0         # s, longest wait of such a request for a young enough one (0 = none)
     tool_frame: ""                # pose goals and ~/planned_path; empty = the URDF's last link
     ik:
       position_tolerance: 0.001   # m, default of pose goals
@@ -43,6 +44,10 @@ aastar_planner:
     bidirectional_after: 0        # expansions of the forward search alone before the search from the goal starts
     shortcut: true                # straighten the found path between its own points (checked) before timing it
     experience_url: ""            # postgresql://user@host/db: the roadmap on PostgreSQL (docs/fleet.md); "" = SQLite
+    experience:
+      db_timeout: 0.0             # s a plan waits for the fleet store's commit; 0 = spooled, written behind the answer
+      poll_interval: 0.2          # s between two looks at the fleet store for the other nodes' paths and steps
+      spool: ""                   # queued paths kept across restarts; empty = beside the matrix file
     roadmap:
       enabled: true               # answer from the roadmap of solved paths (in turns with the search); add every answer
       file: ""                    # empty = beside the matrix file: <robot>_roadmap.sqlite
@@ -62,6 +67,10 @@ aastar_planner:
       limit_tolerance: 0.01       # relative velocity/acceleration excess the check accepts (rounding only)
       blend_retries: 1            # smaller blends (a quarter of the deviation) at a corner whose blend fails the check
       stop_at_corners: true       # then stop at that corner; false = refuse the trajectory
+      clearance_blends: true      # widen blends as far as a distance query at the corner proves clear
+      skip_far_checks: true       # leave out checks a distance query proves (same verdict)
+      smooth_rounds: 0            # rounds of corner cutting before the timing (docs/trajectory.md); 0 = none
+      max_jerk: 0.0               # rad/s^3 per joint, 0 = none; > 0: jerk-limited, stopping at every corner
     moveit:
       enabled: true               # serve move_group's interfaces (docs/moveit.md); false beside MoveIt's own move_group
       planner_id: AAStar          # the planner_id MoveIt requests may name (empty ones too)

@@ -1,12 +1,16 @@
 """The node's own interfaces (aastar_interfaces, std_srvs): messages in, the pipeline, messages out.
 
-~/plan, ~/plan_to_pose (services and actions), ~/set_obstacles, ~/reset_matrix, ~/reset_roadmap. Each handler
+~/plan, ~/plan_to_pose (services and actions), ~/set_obstacles, ~/attach_object and ~/detach_object (attach.py),
+~/cartesian_path (cartesian_service.py), ~/reset_matrix, ~/reset_roadmap. Each handler
 converts its request into a PlanRequest, lets the node's pipeline plan it and puts the PlanOutcome into its
-response; no planning happens here.
+response; no planning happens here. The path constraints of ~/plan and ~/plan_to_pose (moveit_msgs/Constraints)
+are converted by the MoveIt front end's path_requirements (moveit/cartesian.py), the same for both front ends.
 """
 
 from __future__ import annotations
 
+import dataclasses
+import time
 import traceback
 
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
@@ -22,6 +26,7 @@ from ..pipeline.requests import PlanOutcome, PlanRequest, PoseTarget, finite_tol
 from ..robot.errors import SceneError
 from . import conversions
 from .jobs import Job
+from .moveit.cartesian import path_requirements
 
 
 class AastarFrontEnd:
@@ -34,6 +39,12 @@ class AastarFrontEnd:
         node.create_service(PlanPath, "~/plan", self._on_plan, callback_group=plan_group)
         node.create_service(PlanToPose, "~/plan_to_pose", self._on_plan_to_pose, callback_group=plan_group)
         node.create_service(SetObstacles, "~/set_obstacles", self._on_set_obstacles, callback_group=admin_group)
+        from .attach import AttachServices
+
+        self.attach = AttachServices(node)    # ~/attach_object, ~/detach_object (carried parts)
+        from .cartesian_service import CartesianPathService
+
+        self.cartesian = CartesianPathService(node)    # ~/cartesian_path (straight tool moves)
         node.create_service(Trigger, "~/reset_matrix", self._on_reset_matrix, callback_group=admin_group)
         if self.pipeline.experience is not None:
             node.create_service(Trigger, "~/reset_roadmap", self._on_reset_roadmap, callback_group=admin_group)
@@ -80,9 +91,12 @@ class AastarFrontEnd:
         return result
 
     def _serve(self, job: Job, request, response, pose: bool):
+        began = time.perf_counter()
         outcome = self.pipeline.serve(lambda: self._request(request, pose), job)
+        mark = time.perf_counter()
         self._fill(response, outcome, pose)
-        self.node.answered(outcome, response.trajectory if outcome.ok else None)
+        outcome.timings["response"] = time.perf_counter() - mark
+        self.node.answered(outcome, response.trajectory if outcome.ok else None, began)
         return response
 
     def _request(self, request, pose: bool) -> PlanRequest:
@@ -97,9 +111,13 @@ class AastarFrontEnd:
                 raise Refused(codes.INVALID_ROBOT_STATE, str(exc)) from None
         else:
             pose_goals = (self._pose_target(request),)
+        # moveit_msgs/Constraints, converted as for a MotionPlanRequest (an orientation constraint without a link
+        # constrains the tool frame); the pipeline refuses a start outside them.
+        tip = (request.tool_frame or pipeline.tool_frame) if pose else pipeline.tool_frame
+        path = path_requirements(self.node, request.path_constraints, tip)
         start = self.node.start_from_message(request.start)
-        return PlanRequest(start=start, joint_goals=joint_goals, pose_goals=pose_goals, timeout=timeout,
-                           learn=bool(request.learn))
+        return PlanRequest(start=start, joint_goals=joint_goals, pose_goals=pose_goals, path_constraints=path,
+                           timeout=timeout, learn=bool(request.learn))
 
     def _pose_target(self, request) -> PoseTarget:
         pipeline = self.pipeline
@@ -153,9 +171,10 @@ class AastarFrontEnd:
         node = self.node
         try:
             def change(scene):
-                return conversions.scene_from_request(request.names, request.primitives, request.poses,
-                                                      scene if request.append else None, request.mesh_names,
-                                                      request.meshes, request.mesh_poses, node.mesh_dir)
+                new = conversions.scene_from_request(request.names, request.primitives, request.poses,
+                                                     scene if request.append else None, request.mesh_names,
+                                                     request.meshes, request.mesh_poses, node.mesh_dir)
+                return dataclasses.replace(new, attached=scene.attached)   # carried parts stay on their links
             world = self.pipeline.world.update(change)
             added = len(request.names) + len(request.mesh_names)
             response.success = True
@@ -174,6 +193,8 @@ class AastarFrontEnd:
     def _on_reset_roadmap(self, request: Trigger.Request, response: Trigger.Response):
         node, experience = self.node, self.pipeline.experience
         try:
+            if self.pipeline.roadmap_writer is not None:
+                self.pipeline.roadmap_writer.drain(5.0)   # the paths answered before the reset go in first
             backup = experience.reset()
             response.success = True
             response.message = (f"roadmap {experience.store.path} emptied"

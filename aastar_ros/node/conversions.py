@@ -252,19 +252,28 @@ def scene_from_request(names, primitives, poses, current: Scene | None = None, m
 
 
 def scene_markers(scene: Scene, frame_id: str, stamp) -> MarkerArray:
-    """Return markers for every obstacle, led by a DELETEALL so removed obstacles disappear in RViz."""
+    """Return markers for every obstacle, led by a DELETEALL so removed obstacles disappear in RViz.
+
+    Attached bodies (carried parts) follow in namespace "attached", each shape in its link's frame (RViz places
+    them with the robot's TF).
+    """
     clear = Marker()
     clear.header.frame_id = frame_id
     clear.header.stamp = stamp
     clear.action = Marker.DELETEALL
     markers = [clear]
-    for i, obs in enumerate(scene.obstacles):
+    shapes = [(frame_id, "obstacles", obs.name, obs) for obs in scene.obstacles]
+    shapes += [(body.link, "attached", f"{body.name}: {obs.name}", obs) for body in scene.attached
+               for obs in body.shapes]
+    counts: dict[str, int] = {}
+    for frame, ns, text, obs in shapes:
+        i = counts[ns] = counts.get(ns, -1) + 1
         m = Marker()
-        m.header.frame_id = frame_id
+        m.header.frame_id = frame
         m.header.stamp = stamp
-        m.ns = "obstacles"
+        m.ns = ns
         m.id = i
-        m.text = obs.name
+        m.text = text
         m.action = Marker.ADD
         m.pose.position.x, m.pose.position.y, m.pose.position.z = obs.xyz
         qx, qy, qz, qw = rpy_to_quaternion(*obs.rpy)
@@ -283,6 +292,7 @@ def scene_markers(scene: Scene, frame_id: str, stamp) -> MarkerArray:
             m.type = Marker.MESH_RESOURCE
             m.mesh_resource = "file://" + str(obs.params[0])
             m.scale.x, m.scale.y, m.scale.z = obs.params[1:]
-        m.color.r, m.color.g, m.color.b, m.color.a = 0.6, 0.6, 0.65, 0.7
+        m.color.r, m.color.g, m.color.b, m.color.a = (0.6, 0.6, 0.65, 0.7) if ns == "obstacles" else \
+            (0.9, 0.55, 0.1, 0.9)
         markers.append(m)
     return MarkerArray(markers=markers)

@@ -33,6 +33,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="then move the robot to this many task goals in turn through move_action (MoveIt's "
                              "interface) and the mock controller, each plan from where the robot stands (default 4; "
                              "0 = none)")
+    parser.add_argument("--pick-place", action="store_true",
+                        help="instead: pick-and-place cycles in the two-bin workcell, driven through pymoveit2 "
+                             "(node/pick_place.py)")
+    from .pick_place import add_arguments as pick_place_arguments
+
+    pick_place_arguments(parser)
 
 
 def _task_file(value: str) -> Path:
@@ -100,6 +106,10 @@ def code_names() -> dict[int, str]:
 
 
 def run(args: argparse.Namespace) -> int:
+    if getattr(args, "pick_place", False):
+        from .pick_place import run as pick_place
+
+        return pick_place(args)
     from .ros_env import domain_id_from_env, local_ros_defaults
 
     local_ros_defaults()
@@ -219,9 +229,10 @@ def _moves(client_node, tasks, count: int, timeout: float) -> bool:
 
     from moveit_msgs.action import MoveGroup
     from moveit_msgs.msg import Constraints, JointConstraint, MoveItErrorCodes
-    from rclpy.action import ActionClient
 
-    client = ActionClient(client_node, MoveGroup, "/move_action")
+    from .client import action_client
+
+    client = action_client(client_node, MoveGroup, "/move_action")   # rclpy's own may lose a response
     if not client.wait_for_server(timeout_sec=30.0):
         print("aastar demo: no move_action server (is moveit.enabled false?)", file=sys.stderr)
         return False

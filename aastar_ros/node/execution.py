@@ -21,11 +21,11 @@ from typing import Callable, Sequence
 
 from action_msgs.msg import GoalStatus
 from control_msgs.action import FollowJointTrajectory
-from rclpy.action import ActionClient
 from rclpy.callback_groups import ReentrantCallbackGroup
 
 from ..pipeline import codes
 from ..robot.controller_trajectory import GoalError, check_goal
+from .client import action_client
 
 #: A function returning the robot's current joint positions [rad] (in the executor's joint order) and their
 #: age [s], or None when no joint state has arrived.
@@ -101,8 +101,11 @@ class TrajectoryExecution:
         self.server_timeout = float(server_timeout)
         self._node = node
         self._current_state = current_state
-        self._client = ActionClient(node, FollowJointTrajectory, controller_action,
-                                    callback_group=callback_group or ReentrantCallbackGroup())
+        # rclpy's own ActionClient drops a goal or result response an executor thread takes before the request's
+        # sequence number is recorded (ros2/rclpy#1123): the goal ran, but the execution answered CONTROL_FAILED
+        # ("did not answer the goal") or TIMED_OUT. action_client() records it first.
+        self._client = action_client(node, FollowJointTrajectory, controller_action,
+                                     callback_group=callback_group or ReentrantCallbackGroup())
         self._lock = threading.Lock()
         self._active = None            # the controller's goal handle while one runs
         self._stop = threading.Event()

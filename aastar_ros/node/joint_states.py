@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 import threading
+import time
 from dataclasses import dataclass
 from typing import Callable, Sequence
 
@@ -37,6 +38,7 @@ class JointStateCache:
         self._now = now          # returns an rclpy Time
         self._warn = warn
         self._lock = threading.Lock()
+        self._arrived = threading.Condition(self._lock)   # notified on every stored state
         self._latest: CurrentState | None = None
         self._warned: dict[str, float] = {}
         self.received = 0
@@ -75,18 +77,35 @@ class JointStateCache:
         state = CurrentState(q, stamp.sec + stamp.nanosec * 1e-9, stamp)
         with self._lock:
             self._latest = state
+            self._arrived.notify_all()
 
-    def current(self, max_age_s: float) -> CurrentState:
-        """Return the latest joint state, or raise StaleStateError when there is none or it is too old."""
+    def _age(self, state: CurrentState) -> float:
+        return self._now().nanoseconds * 1e-9 - state.stamp_s
+
+    def current(self, max_age_s: float, wait_s: float = 0.0) -> CurrentState:
+        """Return the latest joint state, or raise StaleStateError when there is none or it is too old.
+
+        wait_s: when there is none or it is too old, wait up to this long [s, wall clock] for one that is not (as
+        move_group waits for a current robot state): a request sent right after the node or the robot's driver
+        started, before the first joint state crossed DDS, is answered rather than refused.
+        """
+        deadline = time.monotonic() + max(0.0, wait_s)
         with self._lock:
             state = self._latest
+            while state is None or self._age(state) > max_age_s:
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    break
+                self._arrived.wait(left)
+                state = self._latest
+        waited = f" (waited {wait_s:g} s for one)" if wait_s > 0 else ""
         if state is None:
             heard = (f"{self.received} received, {self.ignored} ignored (see the warnings)" if self.received
                      else "none received")
             raise StaleStateError(f"the request has no start and no joint state of every planned joint arrived on "
-                                  f"joint_states yet ({heard})")
-        age = self._now().nanoseconds * 1e-9 - state.stamp_s
+                                  f"joint_states yet ({heard}){waited}")
+        age = self._age(state)
         if age > max_age_s:
             raise StaleStateError(f"the request has no start and the latest joint state is {age:.2f} s old, older "
-                                  f"than joint_state_max_age {max_age_s:g} s")
+                                  f"than joint_state_max_age {max_age_s:g} s{waited}")
         return state

@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import argparse
 import math
-import signal
 import sys
 import threading
 import time
@@ -25,10 +24,8 @@ from control_msgs.action import FollowJointTrajectory
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import ReentrantCallbackGroup
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectoryPoint
 
@@ -315,34 +312,11 @@ def run(args: argparse.Namespace) -> int:
 
 def main(args=None, parameter_overrides=None) -> int:
     """Run the node until SIGINT or SIGTERM; the running goal is aborted and answered before ROS shuts down."""
-    from .ros_env import local_ros_defaults
+    from .ros_env import spin_until_signal
 
-    local_ros_defaults()
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    stop = threading.Event()
-    state = {"node": None}
-
-    def on_signal(signum, frame):
-        stop.set()
-        if state["node"] is None:
-            raise KeyboardInterrupt   # still starting up: abandon the start-up
-
-    signal.signal(signal.SIGINT, on_signal)
-    signal.signal(signal.SIGTERM, on_signal)
-    code = 0
-    executor = None
-    try:
-        state["node"] = MockController(parameter_overrides=parameter_overrides or [])
-        executor = MultiThreadedExecutor(num_threads=4)
-        executor.add_node(state["node"])
-        while not stop.is_set() and rclpy.ok():
-            executor.spin_once(timeout_sec=0.1)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except (RobotError, ValueError) as exc:
-        print(f"{NODE_NAME}: cannot start: {exc}", file=sys.stderr)
-        code = 1
-    node = state["node"]
+    node, executor, code = spin_until_signal(
+        args, lambda: MockController(parameter_overrides=parameter_overrides or []), lambda node: 4,
+        (RobotError, ValueError), NODE_NAME)
     if node is not None:
         node.close()
         # Let the aborted goal's result go out (it is sent from a task of the executor).

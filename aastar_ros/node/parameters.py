@@ -46,6 +46,9 @@ PARAMETERS = {
     "frame_id": ("base_link", "Frame of the trajectory header and of the markers: the robot's root (planning) frame."),
     "joint_state_max_age": (1.0, "Oldest joint state [s] a request without a start plans from; an older one, or "
                                  "none, gives ROBOT_STATE_STALE."),
+    "joint_state_wait": (1.0, "Longest wait [s] of a request without a start for a joint state newer than "
+                              "joint_state_max_age when there is none yet (move_group's wait for a current state); "
+                              "0 = refuse at once."),
     "tool_frame": ("", "Link that pose goals place and ~/planned_path draws; empty = the URDF's last link."),
     "ik.position_tolerance": (0.001, "Default position tolerance [m] of pose goals (a request's 0)."),
     "ik.orientation_tolerance": (0.01, "Default orientation tolerance [rad] of pose goals (a request's 0)."),
@@ -92,6 +95,15 @@ PARAMETERS = {
     "roadmap.file": ("", "Roadmap store (SQLite); empty = beside the matrix file, <robot>_roadmap.sqlite."),
     "experience_url": ("", "Roadmap store on PostgreSQL (postgresql://user@host:port/db); empty = the SQLite "
                            "file of roadmap.file. Password from PGPASSWORD or ~/.pgpass, never logged."),
+    "experience.db_timeout": (0.0, "Longest wait [s] of a plan for the fleet store (experience_url) to commit its "
+                                   "path and learning step; after it (0: at once), the path is in the spool "
+                                   "(fsync'ed) and written behind the answer."),
+    "experience.poll_interval": (0.2, "Interval [s] between two looks at the fleet store for the other nodes' paths "
+                                      "and learning steps."),
+    "experience.spool": ("", "File of the fleet store's queued paths (kept across restarts); empty = beside the "
+                             "matrix file, <name>_roadmap_spool.jsonl. Beside it: <spool stem>.matrix.jsonl (queued "
+                             "learning steps) and <spool stem>.copy.npz (the roadmap copy a start without the server "
+                             "loads)."),
     "roadmap.max_nodes": (5000, "Size cap of the roadmap [nodes]; above it the least used nodes are evicted."),
     "roadmap.merge_radius": (0.05, "Points of a path closer than this to a roadmap node become that node "
                                    "[rad, largest joint difference]."),
@@ -118,6 +130,18 @@ PARAMETERS = {
     "trajectory.stop_at_corners": (_TRAJECTORY_DEFAULTS.stop_at_corners,
                                    "After those, stop at such a corner (the motion then follows the checked path "
                                    "there); false = refuse the trajectory."),
+    "trajectory.clearance_blends": (_TRAJECTORY_DEFAULTS.clearance_blends,
+                                    "Widen a corner's blend beyond max_deviation as far as a distance query at the "
+                                    "corner proves clear of every obstacle margin; false = max_deviation everywhere."),
+    "trajectory.skip_far_checks": (_TRAJECTORY_DEFAULTS.skip_far_checks,
+                                   "Leave out of the dense check the states a distance query at a nearby state proves "
+                                   "to keep every margin (the verdict is the same)."),
+    "trajectory.smooth_rounds": (_TRAJECTORY_DEFAULTS.smooth_rounds,
+                                 "Rounds of corner cutting before the timing (each cut segment passes the motion "
+                                 "check); 0 = the planned path's own corners."),
+    "trajectory.max_jerk": (_TRAJECTORY_DEFAULTS.max_jerk,
+                            "Jerk limit [rad/s^3] of every joint, 0 = none (the joint limits file's max_jerk applies "
+                            "too): a jerk-limited (Ruckig) motion along the checked path, stopping at every corner."),
     "moveit.enabled": (True, "Serve move_group's interfaces (plan_kinematic_path, move_action, execute_trajectory, "
                              "compute_ik, ..., relative to the node's namespace); false for a cell that runs MoveIt's "
                              "own move_group beside this node."),
@@ -160,6 +184,8 @@ def check(p: dict) -> None:
         raise ConfigError(f"timeout must be > 0 s, got {p['timeout']}")
     if not (p["joint_state_max_age"] > 0):
         raise ConfigError(f"joint_state_max_age must be > 0 s, got {p['joint_state_max_age']}")
+    if not (p["joint_state_wait"] >= 0 and math.isfinite(p["joint_state_wait"])):
+        raise ConfigError(f"joint_state_wait must be a finite wait >= 0 s, got {p['joint_state_wait']}")
     if p["max_concurrent_goals"] < 1:
         raise ConfigError(f"max_concurrent_goals must be >= 1, got {p['max_concurrent_goals']}")
     if not (p["feedback_rate"] > 0 and math.isfinite(p["feedback_rate"])):
@@ -178,7 +204,11 @@ def trajectory_options(p: dict) -> TrajectoryOptions:
                                  verify_step_rad=p["trajectory.verify_step"],
                                  limit_tolerance=p["trajectory.limit_tolerance"],
                                  blend_retries=p["trajectory.blend_retries"],
-                                 stop_at_corners=p["trajectory.stop_at_corners"])
+                                 stop_at_corners=p["trajectory.stop_at_corners"],
+                                 clearance_blends=p["trajectory.clearance_blends"],
+                                 skip_far_checks=p["trajectory.skip_far_checks"],
+                                 smooth_rounds=p["trajectory.smooth_rounds"],
+                                 max_jerk=float(p["trajectory.max_jerk"]))
     except ValueError as exc:
         raise ConfigError(f"trajectory parameters: {exc}") from None
 

@@ -12,7 +12,6 @@ import functools
 import math
 import os
 import shutil
-import signal
 import sqlite3
 import sys
 import tempfile
@@ -25,24 +24,23 @@ import rclpy
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.action import GoalResponse
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
-from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 from visualization_msgs.msg import MarkerArray
 
 from .. import paths
 from ..core import LearningRule
-from ..experience import (RoadmapOptions, RoadmapStore, RoadmapStoreError, is_database_url, open_roadmap_store,
+from ..experience import (RoadmapOptions, RoadmapStore, RoadmapStoreError, is_database_url,
                           roadmap_file_beside)
 from ..pipeline import codes
 from ..pipeline.codes import Refused, code_name
 from ..pipeline.matrix_store import MatrixStore, default_matrix_file
 from ..pipeline.pipeline import CurrentState, Pipeline, PipelineOptions
 from ..pipeline.requests import PlanOutcome
+from ..pipeline.roadmap_writer import RoadmapWriter
 from ..pipeline.world import World, WorldModel
 from ..robot.checker import CollisionChecker
 from ..robot.errors import RobotError, SceneError
@@ -102,7 +100,8 @@ class AfterAnswer:
             if self._closed:
                 return
             self._lines.append(line)
-            self._path = path
+            if path is not None:        # None: a line alone (a refused plan), the waiting markers stay
+                self._path = path
             self._lock.notify()
 
     def close(self, timeout_s: float = 1.0) -> None:
@@ -180,8 +179,12 @@ class PlannerNode(Node):
         self.matrix_file = Path(os.path.expanduser(p["matrix_file"])) if p["matrix_file"] \
             else default_matrix_file(self.robot.name)
         initial = JointSpacePlanner.unit_matrix(self.robot, p["resolution"])
-        self.store = MatrixStore(self.matrix_file, initial, rule, log=self._log)
+        self.store = self._open_matrix(p, initial, rule)
         self.experience = self._open_roadmap(p)
+        # The roadmap write after the answer (journaled before it); paths a killed node journaled are added now.
+        self.roadmap_writer = None if self.experience is None else RoadmapWriter(
+            self.experience, self.experience.store.path if isinstance(self.experience.store.path, Path)
+            else roadmap_file_beside(self.matrix_file), self._log)
 
         self.joint_states = JointStateCache(self.names, self.get_clock().now, functools.partial(self._log, "warn"))
         options = PipelineOptions(planner=self.planner_options, trajectory=self.trajectory_options,
@@ -189,10 +192,11 @@ class PlannerNode(Node):
                                   velocity_scaling=p["velocity_scaling"],
                                   acceleration_scaling=p["acceleration_scaling"], max_timeout=p["max_timeout"],
                                   joint_state_max_age=p["joint_state_max_age"],
+                                  joint_state_wait=p["joint_state_wait"],
                                   learning_enabled=p["learning.enabled"], planning_frame=p["frame_id"],
                                   tool_frame=self.tool_frame)
         self.pipeline = Pipeline(self.robot, options, self.world_model, self.store, self.experience,
-                                 self._current_state, self._log)
+                                 self._current_state, self._log, roadmap_writer=self.roadmap_writer)
 
         self._goals = 0
         self._goal_lock = threading.Lock()
@@ -221,6 +225,11 @@ class PlannerNode(Node):
             self._roadmap_shown = None
             self.publish_roadmap()
             self.create_timer(1.0, self.publish_roadmap, callback_group=self.admin_group)
+        if p["experience_url"].strip():   # the fleet stores' state on /diagnostics
+            from diagnostic_msgs.msg import DiagnosticArray
+
+            self.diagnostics_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
+            self.create_timer(1.0, self.publish_diagnostics, callback_group=self.admin_group)
         self.front_ends = [AastarFrontEnd(self)]
         self.world_model.add_listener(self._on_world_change)
         if p["moveit.enabled"]:
@@ -291,9 +300,9 @@ class PlannerNode(Node):
 
     # -- what the front ends share -----------------------------------------------------------------------------------
 
-    def _current_state(self, max_age_s: float) -> CurrentState:
+    def _current_state(self, max_age_s: float, wait_s: float = 0.0) -> CurrentState:
         try:
-            current = self.joint_states.current(max_age_s)
+            current = self.joint_states.current(max_age_s, wait_s)
         except StaleStateError as exc:
             raise Refused(codes.ROBOT_STATE_STALE, str(exc)) from None
         return CurrentState(current.q, current.stamp_msg)
@@ -330,13 +339,26 @@ class PlannerNode(Node):
         """Call `listener(outcome, trajectory message)` after every plan that has a trajectory (DisplayTrajectory)."""
         self._answer_listeners.append(listener)
 
-    def answered(self, outcome: PlanOutcome, trajectory: JointTrajectory | None) -> None:
-        """After a plan's answer is built: publish its trajectory, then log and draw it after the answer has left."""
+    def answered(self, outcome: PlanOutcome, trajectory: JointTrajectory | None, began: float | None = None) -> None:
+        """After a plan's answer is built: publish its trajectory, then log and draw it after the answer has left.
+
+        began: perf_counter() when the service callback began; the log line's "callback" is the time from then
+        to the end of this call (the rest of the round trip is rclpy's and the transport's).
+        """
         if trajectory is None:
+            # A refused plan logs its code, its reason and its phases too (after the answer, as an answered one).
+            if began is not None:
+                outcome.timings["callback"] = time.perf_counter() - began
+            timings = ", ".join(f"{k} {v * 1e3:.1f}" for k, v in outcome.timings.items())
+            self._after_answer.submit(f"plan: {code_name(outcome.code)}: {outcome.message}; ms: {timings}", None)
             return
+        mark = time.perf_counter()
         self.trajectory_pub.publish(trajectory)
         for listener in self._answer_listeners:
             listener(outcome, trajectory)
+        outcome.timings["publish"] = time.perf_counter() - mark
+        if began is not None:
+            outcome.timings["callback"] = time.perf_counter() - began
         traj = outcome.trajectory
         timings = ", ".join(f"{k} {v * 1e3:.1f}" for k, v in outcome.timings.items())
         self._after_answer.submit(
@@ -385,6 +407,8 @@ class PlannerNode(Node):
         for front_end in self.front_ends:
             front_end.destroy()
         self.store.close()
+        if self.roadmap_writer is not None:
+            self.roadmap_writer.close()
         if self.experience is not None:
             self.experience.store.close()
         shutil.rmtree(self.mesh_dir, ignore_errors=True)
@@ -420,6 +444,29 @@ class PlannerNode(Node):
 
     # -- the roadmap -------------------------------------------------------------------------------------------------
 
+    def _open_matrix(self, p, initial, rule):
+        """The learned matrix: in the fleet's database when experience_url is set (versioned), else the file."""
+        url = p["experience_url"].strip()
+        if not url:
+            return MatrixStore(self.matrix_file, initial, rule, log=self._log)
+        if not is_database_url(url):   # the value itself is not repeated: it may hold a password
+            raise ConfigError("experience_url must be a postgresql:// URL, or empty for the SQLite file")
+        from ..pipeline.pg_matrix_store import PostgresMatrixStore
+
+        try:
+            return PostgresMatrixStore(url, self.robot.name, initial, rule, log=self._log,
+                                       db_timeout_s=p["experience.db_timeout"], poll_s=p["experience.poll_interval"],
+                                       spool=self._fleet_spool(p).with_suffix(".matrix.jsonl"))
+        except (RoadmapStoreError, ValueError) as exc:
+            raise ConfigError(f"experience_url: {exc}") from exc
+
+    def _fleet_spool(self, p) -> Path:
+        """The fleet store's spool of queued paths (experience.spool, else beside the matrix file); the matrix's
+        spool (.matrix.jsonl) and the roadmap's local copy (.copy.npz) are beside it."""
+        beside = roadmap_file_beside(self.matrix_file)
+        return Path(os.path.expanduser(p["experience.spool"])) if p["experience.spool"] else \
+            beside.with_name(beside.stem + "_spool.jsonl")
+
     def _open_roadmap(self, p) -> Experience | None:
         """Open the roadmap store (experience_url's database, else beside the matrix file unless roadmap.file names
         one), or None when disabled."""
@@ -436,15 +483,32 @@ class PlannerNode(Node):
         if url:
             if not is_database_url(url):   # the value itself is not repeated: it may hold a password
                 raise ConfigError("experience_url must be a postgresql:// URL, or empty for the SQLite file")
+            from ..experience.fleet import FleetRoadmapStore   # psycopg only in the fleet mode
+
+            spool = self._fleet_spool(p)
             try:
-                return Experience(open_roadmap_store(url, self.robot.name, self.names, options, log=self._log))
-            except RoadmapStoreError as exc:
+                return Experience(FleetRoadmapStore(url, self.robot.name, self.names, options, log=self._log,
+                                                    spool=spool, db_timeout_s=p["experience.db_timeout"],
+                                                    poll_s=p["experience.poll_interval"],
+                                                    copy_file=spool.with_suffix(".copy.npz")))
+            except (RoadmapStoreError, ValueError) as exc:
                 raise ConfigError(f"experience_url: {exc}") from exc
         try:
             store = RoadmapStore(path, self.robot.name, self.names, options, log=self._log)
         except (RoadmapStoreError, sqlite3.Error) as exc:
             raise ConfigError(f"roadmap.file: cannot open {path}: {exc}") from exc
         return Experience(store)
+
+    def publish_diagnostics(self) -> None:
+        """Publish the fleet stores' state (OK, or WARN while the server is away) on /diagnostics."""
+        from .fleet_diagnostics import fleet_diagnostics
+
+        try:
+            self.diagnostics_pub.publish(fleet_diagnostics(
+                self.get_fully_qualified_name(), self.experience.store if self.experience is not None else None,
+                self.store, self.get_clock().now().to_msg()))
+        except Exception as exc:  # noqa: BLE001 - a timer callback: an escaping exception would stop the executor
+            self.get_logger().error(f"diagnostics failed: {type(exc).__name__}: {exc}")
 
     def publish_roadmap(self) -> None:
         """Publish the roadmap's markers when it changed (here or in another process sharing the file)."""
@@ -462,38 +526,16 @@ class PlannerNode(Node):
 
 
 def main(args=None) -> int:
-    """Run the node until SIGINT or SIGTERM; stop within a second, also while plans run."""
-    from .ros_env import local_ros_defaults
+    """Run the node until SIGINT or SIGTERM; stop within a second, also while plans run.
 
-    local_ros_defaults()
-    # Our own handlers for both signals (rclpy's would shut the context down under the running plans): the first
-    # signal cancels every plan in flight and ends the spin loop, which then shuts down in order.
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    stop = threading.Event()
-    state = {"node": None}
+    The first signal cancels every plan in flight and ends the spin loop, which then shuts down in order.
+    """
+    from .ros_env import spin_until_signal
 
-    def on_signal(signum, frame):
-        stop.set()
-        if state["node"] is None:
-            raise KeyboardInterrupt   # still starting up: abandon the start-up
-        state["node"].request_stop()
-
-    signal.signal(signal.SIGINT, on_signal)
-    signal.signal(signal.SIGTERM, on_signal)
-    code = 0
-    executor = None
-    try:
-        state["node"] = PlannerNode()
-        executor = MultiThreadedExecutor(num_threads=state["node"].executor_threads)
-        executor.add_node(state["node"])
-        while not stop.is_set() and rclpy.ok():
-            executor.spin_once(timeout_sec=0.1)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except (ConfigError, RobotError, SceneError, ValueError, OSError) as exc:
-        print(f"{NODE_NAME}: cannot start: {exc}", file=sys.stderr)
-        code = 1
-    return _shut_down(state["node"], executor, code)
+    node, executor, code = spin_until_signal(
+        args, PlannerNode, lambda node: node.executor_threads,
+        (ConfigError, RobotError, SceneError, ValueError, OSError), NODE_NAME, on_signal=lambda node: node.request_stop())
+    return _shut_down(node, executor, code)
 
 
 def _shut_down(node: PlannerNode | None, executor, code: int) -> int:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
+from typing import Any, Callable
 
 
 def domain_id_from_env() -> int:
@@ -22,3 +23,54 @@ def local_ros_defaults(log_dir: str | os.PathLike | None = None) -> None:
         folder = Path(log_dir) if log_dir is not None else Path.cwd() / "runs" / "ros_log"
         folder.mkdir(parents=True, exist_ok=True)
         os.environ["ROS_LOG_DIR"] = str(folder)
+
+
+def spin_until_signal(args, make_node: Callable[[], Any], threads: Callable[[Any], int],
+                      start_errors: tuple[type[BaseException], ...], name: str,
+                      on_signal: Callable[[Any], None] = lambda node: None) -> tuple[Any, Any, int]:
+    """Start ROS, build the node and spin it until the first SIGINT or SIGTERM; return (node, executor, exit code).
+
+    rclpy's own signal handlers are off: they would shut the context down under the callbacks still running.
+    Ours end the spin loop (and call on_signal(node), e.g. to cancel what runs), so the caller shuts down in its
+    own order. A signal during start-up abandons it (node None). An exception of start_errors while building the
+    node is printed as "<name>: cannot start: ..." with exit code 1. threads(node): the executor's threads.
+    """
+    import signal
+    import sys
+    import threading
+    import time
+
+    import rclpy
+    from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+    from rclpy.signals import SignalHandlerOptions
+
+    local_ros_defaults()
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    stop = threading.Event()
+    state: dict[str, Any] = {"node": None}
+
+    def handler(signum, frame):
+        stop.set()
+        if state["node"] is None:
+            raise KeyboardInterrupt   # still starting up: abandon the start-up
+        on_signal(state["node"])
+
+    signal.signal(signal.SIGINT, handler)
+    signal.signal(signal.SIGTERM, handler)
+    code, executor = 0, None
+    try:
+        state["node"] = make_node()
+        executor = MultiThreadedExecutor(num_threads=threads(state["node"]))
+        executor.add_node(state["node"])
+        while not stop.is_set() and rclpy.ok():
+            executor.spin_once(timeout_sec=0.1)
+            # Let go of the GIL for a moment: a callback spin_once has just handed to a pool thread (a request)
+            # starts now instead of after the executor has rebuilt its wait set, ~0.5 ms of Python with the
+            # node's entities (docs/tuning.md, "A request's fixed cost").
+            time.sleep(0)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except start_errors as exc:
+        print(f"{name}: cannot start: {exc}", file=sys.stderr)
+        code = 1
+    return state["node"], executor, code

@@ -1,4 +1,5 @@
-"""Helpers of the node tests: a ROS context per test module (own domain), nodes spun in a thread, service calls."""
+"""Helpers of the node tests: a ROS context per test module (own domain), nodes spun in a thread, service calls,
+and the module fixtures several test modules share (a planner of their own, the robot model, a MoveIt cell)."""
 
 from __future__ import annotations
 
@@ -6,6 +7,8 @@ import os
 import threading
 import time
 import zlib
+
+import pytest
 
 
 # Joint names of the manutec r2 in planning order.
@@ -92,6 +95,92 @@ class RosHarness:
         self.executor.shutdown()
         self.client_node.destroy_node()
         rclpy.try_shutdown(context=self.context)
+
+
+def planner_fixture(namespace: str, srv_type, service: str):
+    """Return a module fixture: a planner in `namespace` on the free cell (timeout 5 s, a matrix file of its own)
+    and a client of its service `service` (of type `srv_type`), as (node, client)."""
+
+    @pytest.fixture(scope="module", name="planner")
+    def planner(ros, tmp_path_factory):
+        node = ros.start_planner(namespace=namespace, scene_file="free.yaml", timeout=5.0,
+                                 matrix_file=str(tmp_path_factory.mktemp(namespace) / "matrix.json"))
+        return node, ros.client(srv_type, f"/{namespace}/aastar_planner/{service}")
+
+    return planner
+
+
+def robot_fixture():
+    """Return a module fixture: the manutec r2's RobotModel."""
+
+    @pytest.fixture(scope="module", name="robot")
+    def robot():
+        from aastar_ros.robot.model import RobotModel
+
+        return RobotModel.manutec_r2()
+
+    return robot
+
+
+TOOL = "load_point"
+GROUP = "manipulator"
+
+
+def moveit_cell_fixture(user_name: str, parameters: dict | None = None):
+    """Return a module fixture: the planner as move_group (free cell, learning off, plus `parameters`), the mock
+    controller at EASY_START, and a pymoveit2 MoveIt2 on its own node `user_name`, as
+    (planner, controller, moveit2, user node)."""
+
+    @pytest.fixture(scope="module", name="cell")
+    def cell(ros):
+        import rclpy
+        from rclpy.callback_groups import ReentrantCallbackGroup
+        from rclpy.parameter import Parameter
+
+        from aastar_ros.node.mock_controller import MockController
+        from aastar_ros.node.pick_place import moveit2_class
+        from aastar_ros.node.planner_node import PlannerNode
+
+        controller = MockController(context=ros.context, parameter_overrides=[
+            Parameter("initial_positions", value=list(EASY_START))])
+        ros.executor.add_node(controller)
+        values = {"scene_file": "free.yaml", "learning.enabled": False, **(parameters or {})}
+        planner = PlannerNode(context=ros.context, cli_args=["--ros-args", "-r", "__node:=move_group"],
+                              parameter_overrides=[Parameter(name, value=value) for name, value in values.items()])
+        ros.executor.add_node(planner)
+        ros.nodes.append(planner)
+        user = rclpy.create_node(user_name, context=ros.context)
+        ros.executor.add_node(user)
+        moveit2 = moveit2_class()(node=user, joint_names=list(JOINTS), base_link_name="base_link",
+                                    end_effector_name=TOOL, group_name=GROUP,
+                                    callback_group=ReentrantCallbackGroup())
+        assert wait_for(lambda: moveit2.joint_state is not None, timeout=10.0), "no /joint_states reached pymoveit2"
+        yield planner, controller, moveit2, user
+        ros.executor.remove_node(controller)
+        controller.destroy_node()
+        ros.executor.remove_node(user)
+        user.destroy_node()
+
+    return cell
+
+
+def arrived(controller, goal, tolerance: float = 0.01, timeout: float = 20.0) -> bool:
+    """Wait until the mock controller stands within `tolerance` [rad] of `goal` on every joint."""
+    import numpy as np
+
+    return wait_for(lambda: float(np.max(np.abs(controller.positions() - np.asarray(goal)))) < tolerance,
+                    timeout=timeout, period=0.05)
+
+
+def go_home(moveit2, controller) -> None:
+    """Bring the robot back to EASY_START through pymoveit2, so each test starts from there."""
+    import numpy as np
+
+    if float(np.max(np.abs(controller.positions() - np.asarray(EASY_START)))) < 0.005:
+        return
+    moveit2.move_to_configuration(list(EASY_START))
+    assert moveit2.wait_until_executed(timeout_sec=30.0)
+    assert arrived(controller, EASY_START)
 
 
 def plan_request(start=EASY_START, goal=EASY_GOAL, learn=False, timeout=5.0, names=JOINTS):

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import threading
 import time
+from contextlib import contextmanager
 
 import numpy as np
 import pytest
@@ -89,6 +90,18 @@ def arm(ros):
     return controller, host
 
 
+@contextmanager
+def no_time_bound(host, margin_s: float = 10.0):
+    """Widen MoveIt's duration bound (duration x 1.2 + 0.5 s), which a loaded machine misses for short moves, for
+    tests about something else; the timeout itself is tested below."""
+    kept = host.execution.goal_duration_margin
+    host.execution.goal_duration_margin = margin_s
+    try:
+        yield
+    finally:
+        host.execution.goal_duration_margin = kept
+
+
 def move_from(q0, delta, duration):
     """A cubic move from q0 by delta [rad] over duration [s], at rest at both ends, through its middle point."""
     q0 = np.asarray(q0, dtype=float)
@@ -101,12 +114,8 @@ def test_a_trajectory_is_executed_from_an_executor_thread_and_the_robot_arrives(
     controller, host = arm
     q0 = host.current()
     delta = np.array([0.3, -0.2, 0.1, 0.4, -0.3, 0.2])
-    # MoveIt's bound (0.6 s x 1.2 + 0.5 s) is tight on a loaded machine; this test is about arriving, not timing.
-    host.execution.goal_duration_margin = 10.0
-    try:
+    with no_time_bound(host):    # this test is about arriving, not timing
         outcome, states = host.execute_in_executor(move_from(q0, delta, 0.6))
-    finally:
-        host.execution.goal_duration_margin = 0.5
     assert outcome.code == codes.SUCCESS and outcome.ok, outcome.message
     assert states == ["MONITOR"]
     assert wait_for(lambda: np.max(np.abs(host.current() - (q0 + delta))) <= 0.01, 2.0), host.current()
@@ -125,7 +134,8 @@ def test_refused_when_the_robot_is_away_from_the_start_naming_the_joint(arm):
     assert controller.goals_received == goals             # nothing was sent
     # Within the tolerance (0.01 rad) it goes.
     start[2] = q0[2] + 0.005
-    outcome, _ = host.execute_in_executor(move_from(start, np.zeros(6), 0.2))
+    with no_time_bound(host):    # this test is about the start check, not timing
+        outcome, _ = host.execute_in_executor(move_from(start, np.zeros(6), 0.2))
     assert outcome.ok, outcome.message
 
 

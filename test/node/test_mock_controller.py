@@ -68,7 +68,7 @@ class StateLog:
 @pytest.fixture(scope="module")
 def arm(ros):
     from control_msgs.action import FollowJointTrajectory
-    from rclpy.action import ActionClient
+    from aastar_ros.node.client import action_client
     from rclpy.parameter import Parameter
 
     from aastar_ros.node.mock_controller import MockController
@@ -77,7 +77,7 @@ def arm(ros):
                           parameter_overrides=[Parameter("initial_positions", value=list(INITIAL))])
     ros.executor.add_node(node)
     ros.nodes.append(node)
-    client = ActionClient(ros.client_node, FollowJointTrajectory, ACTION)
+    client = action_client(ros.client_node, FollowJointTrajectory, ACTION)
     assert client.wait_for_server(timeout_sec=10.0), f"{ACTION} did not appear"
     log = StateLog(ros)
     assert wait_for(lambda: log.latest() is not None, 5.0), "no /joint_states"
@@ -234,7 +234,7 @@ def test_the_command_stops_on_a_signal_answering_the_running_goal(ros, signum):
 
     from action_msgs.msg import GoalStatus
     from control_msgs.action import FollowJointTrajectory
-    from rclpy.action import ActionClient
+    from aastar_ros.node.client import action_client
 
     namespace = f"/cmd_{signum.lower()}"
     env = dict(os.environ, ROS_DOMAIN_ID=str(ros.domain_id))
@@ -242,7 +242,7 @@ def test_the_command_stops_on_a_signal_answering_the_running_goal(ros, signum):
                              "--ros-args", "-r", f"__ns:={namespace}"], env=env, stdout=subprocess.PIPE,
                             stderr=subprocess.STDOUT, text=True)
     try:
-        client = ActionClient(ros.client_node, FollowJointTrajectory,
+        client = action_client(ros.client_node, FollowJointTrajectory,
                               f"{namespace}/joint_trajectory_controller/follow_joint_trajectory")
         assert client.wait_for_server(timeout_sec=15.0), "the command's action did not appear"
         call = ActionCall(client, goal(trajectory_msg(JOINTS, [5.0], [np.full(6, 0.5)])))

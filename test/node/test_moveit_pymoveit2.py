@@ -1,4 +1,8 @@
-"""pymoveit2 5.0.0, unchanged, drives the planner node as move_group over DDS, with the mock controller executing.
+"""pymoveit2 5.0.0 drives the planner node as move_group over DDS, with the mock controller executing.
+
+pymoveit2 runs unchanged but for its two action clients, which node/pick_place.py's moveit2_class builds with
+node/client.py's action_client: rclpy 7.1.6's ActionClient can drop a goal or result response (ros2/rclpy#1123,
+test_action_responses.py), which made these tests fail now and then for a reason that is not the node's.
 
 The loop a MoveIt user runs: joint and pose goals planned and executed (the robot arrives: /joint_states of the
 mock controller), plan() then execute(), a collision box across the path avoided, compute_ik/compute_fk, cancel
@@ -14,58 +18,15 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from node_harness import EASY_GOAL, EASY_START, JOINTS, wait_for
+from node_harness import (EASY_GOAL, EASY_START, GROUP, JOINTS, TOOL, arrived, go_home, moveit_cell_fixture,
+                          wait_for)
 
 pymoveit2 = pytest.importorskip("pymoveit2")
+from aastar_ros.node.pick_place import moveit2_class  # noqa: E402 - after the skip: it needs pymoveit2
 
-TOOL = "load_point"
-GROUP = "manipulator"
-
-
-@pytest.fixture(scope="module")
-def cell(ros):
-    """The planner as move_group, the mock controller at EASY_START, and a pymoveit2 MoveIt2 on its own node."""
-    import rclpy
-    from rclpy.callback_groups import ReentrantCallbackGroup
-    from rclpy.parameter import Parameter
-
-    from aastar_ros.node.mock_controller import MockController
-    from aastar_ros.node.planner_node import PlannerNode
-
-    controller = MockController(context=ros.context, parameter_overrides=[
-        Parameter("initial_positions", value=list(EASY_START))])
-    ros.executor.add_node(controller)
-    planner = PlannerNode(context=ros.context, cli_args=["--ros-args", "-r", "__node:=move_group"],
-                          parameter_overrides=[Parameter("scene_file", value="free.yaml"),
-                                               Parameter("roadmap.enabled", value=False),
-                                               Parameter("learning.enabled", value=False)])
-    ros.executor.add_node(planner)
-    ros.nodes.append(planner)
-    user = rclpy.create_node("pymoveit2_user", context=ros.context)
-    ros.executor.add_node(user)
-    moveit2 = pymoveit2.MoveIt2(node=user, joint_names=list(JOINTS), base_link_name="base_link",
-                                end_effector_name=TOOL, group_name=GROUP,
-                                callback_group=ReentrantCallbackGroup())
-    assert wait_for(lambda: moveit2.joint_state is not None, timeout=10.0), "no /joint_states reached pymoveit2"
-    yield planner, controller, moveit2, user
-    ros.executor.remove_node(controller)
-    controller.destroy_node()
-    ros.executor.remove_node(user)
-    user.destroy_node()
-
-
-def _arrived(controller, goal, tolerance=0.01, timeout=20.0) -> bool:
-    return wait_for(lambda: float(np.max(np.abs(controller.positions() - np.asarray(goal)))) < tolerance,
-                    timeout=timeout, period=0.05)
-
-
-def _go_home(moveit2, controller):
-    """Bring the robot back to EASY_START through pymoveit2, so each test starts from there."""
-    if float(np.max(np.abs(controller.positions() - np.asarray(EASY_START)))) < 0.005:
-        return
-    moveit2.move_to_configuration(list(EASY_START))
-    assert moveit2.wait_until_executed(timeout_sec=30.0)
-    assert _arrived(controller, EASY_START)
+#: The planner as move_group (roadmap off), the mock controller at EASY_START, and a pymoveit2 MoveIt2 on its own
+#: node.
+cell = moveit_cell_fixture("pymoveit2_user", {"roadmap.enabled": False})
 
 
 def test_the_node_offers_the_robot_description_parameters_pymoveit2_reads(cell, ros):
@@ -86,26 +47,26 @@ def test_the_node_offers_the_robot_description_parameters_pymoveit2_reads(cell, 
 
 def test_move_to_a_joint_goal_through_the_mock_controller(cell):
     planner, controller, moveit2, _ = cell
-    _go_home(moveit2, controller)
+    go_home(moveit2, controller)
     moveit2.move_to_configuration(list(EASY_GOAL))
     assert moveit2.wait_until_executed(timeout_sec=30.0)
-    assert _arrived(controller, EASY_GOAL), f"the robot stands at {controller.positions()}, not at the goal"
+    assert arrived(controller, EASY_GOAL), f"the robot stands at {controller.positions()}, not at the goal"
 
 
 def test_plan_then_execute(cell):
     planner, controller, moveit2, _ = cell
-    _go_home(moveit2, controller)
+    go_home(moveit2, controller)
     trajectory = moveit2.plan(joint_positions=list(EASY_GOAL))
     assert trajectory is not None and len(trajectory.points) >= 2
     assert np.allclose(trajectory.points[0].positions, EASY_START, atol=0.01)
     assert moveit2.execute(trajectory)
     assert moveit2.wait_until_executed(timeout_sec=30.0)
-    assert _arrived(controller, EASY_GOAL)
+    assert arrived(controller, EASY_GOAL)
 
 
 def test_move_to_a_pose_goal_reaches_the_pose(cell):
     planner, controller, moveit2, _ = cell
-    _go_home(moveit2, controller)
+    go_home(moveit2, controller)
     target = planner.robot.frame_placement(np.array(EASY_GOAL), TOOL)
     quat = pin.Quaternion(target.rotation)
     moveit2.move_to_pose(position=tuple(float(v) for v in target.translation),
@@ -142,7 +103,7 @@ def test_a_collision_box_across_the_path_is_avoided(cell):
     from aastar_ros.robot.trajectory import Trajectory, verify_trajectory  # noqa: F401 - the replay check below
 
     planner, controller, moveit2, _ = cell
-    _go_home(moveit2, controller)
+    go_home(moveit2, controller)
     robot = planner.robot
     middle = robot.frame_placement((np.array(EASY_START) + np.array(EASY_GOAL)) / 2, TOOL).translation
     moveit2.add_collision_box(id="crate", size=(0.12, 0.12, 0.12), position=tuple(float(v) for v in middle),
@@ -166,7 +127,7 @@ def test_a_collision_box_across_the_path_is_avoided(cell):
 
 def test_cancel_during_execution_stops_the_robot(cell):
     planner, controller, moveit2, _ = cell
-    _go_home(moveit2, controller)
+    go_home(moveit2, controller)
     far = np.array(EASY_START) + np.array([1.2, 0.0, 0.0, 0.0, 0.0, 0.0])
     moveit2.move_to_configuration(list(far))
     assert wait_for(lambda: float(np.max(np.abs(controller.positions() - np.asarray(EASY_START)))) > 0.02,
@@ -217,14 +178,14 @@ def test_move_action_plans_and_executes(cell):
     from rclpy.callback_groups import ReentrantCallbackGroup
 
     planner, controller, moveit2, user = cell
-    _go_home(moveit2, controller)
-    through_action = pymoveit2.MoveIt2(node=user, joint_names=list(JOINTS), base_link_name="base_link",
+    go_home(moveit2, controller)
+    through_action = moveit2_class()(node=user, joint_names=list(JOINTS), base_link_name="base_link",
                                        end_effector_name=TOOL, group_name=GROUP, use_move_group_action=True,
                                        callback_group=ReentrantCallbackGroup())
     assert wait_for(lambda: through_action.joint_state is not None, timeout=10.0)
     through_action.move_to_configuration(list(EASY_GOAL))
     assert through_action.wait_until_executed(timeout_sec=30.0)
-    assert _arrived(controller, EASY_GOAL)
+    assert arrived(controller, EASY_GOAL)
 
 
 def test_a_move_action_scene_diff_holds_for_that_goal_only(cell, ros):
@@ -232,7 +193,7 @@ def test_a_move_action_scene_diff_holds_for_that_goal_only(cell, ros):
     from geometry_msgs.msg import Pose
     from moveit_msgs.action import MoveGroup
     from moveit_msgs.msg import CollisionObject, Constraints, JointConstraint, MoveItErrorCodes
-    from rclpy.action import ActionClient
+    from aastar_ros.node.client import action_client
     from shape_msgs.msg import SolidPrimitive
 
     from aastar_ros.robot.checker import CollisionChecker
@@ -261,7 +222,7 @@ def test_a_move_action_scene_diff_holds_for_that_goal_only(cell, ros):
     box.primitive_poses.append(pose)
     goal.planning_options.planning_scene_diff.world.collision_objects.append(box)
 
-    client = ActionClient(ros.client_node, MoveGroup, "/move_action")
+    client = action_client(ros.client_node, MoveGroup, "/move_action")
     ros.keep(client)
     assert client.wait_for_server(timeout_sec=10.0)
     call = ActionCall(client, goal)
@@ -283,7 +244,7 @@ def test_display_planned_path_carries_every_plan(cell, ros):
     from moveit_msgs.msg import DisplayTrajectory
 
     planner, controller, moveit2, _ = cell
-    _go_home(moveit2, controller)
+    go_home(moveit2, controller)
     seen = []
     sub = ros.client_node.create_subscription(DisplayTrajectory, "/display_planned_path", seen.append, 10)
     ros.keep(sub)
@@ -302,17 +263,17 @@ def test_a_stop_event_stops_the_execution(cell, ros):
     """trajectory_execution_event "stop": the controller's goal is canceled, the execution answers PREEMPTED."""
     from moveit_msgs.action import ExecuteTrajectory
     from moveit_msgs.msg import MoveItErrorCodes, RobotTrajectory
-    from rclpy.action import ActionClient
+    from aastar_ros.node.client import action_client
     from std_msgs.msg import String
 
     from node_harness import ActionCall
 
     planner, controller, moveit2, _ = cell
-    _go_home(moveit2, controller)
+    go_home(moveit2, controller)
     far = np.array(EASY_START) + np.array([1.2, 0.0, 0.0, 0.0, 0.0, 0.0])
     trajectory = moveit2.plan(joint_positions=list(far))
     assert trajectory is not None
-    client = ActionClient(ros.client_node, ExecuteTrajectory, "/execute_trajectory")
+    client = action_client(ros.client_node, ExecuteTrajectory, "/execute_trajectory")
     events = ros.client_node.create_publisher(String, "/trajectory_execution_event", 10)
     ros.keep(client)
     ros.keep(events)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import threading
 import time
 
 import numpy as np
@@ -93,10 +94,33 @@ def test_a_joint_state_older_than_the_limit_is_refused(ros, planner):
     response = ros.call(client, _empty_start())
     assert response.error_code == R.ROBOT_STATE_STALE, response.message
     assert "s old" in response.message and "joint_state_max_age 1" in response.message
+    assert "waited 1 s" in response.message
     # Fresh again: planned from it.
     _publish_until_seen(ros, node, publisher, CURRENT)
     response = ros.call(client, _empty_start())
     assert response.error_code == R.SUCCESS and tuple(response.trajectory_start.position) == CURRENT
+
+
+def test_a_request_waits_for_a_joint_state_that_arrives_while_it_is_asked(ros, planner):
+    """As move_group, a request without a start waits up to joint_state_wait (1 s) for a current state."""
+    node, client, publisher, _logs = planner
+    _publish_until_seen(ros, node, publisher, EASY_START, age_s=3.0)   # only a stale one so far
+    stop = threading.Event()
+
+    def driver_starts():   # the robot's driver comes up while the request is on its way
+        time.sleep(0.2)
+        while not stop.is_set():
+            publisher.publish(_state(ros, CURRENT))
+            time.sleep(0.05)
+    thread = threading.Thread(target=driver_starts, daemon=True)
+    thread.start()
+    try:
+        response = ros.call(client, _empty_start())
+    finally:
+        stop.set()
+        thread.join()
+    assert response.error_code == R.SUCCESS, response.message
+    assert response.start_source == "joint_states" and tuple(response.trajectory_start.position) == CURRENT
 
 
 def test_an_unstamped_joint_state_ages_from_its_arrival(ros, planner):

@@ -15,22 +15,12 @@ from aastar_interfaces.srv import PlanToPose
 from aastar_ros.node.conversions import trajectory_arrays
 from aastar_ros.robot.checker import CollisionChecker
 from aastar_ros.robot.ik import IKOptions, IKSolver, pose_error
-from aastar_ros.robot.model import RobotModel
-from node_harness import EASY_GOAL, EASY_START, ActionCall, pose_request
+from node_harness import EASY_GOAL, EASY_START, ActionCall, planner_fixture, pose_request, robot_fixture
 
 R = PlanToPose.Response
 
-
-@pytest.fixture(scope="module")
-def planner(ros, tmp_path_factory):
-    node = ros.start_planner(namespace="pose", scene_file="free.yaml", timeout=5.0,
-                             matrix_file=str(tmp_path_factory.mktemp("pose") / "matrix.json"))
-    return node, ros.client(PlanToPose, "/pose/aastar_planner/plan_to_pose")
-
-
-@pytest.fixture(scope="module")
-def robot():
-    return RobotModel.manutec_r2()
+planner = planner_fixture("pose", PlanToPose, "plan_to_pose")
+robot = robot_fixture()
 
 
 def _reached(robot, response, frame="load_point"):

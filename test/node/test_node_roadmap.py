@@ -75,14 +75,15 @@ def test_a_task_asked_again_is_answered_by_the_roadmap_shown_and_reset(ros, tmp_
     first = ros.call(client, plan_request(TASK.start, TASK.goal, learn=True, timeout=10.0))
     assert first.error_code == R.SUCCESS, first.message
     assert first.answered_by == "initial_matrix" and first.expansions > 0 and first.learning_step == 1
-    assert first.roadmap_nodes >= 2 and first.roadmap_edges >= 1 and "roadmap" in first.message
+    # The size is the roadmap's before this path: it is journaled and added after the answer.
+    assert (first.roadmap_nodes, first.roadmap_edges) == (0, 0) and "added after the answer" in first.message
     sound(first, contact, TASK.start, TASK.goal)
 
     again = ros.call(client, plan_request(TASK.start, TASK.goal, learn=True, timeout=10.0))
     assert again.error_code == R.SUCCESS, again.message
     assert again.answered_by == "roadmap" and again.matrix_used == "roadmap", again.message
     assert "answered by the roadmap" in again.message and again.learning_step == 1   # no search, no learning step
-    assert again.roadmap_nodes >= first.roadmap_nodes
+    assert again.roadmap_nodes >= 2 and again.roadmap_edges >= 1    # the first answer's path
     sound(again, contact, TASK.start, TASK.goal)
 
     # The markers follow the roadmap: one sphere per node, two line ends per edge.
@@ -131,7 +132,8 @@ def test_a_corrupt_roadmap_is_moved_aside_and_the_node_serves(ros, tmp_path):
     moved = node.experience.store.quarantined
     assert len(moved) == 1 and moved[0].read_bytes().startswith(b"\x00garbage")
     response = ros.call(ros.client(PlanPath, "/four/aastar_planner/plan"), plan_request(TASK.start, TASK.goal))
-    assert response.error_code == R.SUCCESS and response.roadmap_nodes >= 2
+    assert response.error_code == R.SUCCESS
+    assert wait_for(lambda: node.experience.store.snapshot().node_count >= 2, 5.0), "the path was not added"
     ros.stop_planner(node)
 
 

@@ -2,6 +2,7 @@
 
 Run the node as `aastar_planner --ros-args -r __node:=move_group` and MoveIt clients (pymoveit2, MoveItPy, RViz)
 find what they look for: plan_kinematic_path, move_action, execute_trajectory, compute_ik, compute_fk,
+compute_cartesian_path (cartesian.py),
 query_planner_interface, display_planned_path and trajectory_execution_event here; the planning scene's
 interfaces in scene.py; trajectories executed through a FollowJointTrajectory controller (node/execution.py).
 docs/moveit.md says what the node does with every field and what it refuses.
@@ -24,6 +25,7 @@ from ...pipeline import codes
 from ...pipeline.codes import Refused
 from ...robot.srdf import parse_srdf
 from ..jobs import Job
+from .cartesian import CartesianService
 from .kinematics import Kinematics
 from .requests import Planning, error_code, robot_state, robot_trajectory
 
@@ -58,6 +60,7 @@ class MoveItFrontEnd:
         self.planning = Planning(node, self.semantic)
         group = node.plan_group
         self.scene = SceneInterfaces(node)
+        self.planning.start_scene = self.scene.scene_with_start_state   # start_state.attached_collision_objects
         self.execution = TrajectoryExecution(node, node.params["controller_action"], group,
                                              start_tolerance=node.params[
                                                  "trajectory_execution.allowed_start_tolerance"],
@@ -66,6 +69,7 @@ class MoveItFrontEnd:
                                              goal_duration_margin=node.params[
                                                  "trajectory_execution.allowed_goal_duration_margin"])
         self.kinematics = Kinematics(node, self.planning)
+        self.cartesian = CartesianService(node, self.planning)
         node.create_service(GetMotionPlan, "plan_kinematic_path", self._on_plan, callback_group=group)
         node.create_service(QueryPlannerInterfaces, "query_planner_interface", self._on_query,
                             callback_group=node.admin_group)
@@ -94,9 +98,9 @@ class MoveItFrontEnd:
 
     # -- plan_kinematic_path -----------------------------------------------------------------------------------------
 
-    def plan(self, request, job, scene_change=None) -> tuple[object, object]:
+    def plan(self, request, job, scene_change=None, began: float | None = None) -> tuple[object, object]:
         """Plan a MotionPlanRequest (in the world changed by `scene_change` for it alone); return (outcome,
-        MotionPlanResponse)."""
+        MotionPlanResponse). began: perf_counter() when the service callback began (the log line's "callback")."""
         from moveit_msgs.msg import MotionPlanResponse
 
         group = {"name": request.group_name}
@@ -104,7 +108,10 @@ class MoveItFrontEnd:
         def build():
             plan_request = self.planning.plan_request(request)
             group["name"] = self.planning.check_group(request.group_name)
-            return replace(plan_request, scene_change=scene_change)
+            own = plan_request.scene_change     # the start state's attached objects, on the goal's diff
+            if own is None or scene_change is None:
+                return replace(plan_request, scene_change=own or scene_change)
+            return replace(plan_request, scene_change=lambda scene: own(scene_change(scene)))
 
         outcome = self.pipeline.serve(build, job)
         response = MotionPlanResponse()
@@ -117,11 +124,13 @@ class MoveItFrontEnd:
         if outcome.ok:
             trajectory = self.node.trajectory_msg(outcome.trajectory)
             response.trajectory = robot_trajectory(trajectory)
-        self.node.answered(outcome, trajectory)
+        self.node.answered(outcome, trajectory, began)
         return outcome, response
 
     def _on_plan(self, request, response):
-        _, response.motion_plan_response = self.plan(request.motion_plan_request, Job(self.node.stopping))
+        began = time.perf_counter()
+        _, response.motion_plan_response = self.plan(request.motion_plan_request, Job(self.node.stopping),
+                                                     began=began)
         return response
 
     def _on_query(self, request, response):

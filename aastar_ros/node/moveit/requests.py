@@ -1,7 +1,9 @@
 """moveit_msgs requests into the pipeline's PlanRequest, and the pipeline's answers into moveit_msgs.
 
-What the node cannot meet yet (path and trajectory constraints, visibility constraints, attached objects in a
-start state, multi-DOF joints, Cartesian speed limits) is refused with a message naming it, never ignored.
+What the node cannot meet yet (position constraints on the path, trajectory constraints, visibility constraints,
+multi-DOF joints, Cartesian speed limits) is refused with a message naming it, never ignored. Path constraints
+(orientation, joint) go into the PlanRequest (moveit/cartesian.py converts them). Attached objects in a start state
+hold for that request (scene.py: SceneInterfaces.scene_with_start_state).
 """
 
 from __future__ import annotations
@@ -52,8 +54,10 @@ def robot_trajectory(joint_trajectory) -> RobotTrajectory:
 class Planning:
     """Turn MotionPlanRequests into PlanRequests for one node (its robot, groups, frames and planner id)."""
 
-    def __init__(self, node, semantic):
+    def __init__(self, node, semantic, start_scene=None):
         self.node = node
+        # start_scene(state, q_of, scene) -> scene: a start state's attached objects on a scene (or None: refused)
+        self.start_scene = start_scene
         self.names = tuple(node.names)
         self.semantic = semantic
         self.planner_id = node.params["moveit.planner_id"]
@@ -95,9 +99,6 @@ class Planning:
 
     def start(self, state: RobotState) -> tuple[np.ndarray | None, tuple[tuple[int, float], ...]]:
         """Return (start or None for the current state, patch on the current state) of a RobotState."""
-        if state.attached_collision_objects:
-            raise Refused(codes.INVALID_ROBOT_STATE, "start_state.attached_collision_objects: attached objects are "
-                                                     "not supported yet")
         if len(state.multi_dof_joint_state.joint_names):
             raise Refused(codes.INVALID_ROBOT_STATE, "start_state.multi_dof_joint_state: the robot has no "
                                                      "multi-DOF joints")
@@ -271,10 +272,9 @@ class Planning:
             if not (math.isfinite(value) and 0.0 <= value <= 1.0):
                 raise Refused(codes.INVALID_REQUEST, f"{name} must be in [0, 1] (0 = the node's default), got "
                                                      f"{value}")
-        path = request.path_constraints
-        if path.joint_constraints or path.position_constraints or path.orientation_constraints \
-                or path.visibility_constraints:
-            raise Refused(codes.INVALID_GOAL_CONSTRAINTS, "path_constraints are not supported yet")
+        from .cartesian import path_requirements     # (it imports this module)
+
+        path = path_requirements(self.node, request.path_constraints, self.group_tip(group))
         if request.trajectory_constraints.constraints:
             raise Refused(codes.INVALID_GOAL_CONSTRAINTS, "trajectory_constraints are not supported")
         if request.reference_trajectories:
@@ -285,8 +285,34 @@ class Planning:
         joint_goals, pose_goals = self.goals(request.goal_constraints, self.group_tip(group))
         start, patch = self.start(request.start_state)
         return PlanRequest(start=start, start_patch=patch, joint_goals=joint_goals, pose_goals=pose_goals,
-                           timeout=timeout, velocity_scaling=request.max_velocity_scaling_factor,
-                           acceleration_scaling=request.max_acceleration_scaling_factor)
+                           path_constraints=path, timeout=timeout, velocity_scaling=request.max_velocity_scaling_factor,
+                           acceleration_scaling=request.max_acceleration_scaling_factor,
+                           scene_change=self.start_attached(request.start_state, start, patch))
+
+    def start_attached(self, state: RobotState, start, patch):
+        """Return the scene change of a start state's attached objects for this request (None without any)."""
+        if not len(state.attached_collision_objects):
+            return None
+        if self.start_scene is None:
+            raise Refused(codes.INVALID_ROBOT_STATE, "start_state.attached_collision_objects: no planning scene "
+                                                     "interfaces to read them with")
+        node = self.node
+
+        def q_of():
+            if start is not None:
+                return np.asarray(start, dtype=float)
+            q = np.array(node._current_state(node.params["joint_state_max_age"]).q, dtype=float)
+            for index, value in patch:
+                q[index] = value
+            return q
+
+        def change(scene):
+            try:
+                return self.start_scene(state, q_of, scene)
+            except (Refused, ValueError) as exc:     # MoveIt's code for a start state it cannot read
+                raise Refused(codes.INVALID_ROBOT_STATE, f"start_state.attached_collision_objects: {exc}") from None
+
+        return change
 
 
 def _pose(center, orientation):

@@ -9,19 +9,21 @@ shapes map to obstacles: scene_conversions.py.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import threading
 import traceback
 
 import numpy as np
 import pinocchio as pin
-from moveit_msgs.msg import (CollisionObject, ConstraintEvalResult, ContactInformation, PlanningScene,
-                             PlanningSceneComponents, RobotState)
+from moveit_msgs.msg import (AttachedCollisionObject, CollisionObject, ConstraintEvalResult, ContactInformation,
+                             PlanningScene, PlanningSceneComponents, RobotState)
 from moveit_msgs.srv import ApplyPlanningScene, GetPlanningScene, GetStateValidity
 
 from ...pipeline import codes
 from ...pipeline.codes import Refused
 from ...robot.errors import RobotError, SceneError
+from ...robot.scene import AttachedBody, UnknownLinkError, check_attached_links
 from ..joint_states import StaleStateError
 from . import scene_conversions as sc
 from .scene_conversions import ObjectError, WorldObject
@@ -52,6 +54,8 @@ class SceneInterfaces:
                                  callback_group=admin)
         node.create_subscription(PlanningScene, "planning_scene", self._on_planning_scene, 100,
                                  callback_group=admin)
+        node.create_subscription(AttachedCollisionObject, "attached_collision_object", self._on_attached_object,
+                                 100, callback_group=admin)
         node.create_service(GetPlanningScene, "get_planning_scene", self._on_get_planning_scene,
                             callback_group=reads)
         node.create_service(ApplyPlanningScene, "apply_planning_scene", self._on_apply_planning_scene,
@@ -84,41 +88,73 @@ class SceneInterfaces:
 
     def apply_collision_object(self, msg: CollisionObject) -> tuple[bool, str]:
         """Apply one collision object operation to the world; return (ok, what was done or why refused)."""
-        return self._change(lambda objects: self._operate(objects, msg), f"collision object {msg.id!r}")
+        return self._change(lambda objects, attached: self._operate(objects, msg), f"collision object {msg.id!r}")
+
+    def apply_attached_object(self, msg: AttachedCollisionObject) -> tuple[bool, str]:
+        """Attach or detach one object (MoveIt's AttachedCollisionObject); return (ok, what was done or why not)."""
+        return self._change(lambda objects, attached: self._operate_attached(objects, attached, msg, self._current_q),
+                            f"attached collision object {msg.object.id!r}")
 
     def apply_diff(self, msg: PlanningScene) -> tuple[bool, str]:
         """Apply a PlanningScene (a diff, or a full scene that replaces the world objects) to the world."""
         self._warn_unsupported(msg)
 
-        def change(objects):
+        def change(objects, attached):
             if not msg.is_diff:
                 objects.clear()
+                attached.clear()
             for co in msg.world.collision_objects:
                 self._operate(objects, co)
+            self._state_attached(objects, attached, msg.robot_state, self._current_q, "robot_state", world=True)
             return objects
 
         kind = "planning scene diff" if msg.is_diff else "planning scene"
-        return self._change(change, f"{kind} of {len(msg.world.collision_objects)} collision objects")
+        count = len(msg.robot_state.attached_collision_objects)
+        extra = f" and {count} attached objects" if count else ""
+        return self._change(change, f"{kind} of {len(msg.world.collision_objects)} collision objects{extra}")
 
     def scene_with_diff(self, msg: PlanningScene, scene):
         """Return `scene` with a PlanningScene applied, the world unchanged (a MoveGroup goal's diff, which
         move_group applies to that goal's planning only). Raise ValueError naming the fault."""
         self._warn_unsupported(msg)
         objects = {} if not msg.is_diff else {o.id: o for o in self._objects_of(scene)}
+        attached = {} if not msg.is_diff else {b.name: b for b in scene.attached}
         try:
             for co in msg.world.collision_objects:
                 self._operate(objects, co)
-            return sc.scene_of(objects.values(), scene.source)
+            self._state_attached(objects, attached, msg.robot_state, self._current_q, "robot_state", world=True)
+            return dataclasses.replace(sc.scene_of(objects.values(), scene.source), attached=tuple(attached.values()))
         except (ObjectError, SceneError, RobotError) as exc:
             raise ValueError(f"planning_scene_diff: {exc}") from None
 
+    def scene_with_start_state(self, state: RobotState, q_of, scene):
+        """Return `scene` with a request's start_state.attached_collision_objects (for that request only).
+
+        MoveIt's meaning for a start state: is_diff false with joint values replaces the attached bodies, ADD
+        attaches (given shapes, or the world object of that id moved onto the link), REMOVE drops the body. q_of()
+        returns the start [rad], where the links are for poses in their frames. Raise ValueError naming the fault.
+        """
+        objects = {o.id: o for o in self._objects_of(scene)}
+        attached = {b.name: b for b in scene.attached}
+        try:
+            self._state_attached(objects, attached, state, q_of, "start_state", world=False)
+            return dataclasses.replace(sc.scene_of(objects.values(), scene.source), attached=tuple(attached.values()))
+        except (ObjectError, SceneError, RobotError) as exc:
+            raise ValueError(str(exc)) from None
+
     def _change(self, edit, what: str) -> tuple[bool, str]:
-        """Run `edit(objects)` (an ordered dict id -> WorldObject, edited in place) as one world change."""
+        """Run `edit(objects, attached)` (ordered dicts id -> WorldObject, name -> AttachedBody, edited in place)
+        as one world change."""
         result = {}
 
         def change(scene):
-            objects = edit({o.id: o for o in self._objects_of(scene)})
-            new_scene = sc.scene_of(objects.values(), scene.source)
+            objects = {o.id: o for o in self._objects_of(scene)}
+            attached = {b.name: b for b in scene.attached}
+            edit(objects, attached)
+            new_scene = dataclasses.replace(sc.scene_of(objects.values(), scene.source),
+                                            attached=tuple(attached.values()))
+            if new_scene == scene:
+                new_scene = scene
             result["objects"] = self._pending = dict(objects)
             return new_scene
 
@@ -134,8 +170,109 @@ class SceneInterfaces:
         except Exception as exc:  # noqa: BLE001 - a subscription or service edge: nothing may escape
             self.node.get_logger().error(f"{what} failed unexpectedly: {traceback.format_exc()}")
             return False, f"{what} failed, the world is unchanged: internal error {type(exc).__name__}: {exc}"
-        count = len(result["objects"])
-        return True, f"{what} applied: {count} world object{'s' if count != 1 else ''}, scene version {world.version}"
+        count, bodies = len(result["objects"]), len(world.scene.attached)
+        return True, (f"{what} applied: {count} world object{'s' if count != 1 else ''}, {bodies} attached, scene "
+                      f"version {world.version}")
+
+    # -- attached objects --------------------------------------------------------------------------------------------
+
+    def _current_q(self):
+        node = self.node
+        try:
+            return node._current_state(node.params["joint_state_max_age"]).q
+        except Refused as exc:
+            raise ObjectError(f"needs the current joint state (where the links are): {exc}") from None
+
+    def _state_attached(self, objects, attached, state: RobotState, q_of, what: str, world: bool) -> None:
+        """Apply a RobotState's attached_collision_objects. world: a planning scene's robot state (REMOVE leaves
+        the body in the world); else a request's start state (REMOVE drops it, as a MoveIt start state does)."""
+        items = list(state.attached_collision_objects)
+        if not items:
+            return
+        has_joints = bool(len(state.joint_state.name) or len(state.multi_dof_joint_state.joint_names))
+        replace = not state.is_diff and (world or has_joints)
+        if replace:
+            attached.clear()     # a full robot state: its attached objects are all there are
+        for k, aco in enumerate(items):
+            label = f"{what}.attached_collision_objects[{k}]"
+            if replace and aco.object.operation != CollisionObject.ADD:
+                raise ObjectError(f"{label} ({aco.object.id!r}): {what}.is_diff is false, so only ADD is accepted "
+                                  f"(got {sc.OPERATIONS.get(aco.object.operation, aco.object.operation)})")
+            try:
+                self._operate_attached(objects, attached, aco, q_of, to_world=world)
+            except ObjectError as exc:
+                raise ObjectError(f"{label}: {exc}") from None
+
+    def _operate_attached(self, objects, attached, aco: AttachedCollisionObject, q_of, to_world: bool = True) -> None:
+        """Apply one AttachedCollisionObject in place (MoveIt's meaning); raise ObjectError naming the fault."""
+        msg, link = aco.object, aco.link_name
+        oid, op = msg.id, msg.operation
+        label = f"attached collision object {oid!r}"
+        robot = self.node.robot
+        links = robot.link_names()
+        if op == CollisionObject.REMOVE:
+            if not oid:
+                if link and link not in links:
+                    raise ObjectError(f"{label}: link_name {link!r} is not a link of robot {robot.name!r} "
+                                      f"({', '.join(links)})")
+                names = [n for n, b in attached.items() if not link or b.link == link]
+            elif oid not in attached:
+                raise ObjectError(f"{label}: REMOVE: no attached object of that id (attached: "
+                                  f"{', '.join(attached) or 'none'})")
+            elif link and attached[oid].link != link:
+                raise ObjectError(f"{label}: REMOVE: it is attached to {attached[oid].link!r}, not {link!r}")
+            else:
+                names = [oid]
+            q = q_of() if names and to_world else None
+            for name in names:
+                body = attached.pop(name)
+                if not to_world:
+                    continue
+                if name in objects:
+                    raise ObjectError(f"{label}: REMOVE: the world already has an object {name!r}, so the detached "
+                                      "body cannot be left there (remove that object first)")
+                objects[name] = sc.detached_object(body, robot.frame_placement(q, body.link))
+            return
+        if op not in (CollisionObject.ADD, CollisionObject.APPEND):
+            raise ObjectError(f"{label}: operation {sc.OPERATIONS.get(op, op)}: only ADD, APPEND and REMOVE apply to "
+                              "attached objects (as in MoveIt)")
+        if not oid:
+            raise ObjectError("an attached collision object has an empty object.id")
+        try:
+            check_attached_links(AttachedBody(oid, link, (), tuple(aco.touch_links)), robot)
+        except UnknownLinkError as exc:
+            where = "link_name" if exc.field == "link" else "touch_links:"
+            raise ObjectError(f"{label}: {where} {exc.link!r} {exc.why}") from None
+        link_pose = {}
+
+        def link_placement():
+            if "pose" not in link_pose:
+                link_pose["pose"] = robot.frame_placement(q_of(), link)
+            return link_pose["pose"]
+
+        has_shapes = bool(len(msg.primitives) or len(msg.meshes) or len(msg.planes))
+        if op == CollisionObject.ADD and not has_shapes:
+            if oid not in objects:
+                raise ObjectError(f"{label}: no shapes, and no world object of that id to attach (world objects: "
+                                  f"{', '.join(objects) or 'none'})")
+            obj = objects[oid].transformed(link_placement().inverse())
+        else:
+            def in_link(frame_id: str) -> pin.SE3:
+                frame = frame_id.lstrip("/")
+                if frame in ("", link):
+                    return pin.SE3.Identity()
+                return link_placement().inverse() * self._frame_pose(frame_id, q_of)
+
+            obj = sc.object_from_msg(msg, in_link, self.node.mesh_dir)
+        touch = tuple(dict.fromkeys(aco.touch_links))
+        if op == CollisionObject.APPEND and oid in attached:
+            existing = attached[oid]
+            if existing.link != link:
+                raise ObjectError(f"{label}: APPEND: it is attached to {existing.link!r}, not {link!r}")
+            obj = sc.appended(sc.body_object(existing), obj)
+            touch = tuple(dict.fromkeys(existing.touch_links + touch))
+        objects.pop(oid, None)       # the object moves from the world onto the link
+        attached[oid] = sc.attached_body(oid, link, obj, touch)
 
     def _operate(self, objects: dict[str, WorldObject], msg: CollisionObject) -> dict[str, WorldObject]:
         """Apply one operation to `objects` in place (MoveIt's meaning); raise ObjectError naming the fault."""
@@ -172,8 +309,9 @@ class SceneInterfaces:
                                          "yet)")
         return objects
 
-    def _frame_pose(self, frame_id: str) -> pin.SE3:
-        """Return a header frame's pose in the planning frame: a robot link is taken at the current joint state."""
+    def _frame_pose(self, frame_id: str, q_of=None) -> pin.SE3:
+        """Return a header frame's pose in the planning frame: a robot link is taken at the current joint state
+        (or at `q_of()`)."""
         node = self.node
         try:
             link = node.link_frame(frame_id)
@@ -181,6 +319,8 @@ class SceneInterfaces:
             raise ObjectError(str(exc)) from None
         if link is None:
             return pin.SE3.Identity()
+        if q_of is not None:
+            return node.robot.frame_placement(q_of(), link)
         try:
             q = node._current_state(node.params["joint_state_max_age"]).q
         except Refused as exc:
@@ -193,6 +333,10 @@ class SceneInterfaces:
     def _on_collision_object(self, msg: CollisionObject) -> None:
         ok, message = self.apply_collision_object(msg)
         self.node._log("info" if ok else "warn", f"collision_object: {message}")
+
+    def _on_attached_object(self, msg: AttachedCollisionObject) -> None:
+        ok, message = self.apply_attached_object(msg)
+        self.node._log("info" if ok else "warn", f"attached_collision_object: {message}")
 
     def _on_planning_scene(self, msg: PlanningScene) -> None:
         ok, message = self.apply_diff(msg)
@@ -207,8 +351,6 @@ class SceneInterfaces:
         """Name what of a PlanningScene the node ignores, once per kind (nothing is dropped silently)."""
         state = msg.robot_state
         ignored = [
-            ("attached", len(state.attached_collision_objects),
-             "robot_state.attached_collision_objects (attached objects are not supported yet)"),
             ("joints", len(state.joint_state.name) or len(state.multi_dof_joint_state.joint_names),
              "robot_state's joint values (the node takes the robot's state from joint_states)"),
             ("acm", len(msg.allowed_collision_matrix.entry_names),
@@ -238,6 +380,8 @@ class SceneInterfaces:
         stamp = node.get_clock().now().to_msg()
         if robot_state:
             msg.robot_state = self._current_robot_state()
+            msg.robot_state.attached_collision_objects = [sc.attached_object_msg(b, stamp)
+                                                          for b in scene.attached]
         if geometry or names:
             msg.world.collision_objects = [sc.collision_object_msg(o, self.frame_id, stamp, geometry)
                                            for o in self._objects_of(scene)]
@@ -355,9 +499,6 @@ class SceneInterfaces:
             known = ", ".join(sorted(g for g in self.accepted_groups() if g))
             raise Refused(codes.INVALID_GROUP_NAME, f"group_name {group!r} is not a group of the planned joints "
                                                     f"(groups: {known}; '' too)")
-        if len(request.robot_state.attached_collision_objects):
-            self._warn_once("validity-attached", "check_state_validity: robot_state.attached_collision_objects "
-                                                 "ignored (attached objects are not supported yet)")
         q = self.state_from_msg(request.robot_state)
         c = request.constraints
         other = [kind for kind, items in (("position_constraints", c.position_constraints),
@@ -381,6 +522,13 @@ class SceneInterfaces:
             results.append(ConstraintEvalResult(result=bool(met), distance=float(abs(value - jc.position))))
         response.constraint_result = results
         world, checker = node.world_model.checker()
+        if len(request.robot_state.attached_collision_objects):
+            try:
+                scene = self.scene_with_start_state(request.robot_state, lambda: q, world.scene)
+                checker = checker.with_scene(scene)
+            except (ValueError, SceneError) as exc:
+                raise Refused(_STATE, f"robot_state.attached_collision_objects: {exc}") from None
+            world = dataclasses.replace(world, scene=scene)
         why = node.robot.limit_violation(q)
         contacts = checker.contacts(q)
         stamp = node.get_clock().now().to_msg()
@@ -391,6 +539,8 @@ class SceneInterfaces:
 
     def _contact_msg(self, scene, contact, stamp) -> ContactInformation:
         msg = ContactInformation(contact_body_1=contact.body_1, body_type_1=ContactInformation.ROBOT_LINK)
+        if contact.attached_link is not None:
+            msg.body_type_1 = ContactInformation.ROBOT_ATTACHED
         msg.header.frame_id = self.frame_id
         msg.header.stamp = stamp
         if contact.obstacle:
@@ -398,6 +548,8 @@ class SceneInterfaces:
             msg.body_type_2 = ContactInformation.WORLD_OBJECT
         else:
             msg.contact_body_2, msg.body_type_2 = contact.body_2, ContactInformation.ROBOT_LINK
+            if contact.attached_link_2 is not None:
+                msg.body_type_2 = ContactInformation.ROBOT_ATTACHED
         if contact.point is not None:
             msg.position.x, msg.position.y, msg.position.z = contact.point
             msg.normal.x, msg.normal.y, msg.normal.z = contact.normal

@@ -27,7 +27,7 @@ from geometry_msgs.msg import Point, Pose
 from moveit_msgs.msg import CollisionObject
 from shape_msgs.msg import Mesh, MeshTriangle, SolidPrimitive
 
-from ...robot.scene import Obstacle, Scene
+from ...robot.scene import AttachedBody, Obstacle, Scene
 from ..conversions import ConversionError, mesh_obstacle, obstacle_from_msg, pose_to_se3
 
 #: Largest mesh a collision object may carry (triangles, vertices): bigger ones are refused with a message.
@@ -53,6 +53,11 @@ class WorldObject:
     def relative(self, obstacle: Obstacle) -> pin.SE3:
         """Return the pose of one of its obstacles relative to the object."""
         return self.pose.inverse() * obstacle.placement()
+
+    def transformed(self, transform: pin.SE3) -> "WorldObject":
+        """Return the object with its pose and its shapes' poses premultiplied by `transform` (a change of frame)."""
+        return WorldObject(self.id, transform * self.pose,
+                           tuple(_placed(o, transform * o.placement()) for o in self.obstacles))
 
     def moved(self, pose: pin.SE3) -> "WorldObject":
         """Return the object at `pose`, its shapes keeping their poses relative to it."""
@@ -262,4 +267,33 @@ def collision_object_msg(obj: WorldObject, frame_id: str, stamp, geometry: bool 
         else:
             msg.primitives.append(primitive_msg(o))
             msg.primitive_poses.append(pose_msg(obj.relative(o)))
+    return msg
+
+
+# -- attached objects ------------------------------------------------------------------------------------------------
+
+
+def attached_body(oid: str, link: str, obj: WorldObject, touch_links) -> AttachedBody:
+    """Return the AttachedBody of an object whose pose and shapes are in the link frame."""
+    rpy = pin.rpy.matrixToRpy(obj.pose.rotation)
+    return AttachedBody(oid, link, obj.obstacles, tuple(touch_links), tuple(float(v) for v in obj.pose.translation),
+                        tuple(float(v) for v in rpy))
+
+
+def body_object(body: AttachedBody) -> WorldObject:
+    """Return an attached body as an object in its link's frame (its own pose, its shapes posed relative to it)."""
+    return WorldObject(body.name, body.placement(), body.shapes)
+
+
+def detached_object(body: AttachedBody, link_pose: pin.SE3) -> WorldObject:
+    """Return the world object an attached body leaves where its link at `link_pose` puts it."""
+    return WorldObject(body.name, link_pose * body.placement(), body.in_world(link_pose))
+
+
+def attached_object_msg(body: AttachedBody, stamp, geometry: bool = True):
+    """Return an attached body as MoveIt's AttachedCollisionObject (an ADD in its link's frame)."""
+    from moveit_msgs.msg import AttachedCollisionObject
+
+    msg = AttachedCollisionObject(link_name=body.link, touch_links=list(body.touch_links))
+    msg.object = collision_object_msg(body_object(body), body.link, stamp, geometry)
     return msg
