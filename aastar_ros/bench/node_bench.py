@@ -42,7 +42,9 @@ class NodeClient:
 class NodeSession:
     """The planner node on one scene, started as a child process, and a connected ~/plan client."""
 
-    def __init__(self, client: NodeClient, scene_path: Path, matrix_file: Path, tag: str):
+    def __init__(self, client: NodeClient, scene_path: Path, matrix_file: Path, tag: str,
+                 roadmap_file: Path | None = None):
+        """roadmap_file: None = the roadmap off; else the node's roadmap there (a file of this run, emptied)."""
         from aastar_interfaces.srv import PlanPath
 
         from .. import paths
@@ -57,6 +59,12 @@ class NodeSession:
         ros_args = ["--params-file", str(paths.config_dir() / "aastar_planner.yaml"),
                     "-p", f"scene_file:={Path(scene_path).resolve()}", "-p", f"matrix_file:={matrix_file}",
                     "-p", "roadmap.enabled:=false"]
+        if roadmap_file is not None:
+            roadmap_file = Path(roadmap_file)
+            for stale in roadmap_file.parent.glob(roadmap_file.name + "*"):
+                stale.unlink()    # the database and its -wal / -shm files: every session starts empty
+            ros_args[-1] = "roadmap.enabled:=true"
+            ros_args += ["-p", f"roadmap.file:={roadmap_file}"]
         self.process = NodeProcess(ros_args, client.domain_id, client.log_dir / f"aastar_planner_{tag}.log")
         self.client = client.node.create_client(PlanPath, "/aastar_planner/plan")
         started = time.perf_counter()

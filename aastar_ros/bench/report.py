@@ -91,6 +91,24 @@ def per_type_table(report: dict) -> str:
     return "\n".join(lines)
 
 
+def fixed_cost_table(report: dict) -> str:
+    """Return the fixed-cost rows (bench/fixed_cost.py): round trips beside the echo's, the node's phase medians."""
+    from .fixed_cost import PHASES
+
+    rows = report.get("fixed_cost") or []
+    phases = [p for p in PHASES if any(p in r["phases"] for r in rows)]
+    lines = ["| request | answered | round trip median [ms] | p95 [ms] | x echo | planning_time median [ms] | "
+             "outside the callback [ms] | answered by | " + " | ".join(f"{p} [ms]" for p in phases) + " |",
+             "|---|---|---|---|---|---|---|---|" + "---|" * len(phases)]
+    for r in rows:
+        by = ", ".join(f"{k} {v}" for k, v in sorted(r["answered_by"].items())) or "-"
+        lines.append(f"| {r['label']} | {r['solved']}/{r['runs']} | {_ms(r['roundtrip_median'])} "
+                     f"| {_ms(r['roundtrip_p95'])} | {_x(r['x_echo'])} | {_ms(r['planning_median'])} "
+                     f"| {_ms(r['outside_median'])} | {by} | "
+                     + " | ".join(_ms(r["phases"].get(p)) for p in phases) + " |")
+    return "\n".join(lines)
+
+
 def task_table(report: dict) -> str:
     """Return one row per task and repetition: RRTConnect, AA* and the node side by side."""
     from .compare import DEFAULT_PLANNER, by_pair
@@ -201,6 +219,21 @@ def markdown(report: dict) -> str:
                 "client, learning and the roadmap off (the roadmap: `aastar roadmap-bench`, docs/roadmap.md).", "",
                 targets_table(report, "targets_issue13"), "",
                 "## Per workcell type", "", per_type_table(report), ""]
+    if report.get("targets_issue22"):
+        out += ["## Targets (issue 22)", "",
+                "Every row from this one run: the fixed-cost rows below, the node's requests (learning and the "
+                "roadmap off) and the pairs of AA* and RRTConnect per task, measured one after the other.", "",
+                targets_table(report, "targets_issue22"), ""]
+    if report.get("fixed_cost"):
+        out += ["## Fixed cost of a request", "",
+                "Per task set, a planner node with the roadmap on (a fresh roadmap, learning off) and a plain rclpy "
+                "echo service in another process, called by one client, interleaved per task: the echo, a free "
+                "straight line, the task the first time (new), the echo, the task again (repeated). Phase times are "
+                "the node's own (its log line per plan: the pipeline's timings, then the front end's response "
+                "conversion, the trajectory topic's publish and the whole service callback); 'outside the "
+                "callback' is the round trip less the callback (rclpy and DDS in both processes). Medians over "
+                "the requests of the row; a phase a request did not have counts as 0.", "",
+                fixed_cost_table(report), ""]
     out += ["## All task sets", "", summary_table(report, "all"), "",
             "Times, counts and lengths are medians over successful runs; path length is the sum of segment L2 norms "
             "in joint space (for the node: of its trajectory's points); validity checks count Pinocchio/Coal state "

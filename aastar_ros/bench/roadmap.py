@@ -43,6 +43,7 @@ from pathlib import Path
 import numpy as np
 
 from .. import paths
+from ..experience.roadmap import RoadmapOptions
 from ..node.ros_env import domain_id_from_env
 from .soak import _table
 
@@ -320,6 +321,11 @@ def run_obstacle(cells, work: Path, args) -> list[Row]:
 # -- kills ----------------------------------------------------------------------------------------------------------
 
 
+#: The roadmap options of every store in the kill test, the nodes' and the checker's: no eviction, so that every
+#: acknowledged path must stay in the store.
+KILL_OPTIONS = RoadmapOptions(max_nodes=10_000_000)
+
+
 @dataclass
 class KillReport:
     kills: int = 0
@@ -334,16 +340,33 @@ class KillReport:
 
 
 def _store_problems(file: Path, robot, acked) -> tuple[int, int, list]:
-    """Open the store as a node would; return (corrupt 0/1, lost acknowledged paths, problems)."""
-    from ..experience import RoadmapStore
+    """Open the store as a node would (adding the paths a killed node journaled); return (corrupt 0/1, lost
+    acknowledged paths, problems). A path still in the journal of the living node (answered, its store write a few
+    milliseconds behind) counts as held."""
+    from types import SimpleNamespace
 
+    from ..experience import RoadmapStore
+    from ..pipeline.roadmap_writer import JOURNAL_INFIX, RoadmapWriter, read_journal
+
+    journaled = []     # read before the store: a path leaves a journal only once it is in the store
+    for journal in file.parent.glob(f"{file.name}{JOURNAL_INFIX}*"):
+        try:
+            journaled += [np.asarray(e["path"], dtype=float)[[0, -1]] for e in read_journal(journal)[0]]
+        except OSError:
+            pass
     logged = []
-    store = RoadmapStore(file, robot.name, robot.joint_names, log=lambda level, msg: logged.append(msg))
+    # The nodes' own cap (no eviction): a store opened with the default cap would evict while it replays a journal.
+    store = RoadmapStore(file, robot.name, robot.joint_names, KILL_OPTIONS,
+                         log=lambda level, msg: logged.append(msg))
     try:
         if store.quarantined:
             return 1, 0, [f"the store was moved aside: {'; '.join(logged)}"]
+        RoadmapWriter(SimpleNamespace(store=store), file, lambda level, msg: logged.append(msg)).close()
         snap = store.snapshot()
-        lost = [p for p in acked if not snap.holds_path(p[0], p[1])]
+
+        def journaled_path(s, g):
+            return any(np.allclose(ends[0], s) and np.allclose(ends[1], g) for ends in journaled)
+        lost = [p for p in acked if not snap.holds_path(p[0], p[1]) and not journaled_path(p[0], p[1])]
         return 0, len(lost), [f"{len(lost)} acknowledged paths missing"] if lost else []
     finally:
         store.close()
@@ -371,7 +394,7 @@ def run_kills(work: Path, robot, args, log=print) -> KillReport:
         # No eviction: every acknowledged path must stay in the store.
         return NodeChild(domain, work / f"kill_{name}_{k}.log", work / f"{name}_matrix.json", scene, args.timeout,
                          extra=("-r", f"__ns:=/{name}", "-p", f"roadmap.file:={file}",
-                                "-p", "roadmap.max_nodes:=10000000"))
+                                "-p", f"roadmap.max_nodes:={KILL_OPTIONS.max_nodes}"))
 
     def stream(client, stop: threading.Event, seed: int):
         local = np.random.default_rng(seed)
@@ -381,7 +404,7 @@ def run_kills(work: Path, robot, args, log=print) -> KillReport:
             response = call(client, plan_request(s, g, False, args.timeout), args.timeout + 20.0, abort=stop)
             if response is None:
                 return
-            if response.error_code == 1:   # SUCCESS: the path was committed before the answer was sent
+            if response.error_code == 1:   # SUCCESS: the path was journaled before the answer was sent
                 with lock:
                     acked.append((s, g))
 
@@ -446,7 +469,7 @@ def run_kills(work: Path, robot, args, log=print) -> KillReport:
     report.problems += problems
     from ..experience import RoadmapStore
 
-    store = RoadmapStore(file, robot.name, robot.joint_names, log=lambda *a: None)
+    store = RoadmapStore(file, robot.name, robot.joint_names, KILL_OPTIONS, log=lambda *a: None)
     snap = store.snapshot()
     report.nodes, report.paths_added = snap.node_count, snap.paths_added
     store.close()

@@ -41,6 +41,7 @@ PLANNERS = {
     "astar": "A*, unit matrix, exact (eps 1)",
     "aastar_unit": "AA* before learning (unit matrix)",
     "aastar_unit_noguide": "AA* before learning (unit matrix), workspace guide off",
+    "aastar_unit_sampler": "AA* before learning (unit matrix), with the sampling member (RRTConnect in turns)",
     "aastar_trained": "AA* learned on training tasks",
     "aastar_trained_anytime": "AA* learned on training tasks, anytime to budget",
     "aastar_same": "AA* learned on the measured tasks (paper setting)",
@@ -79,6 +80,8 @@ class BenchOptions:
         (margin 0) at a quarter of the resolution.
     save_paths: keep every raw and simplified path [rad] in the records ("path", "simplified").
     time_budget_s: wall-clock budget of the whole run [s]: no plan starts after it (None: no budget).
+    fixed_cost: with the node, also measure the fixed-cost rows per task set (bench/fixed_cost.py: an rclpy echo
+        service, a free line, a new and a repeated task with the roadmap on, the node's phase times).
     """
 
     repetitions: int = 3
@@ -100,6 +103,7 @@ class BenchOptions:
     margin_m: float = SAFE_MARGIN
     save_paths: bool = False
     time_budget_s: float | None = None
+    fixed_cost: bool = True
 
 
 QUICK = dict(repetitions=1, budget_s=2.0, anytime_budget_s=0.5, bfs_max_expansions=300, astar_max_expansions=1500,
@@ -389,6 +393,9 @@ class SceneBench:
         if key == "aastar_trained_anytime":
             return self.planner(self.matrices["aastar_trained"], anytime=True,
                                 timeout=opts.anytime_budget_s).plan(task.start, task.goal)
+        if key == "aastar_unit_sampler":
+            return self.planner(self.unit, anytime=False, timeout=opts.budget_s, sampler=True).plan(task.start,
+                                                                                                   task.goal)
         if key == "aastar_unit_noguide":
             return self.planner(self.unit, anytime=False, timeout=opts.budget_s, guide=False).plan(task.start,
                                                                                                    task.goal)
@@ -683,7 +690,7 @@ def run_bench(task_files, options: BenchOptions, out_dir: Path, command: str, pl
         if options.time_budget_s is not None and time.time() - started >= options.time_budget_s:
             raise _Stop()
 
-    stopped, client, session = "done", None, None
+    stopped, client, session, echo = "done", None, None, None
     try:
         if learned:
             _learning_phase(scenes, options, book, progress, check_budget)
@@ -721,6 +728,16 @@ def run_bench(task_files, options: BenchOptions, out_dir: Path, command: str, pl
                         rec = node_record(sb, session[1], "node_free", task, options)
                         book.write("plan", rep=rep, ended_s=time.time() - started, **rec)
                         bar.update(1)
+                if with_node and options.fixed_cost and rep == 0:
+                    from .fixed_cost import Echo, measure_task_set
+
+                    session[1].close()    # one planner node at a time
+                    session = None
+                    if echo is None:
+                        echo = Echo(client, out_dir / "ros_log" / "aastar_echo.log")
+                    measure_task_set(sb, client, echo, out_dir, options.budget_s,
+                                     lambda **rec: book.write("fixed", ended_s=time.time() - started, **rec),
+                                     check_budget)
     except _Stop:
         stopped = "time budget"
         log(f"aastar bench: time budget of {options.time_budget_s:g} s reached; no further plan was started")
@@ -736,6 +753,8 @@ def run_bench(task_files, options: BenchOptions, out_dir: Path, command: str, pl
     finally:
         if session is not None:
             session[1].close()
+        if echo is not None:
+            echo.close()
         if client is not None:
             client.close()
         book.write("end", wall_time_s=time.time() - started, stopped=stopped,
@@ -792,6 +811,8 @@ def _learning_phase(scenes, options: BenchOptions, book, progress: bool, check_b
 def build_report(lines: list[dict], torn: int = 0) -> dict:
     """Return the report (options, records, summaries, targets) of the lines of a record file."""
     from .compare import per_type, targets_issue13
+    from .fixed_cost import summarise as fixed_summary
+    from .fixed_cost import targets_issue22
 
     head = {k: v for k, v in lines[0].items() if k != "kind"}
     sets = {line["name"]: {k: v for k, v in line.items() if k not in ("kind", "name")}
@@ -815,6 +836,7 @@ def build_report(lines: list[dict], torn: int = 0) -> dict:
         if chosen in info["rule_weights"]:
             info["trained_weights"] = info["rule_weights"][chosen]
     end = next((line for line in reversed(lines) if line["kind"] == "end"), None)
+    fixed = [{k: v for k, v in line.items() if k != "kind"} for line in lines if line["kind"] == "fixed"]
     planners = head.get("planners", {})
     budget = head["options"]["budget_s"]
     return {
@@ -831,6 +853,8 @@ def build_report(lines: list[dict], torn: int = 0) -> dict:
         "targets_issue3": targets_issue3(records, budget) if chosen else [],
         "per_type": per_type(records),
         "targets_issue13": targets_issue13(records, success_budget_s=min(30.0, budget)),
+        "fixed_cost": fixed_summary(fixed),
+        "targets_issue22": targets_issue22(records, fixed, success_budget_s=min(30.0, budget)),
     }
 
 
@@ -887,6 +911,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                                 "*_free.yaml files)")
     run_group.add_argument("--domain-id", type=int,
                            help="ROS_DOMAIN_ID of the node and its client (default: $ROS_DOMAIN_ID, else by pid)")
+    run_group.add_argument("--no-fixed-cost", action="store_true",
+                           help="with --node, leave out the fixed-cost rows (per task set: an rclpy echo service, a "
+                                "free line, a new and a repeated task with the roadmap on, the node's phase times)")
     run_group.add_argument("--time-budget", type=float, metavar="S",
                            help="start no plan after S seconds of the run; the tables hold what was measured")
     out = parser.add_argument_group("records and pages")
@@ -934,7 +961,8 @@ def options_from_args(args) -> BenchOptions:
                  "save_paths": True if args.save_paths else None,
                  "train_augment": args.train_augment, "simplify_time_s": args.simplify_time,
                  "epsilon": args.epsilon, "joint_step_rad": args.joint_step,
-                 "margin_m": args.margin, "time_budget_s": args.time_budget}
+                 "margin_m": args.margin, "time_budget_s": args.time_budget,
+                 "fixed_cost": not getattr(args, "no_fixed_cost", False)}
     if args.rules:
         names = tuple(n.strip() for n in args.rules.split(",") if n.strip())
         unknown = [n for n in names if n not in DEFAULT_RULES]

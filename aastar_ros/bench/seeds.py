@@ -14,8 +14,8 @@ from typing import Iterable
 TUNE_SEEDS = range(1000, 5000)
 #: Seeds of the workcells the published benchmark reports on; disjoint from TUNE_SEEDS.
 REPORT_SEEDS = range(9000, 13000)
-#: The report seeds of docs/benchmarks.md (four workcells of each of the six types).
-REPORT_PAGE_SEEDS = "9000-9023"
+#: The report seeds of docs/benchmarks.md (six workcells of each of the eight types).
+REPORT_PAGE_SEEDS = "9000-9047"
 
 
 class SeedRangeError(ValueError):

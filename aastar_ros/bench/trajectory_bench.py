@@ -17,7 +17,7 @@ import json
 import math
 import sys
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -37,15 +37,42 @@ class Implementation:
     step: object
 
 
-def implementations(deviations=(None,), old: bool = True) -> list[Implementation]:
-    """Return the steps to compare: the current one per max deviation [m] (None = its default), and toppra's."""
+def parse_variants(text: str) -> list[dict]:
+    """Return TrajectoryOptions overrides from 'key=value,key=value;key=value' (';' between variants)."""
+    import dataclasses
+
+    from ..robot.trajectory import TrajectoryOptions
+
+    fields = {f.name: f.type for f in dataclasses.fields(TrajectoryOptions)}
+    out = []
+    for part in text.split(";"):
+        over = {}
+        for item in filter(None, (x.strip() for x in part.split(","))):
+            key, _, value = item.partition("=")
+            key = key.strip()
+            if key not in fields:
+                raise ValueError(f"unknown trajectory option {key!r} (one of {', '.join(fields)})")
+            default = getattr(TrajectoryOptions(), key)
+            over[key] = value.strip().lower() in ("1", "true", "yes") if isinstance(default, bool) \
+                else type(default)(value)
+        out.append(over)
+    return out
+
+
+def implementations(deviations=(None,), old: bool = True, variants=({},)) -> list[Implementation]:
+    """Return the steps to compare: the current one per max deviation [m] (None = its default) and per variant
+    (TrajectoryOptions overrides), and toppra's."""
     from ..robot.trajectory import TrajectoryOptions, time_parameterize
 
     out = []
     for d in deviations:
-        opts = TrajectoryOptions() if d is None else TrajectoryOptions(max_deviation_m=d)
-        out.append(Implementation(f"blends {opts.max_deviation_m * 1000:g} mm",
-                                  lambda path, limits, checker, o=opts: time_parameterize(path, limits, checker, o)))
+        for over in variants:
+            opts = replace(TrajectoryOptions(), **over) if d is None else \
+                replace(TrajectoryOptions(), max_deviation_m=d, **over)
+            label = f"blends {opts.max_deviation_m * 1000:g} mm" + \
+                "".join(f" {k}={v}" for k, v in over.items())
+            out.append(Implementation(label, lambda path, limits, checker, o=opts:
+                                      time_parameterize(path, limits, checker, o)))
     if old:
         from .toppra_baseline import time_parameterize as toppra_step
 
@@ -224,7 +251,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--repetitions", type=int, default=3, help="timed runs per path and step (default 3)")
     parser.add_argument("--max-deviation", default="",
                         help="comma-separated blend bounds [m] to compare (default: the current default only)")
+    parser.add_argument("--variants", default="",
+                        help="trajectory options to compare, e.g. 'clearance_blends=0,skip_far_checks=0;' "
+                             "(';' between variants, an empty one = the defaults)")
     parser.add_argument("--no-old", action="store_true", help="leave out the former toppra step")
+    parser.add_argument("--cycle", action="store_true",
+                        help="the cycle-time table instead (bench/cycle_bench.py): durations against RRTConnect x5 + "
+                             "OMPL's simplifier + toppra's time-optimal spline, per workcell kind, one run")
+    parser.add_argument("--time-costs", action="store_true",
+                        help="with --cycle: also plan with moves costed in time (robot/time_costs.py)")
     parser.add_argument("--timeout", type=float, default=NODE_TIMEOUT_S,
                         help=f"planning budget per task [s] (default {NODE_TIMEOUT_S}, the node's)")
     parser.add_argument("--json", type=Path, help="also write every record to this file (JSON)")
@@ -265,9 +300,29 @@ def run(args: argparse.Namespace) -> int:
         print(f"aastar trajbench: --max-deviation takes metres separated by commas, got {args.max_deviation!r}",
               file=sys.stderr)
         return 2
-    impls = implementations(deviations, old=not args.no_old)
+    try:
+        variants = parse_variants(args.variants) if args.variants else [{}]
+    except ValueError as exc:
+        print(f"aastar trajbench: --variants: {exc}", file=sys.stderr)
+        return 2
+    impls = implementations(deviations, old=not args.no_old, variants=variants)
     print(f"aastar trajbench: {len(files)} task files, {args.random} random tasks per scene (seed {args.seed}), "
           f"{args.repetitions} repetitions, steps: {', '.join(i.label for i in impls)}", flush=True)
+    if args.cycle:
+        from .cycle_bench import cycle_table, run_cycle
+
+        impls = [i for i in impls if not i.label.startswith("toppra")]
+        costs = ("radians", "time") if args.time_costs else ("radians",)
+        records = run_cycle(task_sets(files, args.random, args.seed), impls, args.timeout,
+                            log=lambda m: print(m, flush=True), seed=args.seed, costs=costs)
+        if not records:
+            print("aastar trajbench: no task was planned", file=sys.stderr)
+            return 1
+        labels = [i.label + suffix for suffix in ("", " time costs")[:len(costs)] for i in impls]
+        print(cycle_table(records, labels, workcell_group))
+        if args.json:
+            args.json.write_text(json.dumps(records, indent=1))
+        return 0
     records = run_bench(task_sets(files, args.random, args.seed), impls, args.repetitions, args.timeout,
                         log=lambda m: print(m, flush=True))
     if not records:

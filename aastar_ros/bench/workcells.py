@@ -7,7 +7,9 @@ a fraction of the robot's reach (shoulder height and shoulder-to-tool length at 
 Types: ``boxes`` (crates of several heights on the floor), ``cylinders`` (posts and horizontal pipes),
 ``shelf`` (compartments opening towards the robot), ``beams`` (horizontal beams on posts, the tool passes under
 or over them), ``slot`` (a wall with one rectangular opening), ``passage`` (two blocks under a roof with a
-narrow gap between them). Each type names *sites*: regions of the tool point (inside a compartment, behind the
+narrow gap between them), ``posts`` (a row of tall vertical posts across the robot's front: the tool passes
+between two of them), ``turn`` (half-turn transfers from a table in front to a table behind the robot with a
+column beside it). Each type names *sites*: regions of the tool point (inside a compartment, behind the
 wall through the slot, under a beam). A task joins configurations of two sites, found by inverse kinematics of
 the tool point from random joint vectors, rounded to 0.1 mrad and then checked.
 
@@ -37,9 +39,10 @@ import numpy as np
 from ..robot.checker import SAFE_MARGIN
 
 #: Workcell types, in the order seeds cycle through them.
-TYPES = ("boxes", "cylinders", "shelf", "beams", "slot", "passage")
-#: Version of the generator's rules; a change of any rule that changes the files raises it.
-GENERATOR_VERSION = 1
+TYPES = ("boxes", "cylinders", "shelf", "beams", "slot", "passage", "posts", "turn")
+#: Version of the generator's rules; a change of any rule that changes the files raises it (2: posts and turn,
+#: eight types, so every seed's type changed).
+GENERATOR_VERSION = 2
 #: Frame whose origin is the tool point of the sites.
 TOOL_FRAME = "load_point"
 
@@ -323,8 +326,55 @@ def _passage(rng, reach: Reach, layout: Layout) -> None:
     layout.pairs = [("behind", "front"), ("front", "in_gap"), ("behind", "in_gap")]
 
 
+def _posts(rng, reach: Reach, layout: Layout) -> None:
+    """A row of tall vertical posts across the robot's front; the tool passes between two of them to behind the row."""
+    arm = reach.arm
+    n = int(rng.integers(4, 6))
+    dist, height = rng.uniform(0.45, 0.6) * arm, rng.uniform(1.9, 2.3)     # taller than the tool reaches
+    radius = rng.uniform(0.05, 0.09)
+    gaps = rng.uniform(0.26, 0.4, n - 1)                                     # clear width between posts [m]
+    ys = np.concatenate([[0.0], np.cumsum(gaps + 2 * radius)])
+    ys += rng.uniform(-0.15, 0.15) - ys.mean()
+    for k, y in enumerate(ys):
+        layout.add(f"post_{k}", "cylinder", (radius, height), (dist + rng.uniform(-0.04, 0.04), y, height / 2))
+    z = rng.uniform(0.5, 1.0)
+    for k in range(n - 1):
+        y, half = (ys[k] + ys[k + 1]) / 2, max(0.03, gaps[k] / 2 - 0.1)
+        layout.site(f"front{k}", (dist - radius - 0.3, y, z), (0.06, half, 0.1))
+        layout.site(f"behind{k}", (dist + radius + 0.22, y, z + rng.uniform(-0.1, 0.1)), (0.05, half, 0.08))
+    behind = [f"behind{k}" for k in range(n - 1)]
+    front = [f"front{k}" for k in range(n - 1)]
+    # From behind one gap to behind another first (out and in again between posts), then front to behind.
+    layout.pairs = [(a, b) for a in behind for b in behind if a < b] + [(a, b) for a in front for b in behind]
+
+
+def _turn(rng, reach: Reach, layout: Layout) -> None:
+    """Half-turn transfers: a table in front, a table behind the robot with a column beside it (and one beside the
+    way there); the tool goes from one table top to the other, the first joint turning about half a turn."""
+    arm = reach.arm
+    tables = {}
+    for name, bearing in (("front", 0.0), ("back", math.pi + rng.uniform(-0.3, 0.3))):
+        dist, top = rng.uniform(0.5, 0.68) * arm, rng.uniform(0.45, 0.8)
+        sx, sy = rng.uniform(0.35, 0.55), rng.uniform(0.5, 0.8)
+        x, y, _ = _polar(dist, bearing)
+        layout.add(f"table_{name}", "box", (sx, sy, top), (x, y, top / 2), (0.0, 0.0, bearing))
+        layout.site(f"{name}_table", (x, y, top + 0.18), (0.25 * sx, 0.25 * sy, 0.05))
+        tables[name] = (bearing, dist)
+    bearing, dist = tables["back"]
+    side = 1.0 if rng.uniform() < 0.5 else -1.0
+    radius = rng.uniform(0.08, 0.15)
+    cx, cy, _ = _polar(rng.uniform(0.5, 0.68) * arm, bearing + side * rng.uniform(0.45, 0.7))
+    layout.add("column", "cylinder", (radius, rng.uniform(1.9, 2.4)), (cx, cy, 1.1))
+    if rng.uniform() < 0.5:    # a second column on the way, beside the robot
+        mx, my, _ = _polar(rng.uniform(0.55, 0.75) * arm, side * math.pi / 2 + rng.uniform(-0.4, 0.4))
+        layout.add("column_side", "cylinder", (rng.uniform(0.06, 0.12), rng.uniform(1.9, 2.4)), (mx, my, 1.1))
+    sx, sy, _ = _polar(0.55 * arm, -side * math.pi / 2)
+    layout.site("side", (sx, sy, rng.uniform(0.6, 1.0)), (0.1, 0.1, 0.1))
+    layout.pairs = [("back_table", "front_table"), ("back_table", "side"), ("front_table", "side")]
+
+
 BUILDERS: dict[str, Callable] = {"boxes": _boxes, "cylinders": _cylinders, "shelf": _shelf, "beams": _beams,
-                                 "slot": _slot, "passage": _passage}
+                                 "slot": _slot, "passage": _passage, "posts": _posts, "turn": _turn}
 
 
 def draw_layout(kind: str, rng: np.random.Generator, reach: Reach) -> Layout:

@@ -6,8 +6,8 @@ import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[2]
-#: Two tune seeds: a boxes and a cylinders workcell (1002 % 6 = 0, 1003 % 6 = 1).
-SEEDS = (1002, 1003)
+#: Two tune seeds: a boxes and a cylinders workcell (1000 % 8 = 0, 1001 % 8 = 1).
+SEEDS = (1000, 1001)
 #: Small workcells: two tasks, one free task, short proofs.
 SMALL = ["--tasks", "2", "--free-tasks", "1", "--proof-checks", "100000"]
 

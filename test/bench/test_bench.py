@@ -198,3 +198,17 @@ def test_determinism_row_leaves_out_runs_that_met_their_time_budget():
     recs.append(dict(base, planner="aastar_unit", task="a", path_sha="w", rep=2))
     row = next(r for r in targets(recs) if r["target"].startswith("AA* paths identical"))
     assert row["met"] is False and row["measured"].startswith("0/1")
+
+
+def test_fixed_cost_reads_the_log_lines_of_answered_and_refused_plans():
+    """Both kinds of plan line give their phases, so the fixed-cost rows pair one line with each answered plan."""
+    from aastar_ros.bench.fixed_cost import parse_timings
+
+    ok = ("[INFO] [1797569470.74] [aastar_planner]: plan: SUCCESS, 1 expansions, 2 points, answered by "
+          "initial_matrix, trajectory attempt 1, 4 points, 2.97 s long; step 0; ms: convert 0.0, search 8.1, "
+          "callback 12.2")
+    refused = ("[INFO] [1797569470.75] [aastar_planner]: plan: TIMED_OUT: no path within 0.001 s; ms: convert 0.1, "
+               "search 1.0, callback 2.5")
+    assert parse_timings(ok) == pytest.approx({"convert": 0.0, "search": 8.1e-3, "callback": 12.2e-3})
+    assert parse_timings(refused) == pytest.approx({"convert": 0.1e-3, "search": 1.0e-3, "callback": 2.5e-3})
+    assert parse_timings("[INFO] [1.0] [aastar_planner]: ready: robot manutec_r2") is None

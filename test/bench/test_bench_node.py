@@ -38,5 +38,13 @@ def test_the_node_answers_what_the_in_process_planner_answers(workcells, tmp_pat
     for words in ("whole request through the node", "service round trip, task whose straight line is free",
                   "node trajectories failing the dense replay re-check", "| 0 of 6 | 0 | yes |"):
         assert words in page, words
+    # The fixed-cost rows: the echo and the node's free, new and repeated requests, each node one with its phases.
+    fixed = [line for line in lines if line["kind"] == "fixed"]
+    assert {r["which"] for r in fixed} == {"echo", "free", "new", "repeated"} and all(r["success"] for r in fixed)
+    for r in fixed:
+        if r["which"] != "echo":
+            assert r["phases"] and r["phases"]["callback"] < r["roundtrip"] and "trajectory" in r["phases"], r
+    assert any(r["answered_by"] == "roadmap" for r in fixed if r["which"] == "repeated")
+    assert "## Fixed cost of a request" in page and "## Targets (issue 22)" in page
     assert (tmp_path / "ros_log").is_dir() and any((tmp_path / "ros_log").glob("aastar_planner_*.log"))
     assert "aastar bench:" not in proc.stderr

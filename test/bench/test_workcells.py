@@ -38,15 +38,15 @@ def test_reach_is_measured_from_the_model(robot):
 def test_the_same_seed_gives_byte_identical_files_alone_or_in_a_batch(workcells, tmp_path):
     aastar("tasks", "generate", "--seed", SEEDS[1], "--out", tmp_path, *SMALL)
     alone = sorted(p.relative_to(tmp_path) for p in tmp_path.rglob("*.yaml"))
-    assert [str(p) for p in alone] == ["scenes/cylinders_1003.yaml", "tasks/cylinders_1003.yaml",
-                                       "tasks/cylinders_1003_free.yaml"]
+    assert [str(p) for p in alone] == ["scenes/cylinders_1001.yaml", "tasks/cylinders_1001.yaml",
+                                       "tasks/cylinders_1001_free.yaml"]
     for rel in alone:
         assert (tmp_path / rel).read_bytes() == (workcells / rel).read_bytes(), rel
 
 
 def test_generated_files_load_with_the_nodes_checker_and_keep_their_promises(workcells, robot, generator):
     files = task_files(workcells)
-    assert [f.stem for f in files] == ["boxes_1002", "cylinders_1003"]
+    assert [f.stem for f in files] == ["boxes_1000", "cylinders_1001"]
     for path in files:
         plain = load_tasks(path, robot)
         checker = CollisionChecker(robot, plain.scene(), margin=SAFE_MARGIN)
@@ -83,7 +83,7 @@ def test_rrtconnect_solves_the_generated_tasks_again(workcells, robot):
 
 @pytest.mark.parametrize("kind", TYPES)
 def test_every_type_gives_a_workcell_with_proved_tasks(kind, robot, generator):
-    seed = next(s for s in range(2000, 2006) if workcell_type(s) == kind)    # the seed picks the type
+    seed = next(s for s in range(2000, 2000 + len(TYPES)) if workcell_type(s) == kind)    # the seed picks the type
     cell = generator.generate(seed)
     assert cell.kind == kind and cell.name == f"{kind}_{seed}"
     assert len(cell.tasks) == 1 and len(cell.free_tasks) == 1 and cell.proof_checks[0] <= TINY.proof_checks
@@ -130,7 +130,7 @@ def test_the_keep_out_check_finds_an_obstacle_at_the_base(robot, generator):
 def test_a_seed_that_cannot_be_solved_raises_naming_it(robot):
     hopeless = WorkcellGenerator(robot, GeneratorOptions(tasks=50, free_tasks=0, proof_checks=1, layouts=1,
                                                          candidates_per_task=1))
-    with pytest.raises(GenerationError, match=r"seed 2001 \(beams\): no layout of 1 gave 50 proved tasks"):
+    with pytest.raises(GenerationError, match=r"seed 2001 \(cylinders\): no layout of 1 gave 50 proved tasks"):
         hopeless.generate(2001)
 
 
