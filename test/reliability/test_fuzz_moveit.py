@@ -475,7 +475,7 @@ def plan_codes(oracle, r) -> set:
         found.add(FAILURE)
     if not all(math.isfinite(s) and 0.0 <= s <= 1.0 for s in r["scaling"]):
         found.add(FAILURE)
-    if r["path_constraint"] or r["trajectory_constraint"]:
+    if r["trajectory_constraint"]:
         found.add(C.INVALID_GOAL_CONSTRAINTS)
     if not r["goals"]:
         found.add(C.INVALID_GOAL_CONSTRAINTS)
@@ -495,6 +495,11 @@ def plan_codes(oracle, r) -> set:
         found.add(C.GOAL_STATE_INVALID)
     if found:
         return found | group_doubt
+    if r["path_constraint"]:     # joint_1 within [-1, 1] rad on the whole path
+        if abs(q[0]) > 1.0:
+            return {C.START_STATE_VIOLATES_PATH_CONSTRAINTS} | group_doubt
+        if any(abs(g[0]) > 1.0 for g in joint_goals):
+            return {C.GOAL_VIOLATES_PATH_CONSTRAINTS} | group_doubt
     poses = any(kind == "pose" for kind, _ in r["goals"])
     if not oracle.margin_checker.is_state_valid(q):
         return {C.START_STATE_IN_COLLISION} | group_doubt
@@ -599,8 +604,12 @@ def _goal_reached(oracle, r, q_final, q_start) -> str | None:
             slack = float(np.linalg.norm(spec["offset"])) * angle_tol
             angle = 0.0
             if spec["orientation"] != "none":
-                q = np.array(spec["quaternion"], float)
-                rotation = reference.rotation @ pin.Quaternion(q[3], *q[:3]).normalized().toRotationMatrix()
+                # The quaternion the request was built with (plan_msg): a "bad" one that is finite and not zero,
+                # such as (1e300, 0, 0, 1e300), is a valid orientation and the node plans to it. Normalised with
+                # hypot, which does not overflow.
+                q = np.array(spec["bad_quaternion"] if spec["orientation"] == "bad" else spec["quaternion"], float)
+                q = q / math.hypot(*q)
+                rotation = reference.rotation @ pin.Quaternion(q[3], *q[:3]).toRotationMatrix()
                 angle = pose_error(placement, pin.SE3(rotation, placement.translation))[1]
             if distance <= radius + slack + 1e-6 and angle <= angle_tol + 1e-6:
                 return None
