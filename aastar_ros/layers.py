@@ -34,6 +34,8 @@ EXTERNAL = {
     "ompl": LAYERS["bench"],
     "psycopg": LAYERS["experience"],   # the roadmap store on PostgreSQL (experience/pg_store.py)
     "aastar_native._robot": LAYERS["robot"],   # the compiled checks (Pinocchio + Coal); its _search: any rank
+    "aastar_native._clearance": LAYERS["robot"],   # the trajectory step's distance queries (Pinocchio + Coal)
+    "aastar_native._cartesian": LAYERS["robot"],   # the straight tool move's loops (Pinocchio)
 }
 
 #: Suffixes of ROS message packages (sensor_msgs, std_srvs, ...): the node's rank, like rclpy.

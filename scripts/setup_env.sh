@@ -146,10 +146,11 @@ for msgs_package in object_recognition_msgs octomap_msgs control_msgs moveit_msg
         -DAASTAR_MSGS_PYTHON_ONLY=ON
 done
 
-# 4. aastar_interfaces, built the same way.
+# 4. aastar_interfaces, built the same way (C and Python only: its requests carry moveit_msgs/Constraints).
 mapfile -t if_files < <(find "$REPO/interfaces" -type f | LC_ALL=C sort)
 build_rosidl_package aastar_interfaces "$REPO/interfaces" "$(hash_files "${if_files[@]}")-$msgs_chain" \
-    'from aastar_interfaces.srv import PlanPath, PlanToPose, SetObstacles; from aastar_interfaces.action import PlanPath, PlanToPose'
+    'from aastar_interfaces.srv import PlanPath, PlanToPose, SetObstacles; from aastar_interfaces.action import PlanPath, PlanToPose' \
+    -DAASTAR_MSGS_PYTHON_ONLY=ON
 
 # 5. aastar_native, the compiled search and checks, built with plain CMake into the venv prefix (about 1.5 min).
 NATIVE_STAMP="$VENV/.aastar_native.sha256"

@@ -27,7 +27,9 @@ PLAN_PATH_CODES = {
     "TIMED_OUT": -6,
     "PREEMPTED": -7,
     "START_STATE_IN_COLLISION": -10,
+    "START_STATE_VIOLATES_PATH_CONSTRAINTS": -11,
     "GOAL_IN_COLLISION": -12,
+    "GOAL_VIOLATES_PATH_CONSTRAINTS": -13,
     "INVALID_GOAL_CONSTRAINTS": -16,
     "INVALID_ROBOT_STATE": -17,
     "INVALID_LINK_NAME": -18,
@@ -110,6 +112,7 @@ def test_plan_path_fields():
         "goal": "sensor_msgs/JointState",
         "learn": "boolean",
         "timeout": "double",
+        "path_constraints": "moveit_msgs/Constraints",
     }
     assert PlanPath.Response.get_fields_and_field_types() == {
         "error_code": "int32",
@@ -145,7 +148,8 @@ def test_actions_carry_the_services_fields():
             "matrix": "string", "phase": "string"}
     assert srv.PlanToPose.Request.get_fields_and_field_types() == {
         "start": "sensor_msgs/JointState", "pose": "geometry_msgs/PoseStamped", "tool_frame": "string",
-        "position_tolerance": "double", "orientation_tolerance": "double", "learn": "boolean", "timeout": "double"}
+        "position_tolerance": "double", "orientation_tolerance": "double", "learn": "boolean", "timeout": "double",
+        "path_constraints": "moveit_msgs/Constraints"}
     pose_only = set(srv.PlanToPose.Response.get_fields_and_field_types()) - set(
         srv.PlanPath.Response.get_fields_and_field_types())
     assert pose_only == {"goal", "ik_solutions", "position_error", "orientation_error"}
