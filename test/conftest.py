@@ -10,12 +10,23 @@ import tempfile
 
 import pytest
 
+import ros_domains
+
 _RUN_DIR = tempfile.mkdtemp(prefix="aastar_test_ros_")
 os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
 os.environ.setdefault("ROS_LOG_DIR", os.path.join(_RUN_DIR, "log"))
 os.environ.setdefault("ROS_HOME", os.path.join(_RUN_DIR, "home"))
-# A domain per run, so two suites running at once never hear each other.
+# A domain per run, so two suites running at once never hear each other: held for the run (test/ros_domains.py),
+# the next free one if another run holds it.
 os.environ.setdefault("ROS_DOMAIN_ID", str(os.getpid() % 90 + 10))
+ros_domains.claim_run_domain()
+
+
+@pytest.fixture(scope="module", autouse=True)
+def _module_ros_domains():
+    """Release the domains a module claimed once its fixtures (and the nodes they started) are gone."""
+    yield
+    ros_domains.release_modules()
 
 
 @pytest.fixture(scope="session", autouse=True)

@@ -6,6 +6,7 @@ import sys
 from pathlib import Path
 
 import pytest
+import ros_domains
 
 REPO = Path(__file__).resolve().parent.parent
 VENV = Path(sys.prefix)
@@ -398,7 +399,7 @@ def test_node_from_the_install_space_answers_a_plan_request(colcon_install, tmp_
     from aastar_interfaces.srv import PlanPath
     from aastar_ros.node.client import call, connect, spinning_node
 
-    domain_id = (int(os.environ.get("ROS_DOMAIN_ID", "10")) + 41) % 90 + 10
+    domain_id = ros_domains.claim("test_packaging", 41)
     env = install_env(colcon_install)
     env.update(ROS_DOMAIN_ID=str(domain_id), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
                ROS_LOG_DIR=str(tmp_path / "log"), ROS_HOME=str(tmp_path / "home"))

@@ -2,15 +2,14 @@
 
 import json
 import os
-import zlib
 
+import ros_domains
 from bench_support import SEEDS, aastar
 
 
 def _domain_id() -> int:
     """A domain of this module's own, from the run's domain (as the node tests pick theirs)."""
-    base = int(os.environ.get("ROS_DOMAIN_ID", "10"))
-    return (base + zlib.crc32(__name__.encode()) % 37) % 90 + 10
+    return ros_domains.claim(__name__)
 
 
 def test_the_node_answers_what_the_in_process_planner_answers(workcells, tmp_path):

@@ -4,18 +4,18 @@ answers the same tasks from the shared roadmap where its own checks allow, and e
 densely in B's scene (aastar_ros/node/fleet_demo.py, which `aastar fleet-demo` runs with three nodes)."""
 
 import os
-import zlib
 
 from aastar_ros import paths
 from aastar_ros.experience.pg_local import LocalPostgres
 from aastar_ros.node.fleet_demo import run_fleet
 from aastar_ros.robot.tasks import load_tasks
 
+import ros_domains
+
 
 def domain(name: str) -> int:
     """A ROS_DOMAIN_ID from the run's domain and a name (as test/node/node_harness.module_domain_id)."""
-    base = int(os.environ.get("ROS_DOMAIN_ID", "10"))
-    return (base + zlib.crc32(name.encode()) % 37) % 90 + 10
+    return ros_domains.claim(name)
 
 
 def test_node_b_answers_node_as_tasks_from_the_shared_roadmap_and_never_collides_in_its_own_scene(tmp_path):

@@ -6,9 +6,9 @@ from __future__ import annotations
 import os
 import threading
 import time
-import zlib
 
 import pytest
+import ros_domains
 
 
 # Joint names of the manutec r2 in planning order.
@@ -19,9 +19,9 @@ EASY_GOAL = (0.6, 0.5, 1.0, 0.0, 0.8, 0.0)
 
 
 def module_domain_id(module_name: str) -> int:
-    """Return a ROS_DOMAIN_ID for one test module: the run's domain plus an offset from the module name."""
-    base = int(os.environ.get("ROS_DOMAIN_ID", "10"))
-    return (base + zlib.crc32(module_name.encode()) % 37) % 90 + 10
+    """Return a ROS_DOMAIN_ID for one test module: the run's domain plus an offset from the module name (or the
+    next domain no other test run holds; test/ros_domains.py)."""
+    return ros_domains.claim(module_name)
 
 
 class RosHarness:

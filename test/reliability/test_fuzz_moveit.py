@@ -16,7 +16,6 @@ the node must stay alive, and a valid request after each storm must still succee
 from __future__ import annotations
 
 import math
-import os
 import threading
 import time
 from collections import Counter
@@ -32,6 +31,7 @@ from aastar_ros.node.client import action_client, call, connect
 from aastar_ros.pipeline import codes as C
 from aastar_ros.robot.tasks import load_tasks
 from aastar_ros.robot.trajectory import Trajectory, TrajectoryOptions, verify_trajectory
+import ros_domains
 from rel_helpers import JOINTS, Oracle
 
 pytest.importorskip("moveit_msgs")
@@ -63,8 +63,7 @@ def _offset() -> int:
 @pytest.fixture(scope="module")
 def domain_id():
     """This module's ROS_DOMAIN_ID (10..99), derived from the run's domain like conftest.py's."""
-    base = int(os.environ.get("ROS_DOMAIN_ID", "10"))
-    return (base + _offset()) % 90 + 10
+    return ros_domains.claim("test_fuzz_moveit", _offset())
 
 
 # -- the node and its clients ----------------------------------------------------------------------------------------
@@ -1061,6 +1060,20 @@ def _world_ids(m) -> set:
     return {co.id for co in response.scene.world.collision_objects}
 
 
+SCENE_SERVICES = ("/apply_planning_scene", "/get_planning_scene")
+
+
+def _servers(m) -> str:
+    counts = {name: m.node.count_services(name) for name in SCENE_SERVICES}
+    return "servers on this domain: " + ", ".join(f"{name} {count}" for name, count in counts.items())
+
+
+def _alone(m) -> None:
+    """The node under test must be the only server of the scene services on this domain: a second one (another
+    process on the same ROS_DOMAIN_ID) would answer some requests from its own world."""
+    assert all(m.node.count_services(name) == 1 for name in SCENE_SERVICES), _servers(m)
+
+
 def test_hostile_collision_objects_are_refused_or_applied_as_moveit_does(node, cell):
     from moveit_msgs.msg import PlanningScene
     from moveit_msgs.srv import ApplyPlanningScene
@@ -1071,13 +1084,24 @@ def test_hostile_collision_objects_are_refused_or_applied_as_moveit_does(node, c
     world: dict[str, int] = {}
     t_end = time.monotonic() + SCENE_BUDGET_S
     tried, outcomes = [0], Counter()
+    failures: list[str] = []
+    _alone(m)
 
+    # The node's world carries over from one example to the next (and so does `world`, the test's model of it):
+    # a replay of a failing example by hypothesis would meet another world. The first failure is kept and the
+    # storm stops there, so the report is that example, in the world where it failed.
     @settings(max_examples=MAX_EXAMPLES, deadline=None, derandomize=True, database=None,
               suppress_health_check=list(HealthCheck))
     @given(specs=st.lists(collision_objects(), min_size=1, max_size=2), look=st.integers(0, 3))
     def fuzz(specs, look):
-        if time.monotonic() > t_end:
+        if time.monotonic() > t_end or failures:
             return
+        try:
+            example(specs, look)
+        except AssertionError as exc:
+            failures.append(f"{exc}\n{_servers(m)}\nnode log:\n{child.output()[-3000:]}")
+
+    def example(specs, look):
         scene = PlanningScene(is_diff=True)
         scene.world.collision_objects = [object_msg(s) for s in specs]
         trial = dict(world)
@@ -1100,6 +1124,7 @@ def test_hostile_collision_objects_are_refused_or_applied_as_moveit_does(node, c
             assert _world_ids(m) == table | set(world), (specs, world)
 
     fuzz()
+    assert not failures, failures[0]
     print(f"\nfuzz apply_planning_scene: {tried[0]} scenes, {dict(outcomes)}; world objects now {sorted(world)}")
     assert tried[0] >= 30 and outcomes["applied"] and outcomes["refused"]
     assert _world_ids(m) == table | set(world)
