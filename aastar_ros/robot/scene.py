@@ -322,14 +322,20 @@ def _fields(spec: Any, label: str, required: tuple[str, ...], optional: tuple[st
     return spec
 
 
-def _parse_obstacle(item: Any, index: int, base_dir: Path, where: str) -> Obstacle:
+def _entry_name(item: Any, index: int, where: str, kind: str) -> str:
+    """Return the name of entry #index of a scene file's list (`kind`: what the list holds), or refuse it."""
     if not isinstance(item, Mapping):
-        raise SceneError(f"{where}: obstacle #{index} must be a mapping, got {item!r}")
+        raise SceneError(f"{where}: {kind} #{index} must be a mapping, got {item!r}")
     if "name" not in item:
-        raise SceneError(f"{where}: obstacle #{index}: missing field 'name'")
+        raise SceneError(f"{where}: {kind} #{index}: missing field 'name'")
     name = item["name"]
     if not isinstance(name, str) or not name:
-        raise SceneError(f"{where}: obstacle #{index}: field 'name' must be a non-empty string")
+        raise SceneError(f"{where}: {kind} #{index}: field 'name' must be a non-empty string")
+    return name
+
+
+def _parse_obstacle(item: Any, index: int, base_dir: Path, where: str) -> Obstacle:
+    name = _entry_name(item, index, where, "obstacle")
     label = f"{where}: obstacle {name!r}"
     shapes = [k for k in item if k not in ("name", "pose")]
     if not shapes:
@@ -373,13 +379,7 @@ def _parse_obstacle(item: Any, index: int, base_dir: Path, where: str) -> Obstac
 
 def _parse_attached(item: Any, index: int, base_dir: Path, where: str, robot) -> AttachedBody:
     """Parse one entry of a scene file's 'attached' list (see the module docstring)."""
-    if not isinstance(item, Mapping):
-        raise SceneError(f"{where}: attached body #{index} must be a mapping, got {item!r}")
-    if "name" not in item:
-        raise SceneError(f"{where}: attached body #{index}: missing field 'name'")
-    name = item["name"]
-    if not isinstance(name, str) or not name:
-        raise SceneError(f"{where}: attached body #{index}: field 'name' must be a non-empty string")
+    name = _entry_name(item, index, where, "attached body")
     label = f"{where}: attached body {name!r}"
     spec = _fields(item, label, ("name", "link", "shapes"), ("touch_links",))
     link = spec["link"]
