@@ -456,13 +456,14 @@ class PlannerNode(Node):
         try:
             return PostgresMatrixStore(url, self.robot.name, initial, rule, log=self._log,
                                        db_timeout_s=p["experience.db_timeout"], poll_s=p["experience.poll_interval"],
-                                       spool=self._fleet_spool(p).with_suffix(".matrix.jsonl"))
+                                       spool=self._fleet_spool(p).with_suffix(".matrix.jsonl"),
+                                       copy=self._fleet_spool(p).with_suffix(".matrix_copy.json"))
         except (RoadmapStoreError, ValueError) as exc:
             raise ConfigError(f"experience_url: {exc}") from exc
 
     def _fleet_spool(self, p) -> Path:
         """The fleet store's spool of queued paths (experience.spool, else beside the matrix file); the matrix's
-        spool (.matrix.jsonl) and the roadmap's local copy (.copy.npz) are beside it."""
+        spool (.matrix.jsonl), the roadmap's local copy (.copy.npz) and the matrix's (.matrix_copy.json) are beside it."""
         beside = roadmap_file_beside(self.matrix_file)
         return Path(os.path.expanduser(p["experience.spool"])) if p["experience.spool"] else \
             beside.with_name(beside.stem + "_spool.jsonl")

@@ -24,6 +24,12 @@ the transaction of the version it produced: a step whose key is stored already (
 killed before it marked the step done in the spool) is not applied again. `matrix_steps` is not pruned (one
 short row per learning step).
 The worker also polls the newest version every `poll_s`, so the node learns from the others' steps.
+
+A local copy (`copy`, one JSON file: the newest version held, its number, and the store it came from) is written
+behind by the worker (at most every `copy_s`, and at close), atomically as the matrix file is. A node started
+while the server is away learns on from that copy instead of from the initial matrix; when the server answers,
+the newest version there replaces it (the spooled steps go on top). A copy that cannot be read is moved aside
+(`.corrupt-<UTC time>`), a copy of another store or lineage (`.foreign-<UTC time>`), both reported and kept.
 """
 
 from __future__ import annotations
@@ -38,13 +44,14 @@ import time
 import uuid
 from collections import deque
 from dataclasses import replace
+from pathlib import Path
 from typing import Callable
 
 import numpy as np
 import psycopg
 
 from ..core import AdaptiveMatrix, LearnedMatrix, LearningRule, PlanResult
-from ..core.persistence import dumps, from_dict
+from ..core.persistence import aside_name, dumps, from_dict, write_atomically
 from ..experience.errors import RoadmapStoreError
 from ..experience.pg_store import DEFAULT_PREFIX, StoreUnavailable, connect, describe_url, schema_name
 from .matrix_store import MatrixStoreClosed
@@ -71,6 +78,9 @@ CREATE TABLE IF NOT EXISTS matrix_steps (
 """
 #: Versions kept per lineage (older ones are deleted as new ones come).
 KEEP = 200
+#: The local copy's file format.
+COPY_FORMAT = "aastar_ros/matrix-copy"
+COPY_VERSION = 1
 
 
 #: The PlanResult fields a learning step reads (LearnedMatrix.update), kept in the spool.
@@ -126,12 +136,15 @@ class PostgresMatrixStore:
             looks for the others' versions [s]; retry_s: between attempts while the server is away [s].
         spool: the local file of learning steps not yet written (None: in memory only; a node restarted while
             the server is away then loses them). Held by one process (flock).
+        copy: the local copy of the newest version held (None: none; a node started while the server is away
+            then learns from the initial matrix until the server answers); copy_s: the longest it lags [s].
     """
 
     def __init__(self, url: str, robot: str, initial: AdaptiveMatrix, rule: LearningRule,
                  log: Callable[[str, str], None] | None = None, prefix: str = DEFAULT_PREFIX,
                  db_timeout_s: float = 0.25, poll_s: float = 1.0, retry_s: float = 0.5,
-                 connect_timeout_s: float = 2.0, statement_timeout_s: float = 5.0, spool=None):
+                 connect_timeout_s: float = 2.0, statement_timeout_s: float = 5.0, spool=None, copy=None,
+                 copy_s: float = 5.0):
         self._log = log or (lambda level, msg: logging.getLogger("aastar_ros").log(
             {"info": logging.INFO, "warn": logging.WARNING, "error": logging.ERROR}[level], msg))
         self.initial = initial.initial()
@@ -139,6 +152,7 @@ class PostgresMatrixStore:
         self.schema = schema_name(prefix, robot)
         self.lineage = lineage_of(self.initial)
         server, self._password = describe_url(url)
+        self._server = server
         self.path = f"{server} schema {self.schema} table matrix_versions (lineage {self.lineage})"
         self.quarantined: list = []
         self.shared = True
@@ -155,6 +169,11 @@ class PostgresMatrixStore:
         self._version = 0
         self._learned = LearnedMatrix.fresh(self.initial, self.rule)
         self._base = self._learned          # the newest version read from the server
+        self.copy_path = None if copy is None else Path(copy)
+        self.copy_s = float(copy_s)
+        self._copied: tuple[int, float] = (-1, 0.0)     # (version written to the copy, when)
+        #: Where the matrix at start came from: "server", "copy" (the local copy, the server away) or "initial".
+        self.loaded_from = "server"
         self.spool = None
         if spool is not None:
             from ..experience.fleet import Spool
@@ -165,6 +184,7 @@ class PostgresMatrixStore:
             self._read_newest(announce=True)
         except StoreUnavailable as exc:
             self._set_degraded(exc.problem)
+            self.loaded_from = "copy" if self._load_copy() else "initial"
         except BaseException:
             if self.spool is not None:
                 self.spool.close()
@@ -322,6 +342,11 @@ class PostgresMatrixStore:
             self._closed = True
             self._wake.notify_all()
         self._worker.join(timeout=self._timeouts[1] + 2)
+        if self._io.acquire(timeout=1.0):     # not when a worker that outlived its join holds the connection
+            try:
+                self._save_copy(force=True)
+            finally:
+                self._io.release()
         with self._wake:
             if self._pending:
                 if self.spool is not None:
@@ -337,6 +362,70 @@ class PostgresMatrixStore:
             if self._conn is not None:
                 self._conn.close()
                 self._conn = None
+
+    # -- the local copy -----------------------------------------------------------------------------------------
+
+    def _identity(self) -> dict:
+        return {"server": self._server, "schema": self.schema, "lineage": self.lineage}
+
+    def _save_copy(self, force: bool = False) -> None:
+        """Write the version held to the local copy when it changed and copy_s passed (or `force`); the caller
+        holds _io. A write that fails is reported and tried again later: the copy only ages."""
+        version, at = self._copied
+        if self.copy_path is None or self._version == 0 or self._version == version:
+            return
+        if not force and time.monotonic() - at < self.copy_s:
+            return
+        text = json.dumps(dict(format=COPY_FORMAT, version=COPY_VERSION, **self._identity(),
+                               matrix_version=self._version, written=time.time(), body=json.loads(dumps(self._base))))
+        try:
+            write_atomically(self.copy_path, lambda handle: handle.write(text.encode()))
+        except OSError as exc:
+            self._log("warn", f"matrix copy {self.copy_path}: cannot write it ({exc}); the copy ages")
+            self._copied = (version, time.monotonic())
+            return
+        self._copied = (self._version, time.monotonic())
+
+    def _move_copy_aside(self, kind: str, problem: str) -> None:
+        moved = aside_name(self.copy_path, kind)
+        os.replace(self.copy_path, moved)
+        self.quarantined.append(moved)
+        self._log("error", f"matrix copy {self.copy_path}: {problem}; moved aside to {moved} (kept); learning from "
+                           "the initial matrix until the server answers")
+
+    def _load_copy(self) -> bool:
+        """At a start without the server: take the local copy as the version held; False when there is none or
+        it was moved aside (reported)."""
+        if self.copy_path is None or not self.copy_path.exists():
+            return False
+        try:
+            meta = json.loads(self.copy_path.read_text(encoding="utf-8"))
+            if not isinstance(meta, dict) or meta.get("format") != COPY_FORMAT or \
+                    meta.get("version") != COPY_VERSION:
+                raise ValueError(f"not a matrix copy of version {COPY_VERSION}")
+            version = int(meta["matrix_version"])
+            if version < 1:
+                raise ValueError(f"matrix_version {version}")
+            identity = {k: meta.get(k) for k in self._identity()}
+            if identity == self._identity():
+                learned = from_dict(meta["body"], names=self.initial.names)
+                if learned.initial != self.initial:
+                    raise ValueError("its initial matrix differs from its lineage's")
+        except Exception as exc:  # noqa: BLE001 - any unreadable file: JSON, fields, the matrix itself
+            self._move_copy_aside("corrupt", f"unreadable ({type(exc).__name__}: {exc})")
+            return False
+        if identity != self._identity():
+            said = ", ".join(f"{k} {identity[k]!r}, not {v!r}" for k, v in self._identity().items()
+                             if identity[k] != v)
+            self._move_copy_aside("foreign", f"a copy of another store ({said})")
+            return False
+        if learned.rule != self.rule:
+            learned = replace(learned, rule=self.rule)
+        self._version, self._base, self._learned = version, learned, learned
+        self._copied = (version, time.monotonic())
+        self._log("info", f"matrix store {self.path}: server away; learning from the local copy {self.copy_path} "
+                          f"(version {version}, learning step {learned.step})")
+        return True
 
     # -- the worker ---------------------------------------------------------------------------------------------
 
@@ -391,6 +480,8 @@ class PostgresMatrixStore:
                         else:
                             written = self._insert(self._base.update(head.result), head.key)
                 self._set_degraded(None)
+                with self._io:
+                    self._save_copy()
                 if written:
                     with self._wake:
                         if self._pending and self._pending[0] is head:

@@ -837,3 +837,52 @@ def test_learning_steps_made_while_the_server_is_away_survive_a_restart_and_land
     assert wait_until(lambda: third.learned.step == 3) and third.version == 3
     assert rows(server, prefix, "SELECT COUNT(*) FROM matrix_versions")[0][0] == 3   # not applied again
     third.close()
+
+
+def test_a_node_started_while_the_server_is_away_learns_on_from_its_matrix_copy(server, prefix, tmp_path):
+    copy, spool = tmp_path / "matrix.copy.json", tmp_path / "matrix.jsonl"
+    store = matrix_store(server, prefix, spool=spool, copy=copy, copy_s=0.0)
+    for row in (1, 1, 3):
+        store.update(result(row))
+    assert store.flush(10.0) and store.version == 3
+    assert wait_until(lambda: copy.exists() and json.loads(copy.read_text())["matrix_version"] == 3)
+    store.close()
+    server.kill()
+    logged = []
+    again = matrix_store(server, prefix, spool=spool, copy=copy, log=lambda level, msg: logged.append(msg))
+    # The server away: the copy's version 3 (three steps), not the initial matrix.
+    assert again.degraded and again.loaded_from == "copy" and again.version == 3 and again.learned.step == 3
+    assert any("learning from the local copy" in m and "version 3" in m for m in logged), logged
+    assert again.update(result(5)).step == 4                    # learns on from it, spooled
+    server.start()
+    assert again.flush(30.0) and again.version == 4
+    newest = rows(server, prefix, "SELECT version, parent, step, body FROM matrix_versions ORDER BY version DESC "
+                                  "LIMIT 1")[0]
+    assert newest[:3] == (4, 3, 4)
+    weights = np.array(json.loads(newest[3])["current"]["weights"])
+    assert weights[1].tolist() == [3.0] * 7 and weights[3].tolist() == [2.0] * 7 and weights[5].tolist() == [2.0] * 7
+    again.close()
+    assert json.loads(copy.read_text())["matrix_version"] == 4  # written at close
+
+
+def test_a_bad_or_foreign_matrix_copy_is_moved_aside_reported_and_the_node_starts_from_the_initial_matrix(
+        server, prefix, tmp_path):
+    copy = tmp_path / "matrix.copy.json"
+    store = matrix_store(server, prefix, copy=copy, copy_s=0.0)
+    store.update(result(2))
+    assert store.flush(10.0)
+    store.close()
+    good = json.loads(copy.read_text())
+    server.kill()
+    for kind, text in (("corrupt", '{"format": "aastar_ros/matrix-copy", "version": 1, "matrix_ver'),
+                       ("foreign", json.dumps({**good, "lineage": "another"}))):
+        copy.write_text(text)
+        logged = []
+        again = matrix_store(server, prefix, copy=copy, log=lambda level, msg: logged.append((level, msg)))
+        assert again.loaded_from == "initial" and again.learned.step == 0 and again.version == 0
+        moved = [p for p in tmp_path.iterdir() if p.name.startswith(f"matrix.copy.json.{kind}-")]
+        assert len(moved) == 1 and moved[0].read_text() == text and not copy.exists()
+        assert any(level == "error" and "moved aside" in msg and str(moved[0]) in msg for level, msg in logged)
+        again.close()
+        moved[0].unlink()
+    server.start()
