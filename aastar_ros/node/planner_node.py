@@ -24,6 +24,7 @@ import rclpy
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.action import GoalResponse
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
+from rclpy.logging import LoggingSeverity
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
@@ -54,10 +55,12 @@ from .aastar_frontend import AastarFrontEnd
 from .joint_states import JointStateCache, StaleStateError
 from .markers import path_markers
 from .parameters import PARAMETERS, ConfigError, _TYPES  # noqa: F401 - ConfigError is the node's start-up error
+from .ros_env import log_line
 
 NODE_NAME = "aastar_planner"
 #: Parameters set to what the node loaded once it has started (MoveIt clients read them); read-only after that.
 _LOADED_TEXTS = ("robot_description", "robot_description_semantic")
+_SEVERITY = {"error": LoggingSeverity.ERROR, "warn": LoggingSeverity.WARN, "info": LoggingSeverity.INFO}
 
 
 def names_code(code: int) -> str:
@@ -77,9 +80,9 @@ def _resolve(value: str, folder: Path, what: str) -> Path:
 class AfterAnswer:
     """A thread for what a plan's answer need not wait for: its log line and its ~/planned_path markers.
 
-    Building the markers (a MarkerArray of the robot's shapes at several poses) and rclpy's logger (which looks up
-    its caller's source line) cost about 8 ms per plan, half of a free-line request's round trip; here they run
-    after the answer has left. Every log line is written in order; of several plans waiting, only the newest
+    Building the markers (a MarkerArray of the robot's shapes at several poses) and the log line cost about 8 ms
+    per plan, half of a free-line request's round trip, when rclpy's logger still looked up its caller's source
+    line (ros_env.log_line does not); here they run after the answer has left. Every log line is written in order; of several plans waiting, only the newest
     plan's markers are built (each replaces the last on the latched topic anyway), and only once the topic has a
     subscriber: one that comes later gets the last plan's markers within LISTEN_PERIOD.
     """
@@ -217,7 +220,8 @@ class PlannerNode(Node):
         self.latched_qos = latched
         self.marker_pub = self.create_publisher(MarkerArray, "~/scene_markers", latched)
         self.path_marker_pub = self.create_publisher(MarkerArray, "~/planned_path", latched)
-        self._after_answer = AfterAnswer(lambda line: self.get_logger().info(line), self._publish_path,
+        self._after_answer = AfterAnswer(lambda line: log_line(self.get_logger(), LoggingSeverity.INFO, line),
+                                         self._publish_path,
                                          lambda: self.path_marker_pub.get_subscription_count() > 0)
         self._answer_listeners = []
         if self.experience is not None:
@@ -281,14 +285,7 @@ class PlannerNode(Node):
         self.add_on_set_parameters_callback(refuse)
 
     def _log(self, level: str, message: str) -> None:
-        # rclpy refuses one call site logging at different severities: one call per level.
-        logger = self.get_logger()
-        if level == "error":
-            logger.error(message)
-        elif level == "warn":
-            logger.warning(message)
-        else:
-            logger.info(message)
+        log_line(self.get_logger(), _SEVERITY.get(level, LoggingSeverity.INFO), message)
 
     @property
     def world(self) -> World:
