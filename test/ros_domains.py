@@ -12,6 +12,7 @@ module ends (test/conftest.py), the run's own domain when the run ends.
 
 from __future__ import annotations
 
+import atexit
 import fcntl
 import os
 import tempfile
@@ -124,3 +125,10 @@ def release_modules() -> None:
     for key in [k for k in _held if k != _RUN_KEY]:
         _domain, handle = _held.pop(key)
         handle.close()
+
+
+@atexit.register
+def _release_all() -> None:
+    for _domain, handle in _held.values():
+        handle.close()
+    _held.clear()
