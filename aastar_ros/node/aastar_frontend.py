@@ -36,8 +36,10 @@ class AastarFrontEnd:
         self.node = node
         self.pipeline = node.pipeline
         plan_group, admin_group = node.plan_group, node.admin_group
-        node.create_service(PlanPath, "~/plan", self._on_plan, callback_group=plan_group)
-        node.create_service(PlanToPose, "~/plan_to_pose", self._on_plan_to_pose, callback_group=plan_group)
+        # The two plan services on the node's request lane (request_lane.py): a request does not wake the
+        # planner node's executor, whose wait set holds every other entity. They answer once the node is whole.
+        node.lane.create_service(PlanPath, "~/plan", self._on_plan)
+        node.lane.create_service(PlanToPose, "~/plan_to_pose", self._on_plan_to_pose)
         node.create_service(SetObstacles, "~/set_obstacles", self._on_set_obstacles, callback_group=admin_group)
         from .attach import AttachServices
 

@@ -55,6 +55,7 @@ from .aastar_frontend import AastarFrontEnd
 from .joint_states import JointStateCache, StaleStateError
 from .markers import path_markers
 from .parameters import PARAMETERS, ConfigError, _TYPES  # noqa: F401 - ConfigError is the node's start-up error
+from .request_lane import RequestLane
 from .ros_env import log_line
 
 NODE_NAME = "aastar_planner"
@@ -209,9 +210,11 @@ class PlannerNode(Node):
         # Plans run side by side; obstacle and matrix changes get their own group so a long plan never blocks them.
         self.plan_group = ReentrantCallbackGroup()
         self.admin_group = MutuallyExclusiveCallbackGroup()
-        self._state_group = MutuallyExclusiveCallbackGroup()
-        self.create_subscription(JointState, "joint_states", self.joint_states.on_message, qos_profile_sensor_data,
-                                 callback_group=self._state_group)
+        # The plan services and the joint states (a controller's 100 Hz or more) on an executor of their own
+        # (request_lane.py), so neither wakes the executor of this node's many other entities.
+        self.lane = RequestLane(self, self.executor_threads)
+        self.lane.create_subscription(JointState, "joint_states", self.joint_states.on_message,
+                                      qos_profile_sensor_data)
         self.trajectory_pub = self.create_publisher(
             JointTrajectory, "~/trajectory",
             QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE))
@@ -240,6 +243,7 @@ class PlannerNode(Node):
             self._start_moveit(texts)
         self._publish_loaded_texts(texts)
         self._publish_markers()
+        self.lane.start()    # ~/plan, ~/plan_to_pose and joint_states from here on, the node whole
         self.get_logger().info(
             f"ready: robot {self.robot.name} ({', '.join(self.names)}; tool frame {self.tool_frame}), "
             f"{self.robot_source}, scene {scene_path} ({len(scene.obstacles)} obstacles), matrix {self.matrix_file} "
@@ -403,6 +407,7 @@ class PlannerNode(Node):
         self._after_answer.close()
         for front_end in self.front_ends:
             front_end.destroy()
+        self.lane.destroy()
         self.store.close()
         if self.roadmap_writer is not None:
             self.roadmap_writer.close()

@@ -170,3 +170,35 @@ def test_a_urdf_that_cannot_be_planned_for_stops_start_up_with_a_message(ros, tm
     out = child.output()
     assert code == 1, out
     assert f"aastar_planner: cannot start: {urdf}: joint 'joint_4' on the arm's chain is continuous" in out, out
+
+
+def test_the_plan_services_and_joint_states_keep_the_planner_node_s_names_and_remaps_on_their_own_lane(ros, tmp_path):
+    # ~/plan is served by the node's request lane (aastar_ros/node/request_lane.py), a second node in the process:
+    # under the planner node's name, with the planner node's remap rules applied.
+    child = Child(ros, tmp_path, tmp_path / "m.json", namespace="cell_7",
+                  extra=("-r", "/cell_7/aastar_planner/plan_to_pose:=/cell_7/pose_goals"))
+    try:
+        client = child.plan_client()            # /cell_7/aastar_planner/plan
+        response = ros.call(client, plan_request())
+        assert response.error_code == R.SUCCESS, response.message
+        node = ros.client_node
+        deadline = time.monotonic() + 10.0
+        served = {}
+        while time.monotonic() < deadline:
+            try:
+                served = dict(node.get_service_names_and_types_by_node("aastar_planner_requests", "/cell_7"))
+            except Exception:  # noqa: BLE001 - the node not discovered yet
+                served = {}
+            if "/cell_7/pose_goals" in served:
+                break
+            time.sleep(0.1)
+        assert served.get("/cell_7/aastar_planner/plan") == ["aastar_interfaces/srv/PlanPath"], served
+        assert served.get("/cell_7/pose_goals") == ["aastar_interfaces/srv/PlanToPose"], served
+        assert node.count_services("/cell_7/aastar_planner/plan_to_pose") == 0     # remapped away
+        planner = dict(node.get_service_names_and_types_by_node("aastar_planner", "/cell_7"))
+        assert "/cell_7/aastar_planner/set_obstacles" in planner and "/cell_7/aastar_planner/plan" not in planner
+        # The joint states too: the lane's subscription, in the node's namespace.
+        topics = dict(node.get_subscriber_names_and_types_by_node("aastar_planner_requests", "/cell_7"))
+        assert topics.get("/cell_7/joint_states") == ["sensor_msgs/msg/JointState"], topics
+    finally:
+        assert child.stop() == 0, child.output()
