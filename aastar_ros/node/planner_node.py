@@ -83,9 +83,10 @@ class AfterAnswer:
 
     Building the markers (a MarkerArray of the robot's shapes at several poses) and the log line cost about 8 ms
     per plan, half of a free-line request's round trip, when rclpy's logger still looked up its caller's source
-    line (ros_env.log_line does not); here they run after the answer has left. Every log line is written in order; of several plans waiting, only the newest
-    plan's markers are built (each replaces the last on the latched topic anyway), and only once the topic has a
-    subscriber: one that comes later gets the last plan's markers within LISTEN_PERIOD.
+    line (ros_env.log_line does not); here they run after the answer has left. Every log line is written in
+    order; of several plans waiting, only the newest plan's markers are built (each replaces the last on the
+    latched topic anyway), and only once the topic has a subscriber: one that comes later gets the last plan's
+    markers within LISTEN_PERIOD.
     """
 
     LISTEN_PERIOD = 0.5   # s
