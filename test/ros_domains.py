@@ -6,8 +6,8 @@ meet on some domains, and a node of one run then answers the other run's request
 answered from another node's world looks like a lost object. So each domain in use is held with an exclusive
 lock on a file in the temporary folder (flock: released by the kernel when the process ends, even on SIGKILL);
 a domain another process holds is skipped for the next free one, and so is one where a short probe already
-sees ROS nodes (a run whose lock files this machine cannot see, a benchmark, a node left running). Claims of a module are released when the
-module ends (test/conftest.py), the run's own domain when the run ends.
+sees ROS nodes (a run whose lock files this machine cannot see, a benchmark, a node left running). Claims of a
+module are released when the module ends (test/conftest.py), the run's own domain when the run ends.
 """
 
 from __future__ import annotations
