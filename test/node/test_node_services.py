@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import shutil
 import threading
+import time
 
 import numpy as np
 import pytest
@@ -164,6 +165,14 @@ def test_long_plan_does_not_block_other_services(ros, tmp_path):
                     if t.name == "low_to_upper_front")
         future = plan.call_async(plan_request(start=hard.start, goal=hard.goal, timeout=2.0))
         future.add_done_callback(lambda _: done.set())
+        # The plan services have an executor of their own (node/request_lane.py): requests to two services are not
+        # taken in the order sent. The obstacles change only once the long plan runs in the shelf's world (it
+        # takes its world a few milliseconds after it enters the pipeline, then searches for 2 s).
+        deadline = time.monotonic() + 10.0
+        while node.pipeline.in_flight < 1:
+            assert time.monotonic() < deadline and not done.is_set(), "the long plan never started"
+            time.sleep(0.005)
+        time.sleep(0.3)
         floor = SolidPrimitive(type=SolidPrimitive.BOX, dimensions=[4.0, 4.0, 0.1])
         answer = ros.call(set_obstacles, SetObstacles.Request(names=["floor"], primitives=[floor],
                                                               poses=[_pose(0.0, 0.0, -0.05)]), timeout=1.5)
