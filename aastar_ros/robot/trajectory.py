@@ -415,6 +415,20 @@ def _corner_speeds(caps: np.ndarray, free: np.ndarray) -> np.ndarray:
     return x
 
 
+def _segments(polyline: np.ndarray, limits: JointLimits):
+    """Return (points, segment count m, segment lengths [rad], unit directions (m, dof), and per segment the path
+    speed and acceleration at which its first joint reaches its limit); refuse a polyline that has none."""
+    p = np.asarray(polyline, dtype=float)
+    m = len(p) - 1
+    lengths = np.linalg.norm(np.diff(p, axis=0), axis=1)
+    if m < 1 or np.any(lengths <= 0):
+        raise TrajectoryError("a polyline needs at least two points and no repeated neighbours")
+    u = np.diff(p, axis=0) / lengths[:, None]
+    v_line = 1.0 / np.max(np.abs(u) / limits.velocity, axis=1)
+    a_line = 1.0 / np.max(np.abs(u) / limits.acceleration, axis=1)
+    return p, m, lengths, u, v_line, a_line
+
+
 def blend_polyline(polyline: np.ndarray, limits: JointLimits, levers: np.ndarray, deviation_m) -> Profile:
     """Time `polyline` (m + 1, dof) with straight lines and parabolic blends deviating at most `deviation_m`.
 
@@ -424,16 +438,8 @@ def blend_polyline(polyline: np.ndarray, limits: JointLimits, levers: np.ndarray
     limit; it reaches s T / 2 along both segments, at most 0.45 of either and at most deviation / G
     (corner_deviation_factors).
     """
-    p = np.asarray(polyline, dtype=float)
-    m = len(p) - 1
-    d = np.diff(p, axis=0)
-    lengths = np.linalg.norm(d, axis=1)
-    if m < 1 or np.any(lengths <= 0):
-        raise TrajectoryError("a polyline needs at least two points and no repeated neighbours")
-    u = d / lengths[:, None]
+    p, m, lengths, u, v_line, a_line = _segments(polyline, limits)
     vel, acc = limits.velocity, limits.acceleration
-    v_line = 1.0 / np.max(np.abs(u) / vel, axis=1)     # path speed at which the first joint reaches its limit
-    a_line = 1.0 / np.max(np.abs(u) / acc, axis=1)
     tiny = MIN_PIECE_S
     deviation = np.broadcast_to(np.asarray(deviation_m, dtype=float), (m - 1,))
     k = np.max(np.abs(u[1:] - u[:-1]) / acc, axis=1) if m > 1 else np.zeros(0)
@@ -510,15 +516,7 @@ def jerk_limited_polyline(polyline: np.ndarray, limits: JointLimits, jerk: np.nd
     from ruckig import InputParameter, Result, Ruckig
     from ruckig import Trajectory as RuckigTrajectory
 
-    p = np.asarray(polyline, dtype=float)
-    m = len(p) - 1
-    d = np.diff(p, axis=0)
-    lengths = np.linalg.norm(d, axis=1)
-    if m < 1 or np.any(lengths <= 0):
-        raise TrajectoryError("a polyline needs at least two points and no repeated neighbours")
-    u = d / lengths[:, None]
-    v_line = 1.0 / np.max(np.abs(u) / limits.velocity, axis=1)
-    a_line = 1.0 / np.max(np.abs(u) / limits.acceleration, axis=1)
+    p, m, lengths, u, v_line, a_line = _segments(polyline, limits)
     j_line = 1.0 / np.max(np.abs(u) / np.asarray(jerk, dtype=float), axis=1)
     otg = Ruckig(1)
     times, points, velocities, segments = [0.0], [p[0]], [np.zeros(p.shape[1])], []
