@@ -18,7 +18,7 @@ from ...pipeline.codes import Refused
 from ...pipeline.constraints import JointRequirement, OrientationRequirement
 from .. import conversions
 from ..jobs import Job
-from .requests import error_code, robot_state, robot_trajectory
+from .requests import error_code, orientation_of, robot_state, robot_trajectory
 
 
 def path_requirements(node, constraints, tip: str, label: str = "path_constraints") -> tuple:
@@ -37,19 +37,8 @@ def path_requirements(node, constraints, tip: str, label: str = "path_constraint
             raise Refused(codes.INVALID_LINK_NAME, f"{where}.link_name: {link!r} is not a link of robot "
                                                    f"{node.robot.name!r} ({', '.join(node.robot.link_names())})")
         frame = node.link_frame(c.header.frame_id)
-        try:
-            rotation = conversions.pose_to_se3(Pose(orientation=c.orientation)).rotation
-        except conversions.ConversionError as exc:
-            raise Refused(codes.INVALID_GOAL_CONSTRAINTS, f"{where}.orientation: {exc}") from None
-        tolerances = (c.absolute_x_axis_tolerance, c.absolute_y_axis_tolerance, c.absolute_z_axis_tolerance)
-        if not all(math.isfinite(t) and t > 0 for t in tolerances):
-            raise Refused(codes.INVALID_GOAL_CONSTRAINTS, f"{where}: absolute_x/y/z_axis_tolerance must be finite "
-                                                          f"and > 0 rad, got {tolerances}")
-        if c.parameterization not in (c.XYZ_EULER_ANGLES, c.ROTATION_VECTOR):
-            raise Refused(codes.INVALID_GOAL_CONSTRAINTS, f"{where}: unknown parameterization {c.parameterization} "
-                                                          "(0 XYZ_EULER_ANGLES, 1 ROTATION_VECTOR)")
-        out.append(OrientationRequirement(link, rotation, tuple(float(t) for t in tolerances),
-                                          int(c.parameterization), frame, where))
+        rotation, tolerances = orientation_of(c, where, Pose(orientation=c.orientation))
+        out.append(OrientationRequirement(link, rotation, tolerances, int(c.parameterization), frame, where))
     for k, c in enumerate(constraints.joint_constraints):
         where = f"{label}.joint_constraints[{k}] ({c.joint_name!r})"
         if c.joint_name not in node.names:

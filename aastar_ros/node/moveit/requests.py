@@ -31,6 +31,23 @@ _MOVEIT_CODE = {
 }
 
 
+def orientation_of(oc, where: str, pose) -> tuple[np.ndarray, tuple[float, float, float]]:
+    """Return (rotation, axis tolerances [rad]) of a moveit_msgs/OrientationConstraint whose orientation is in
+    `pose` (a geometry_msgs/Pose); Refused (INVALID_GOAL_CONSTRAINTS) naming the field at fault, `where` first."""
+    try:
+        rotation = conversions.pose_to_se3(pose).rotation
+    except conversions.ConversionError as exc:
+        raise Refused(codes.INVALID_GOAL_CONSTRAINTS, f"{where}.orientation: {exc}") from None
+    tolerances = (oc.absolute_x_axis_tolerance, oc.absolute_y_axis_tolerance, oc.absolute_z_axis_tolerance)
+    if not all(math.isfinite(t) and t > 0 for t in tolerances):
+        raise Refused(codes.INVALID_GOAL_CONSTRAINTS, f"{where}: absolute_x/y/z_axis_tolerance must be finite "
+                                                      f"and > 0 rad, got {tolerances}")
+    if oc.parameterization not in (oc.XYZ_EULER_ANGLES, oc.ROTATION_VECTOR):
+        raise Refused(codes.INVALID_GOAL_CONSTRAINTS, f"{where}: unknown parameterization {oc.parameterization} "
+                                                      "(0 XYZ_EULER_ANGLES, 1 ROTATION_VECTOR)")
+    return rotation, tuple(float(t) for t in tolerances)
+
+
 def error_code(code: int, message: str) -> MoveItErrorCodes:
     """Return MoveItErrorCodes for a pipeline code; the node's own codes are named in the message."""
     moveit = _MOVEIT_CODE.get(code, code)
@@ -200,17 +217,7 @@ class Planning:
         if self.node.link_frame(oc.header.frame_id) != frame:
             raise Refused(codes.INVALID_GOAL_CONSTRAINTS, f"{label}: position and orientation constraints in "
                                                           "different frames are not supported")
-        try:
-            rotation = conversions.pose_to_se3(_pose(center, oc.orientation)).rotation
-        except conversions.ConversionError as exc:
-            raise Refused(codes.INVALID_GOAL_CONSTRAINTS, f"{label}.orientation_constraints[0]: {exc}") from None
-        axes = (oc.absolute_x_axis_tolerance, oc.absolute_y_axis_tolerance, oc.absolute_z_axis_tolerance)
-        if not all(math.isfinite(a) and a > 0 for a in axes):
-            raise Refused(codes.INVALID_GOAL_CONSTRAINTS, f"{label}.orientation_constraints[0]: axis tolerances "
-                                                          f"must be finite and > 0, got {axes}")
-        if oc.parameterization not in (oc.XYZ_EULER_ANGLES, oc.ROTATION_VECTOR):
-            raise Refused(codes.INVALID_GOAL_CONSTRAINTS, f"{label}.orientation_constraints[0]: unknown "
-                                                          f"parameterization {oc.parameterization}")
+        rotation, axes = orientation_of(oc, f"{label}.orientation_constraints[0]", _pose(center, oc.orientation))
         # The IK bounds the rotation angle: the smallest axis tolerance keeps every axis within its own.
         angle = min(min(axes), math.pi)
         # The link's origin goes where the offset point must be, moved back by the offset in the link's axes.
