@@ -2,7 +2,9 @@
 
 Nodes are configurations [rad] with stable integer ids (the store never reuses an id), edges join two nodes
 with their joint-space length [rad, Euclidean]. A `Roadmap` is a snapshot: changes make a new snapshot
-(`apply`), so concurrent queries each keep the one they started with.
+(`apply`), so concurrent queries each keep the one they started with. A new snapshot shares what did not
+change with the one it came from (`Layered` maps, `_RowBuffer` arrays), so a change costs about its own size,
+not the roadmap's.
 
 Merge rule: a point of an added path closer than `merge_radius` [rad, inf-norm] to a node (one already in the
 roadmap, or one this path added before it) becomes that node; the node keeps its position. Hence no two nodes
@@ -17,8 +19,10 @@ The nodes and edges of the path being added are never evicted by its own additio
 from __future__ import annotations
 
 import math
+import threading
+from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import Iterable, Sequence
+from typing import Iterable, NamedTuple, Sequence
 
 import numpy as np
 from scipy.spatial import cKDTree   # imported here: its first import takes longer than a query's head start
@@ -80,9 +84,153 @@ def edge_key(a: int, b: int) -> tuple[int, int]:
     return (a, b) if a < b else (b, a)
 
 
-@dataclass(frozen=True)
-class Usage:
-    """How often a node or edge was part of a path (`uses`), and the store tick of its latest use."""
+_MISSING = object()
+_GONE = object()
+
+
+class Layered(Mapping):
+    """An immutable mapping as a base dict, shared with the snapshots it came from and never changed, and a dict of
+    the entries changed since (a removed key holds a marker). `changed` returns the mapping after some sets and
+    removals, copying only the changed entries; once the entries copied since the base was made pass the size
+    of the mapping (and `FLAT_MIN`), the new one is a single dict again. A change of c entries to a mapping of
+    n then costs about sqrt(2 n c) entries copied, amortised, not n; a lookup costs two dict lookups.
+    """
+
+    __slots__ = ("_base", "_delta", "_len", "_spent")
+    FLAT_MIN = 512
+
+    def __init__(self, base: dict | None = None, delta: dict | None = None, length: int | None = None,
+                 spent: int = 0):
+        self._base = {} if base is None else base
+        self._delta = {} if delta is None else delta
+        self._len = len(self._base) if length is None else length
+        self._spent = spent   # entries copied into deltas since the base was made
+
+    @classmethod
+    def of(cls, mapping) -> "Layered":
+        """Return `mapping` as a Layered one (a dict is shared as the base, not copied: it must not change)."""
+        return mapping if isinstance(mapping, Layered) else cls(mapping)
+
+    def get(self, key, default=None):
+        value = self._delta.get(key, _MISSING)
+        if value is _MISSING:
+            return self._base.get(key, default)
+        return default if value is _GONE else value
+
+    def __getitem__(self, key):
+        value = self._delta.get(key, _MISSING)
+        if value is _MISSING:
+            return self._base[key]
+        if value is _GONE:
+            raise KeyError(key)
+        return value
+
+    def __contains__(self, key) -> bool:
+        value = self._delta.get(key, _MISSING)
+        if value is _MISSING:
+            return key in self._base
+        return value is not _GONE
+
+    def __len__(self) -> int:
+        return self._len
+
+    def __iter__(self):
+        delta = self._delta
+        if not delta:
+            yield from self._base
+            return
+        for key in self._base:
+            if key not in delta:
+                yield key
+        for key, value in delta.items():
+            if value is not _GONE:
+                yield key
+
+    def held(self, keys) -> set:
+        """Return the keys among `keys` that this mapping holds."""
+        base, found = self._base, self._delta.get
+        out = set()
+        for key in keys:
+            value = found(key, _MISSING)
+            if (value is _MISSING and key in base) or (value is not _MISSING and value is not _GONE):
+                out.add(key)
+        return out
+
+    def __repr__(self) -> str:
+        return f"Layered({dict(self.items())!r})"
+
+    def changed(self, sets=(), removed=()) -> "Layered":
+        """Return this mapping with `sets` ((key, value) pairs or a dict) set and the keys `removed` taken out
+        (first the removals, then the sets; a removed key that is not held is ignored)."""
+        base, delta, length = self._base, dict(self._delta), self._len
+
+        def held(key):
+            value = delta.get(key, _MISSING)
+            return key in base if value is _MISSING else value is not _GONE
+
+        for key in removed:
+            if held(key):
+                length -= 1
+                if key in base:
+                    delta[key] = _GONE
+                else:
+                    del delta[key]
+        items = sets if isinstance(sets, dict) else dict(sets)
+        if items:
+            found = delta.get
+            for key in items:
+                value = found(key, _MISSING)
+                if value is _GONE or (value is _MISSING and key not in base):
+                    length += 1
+            delta.update(items)
+        spent = self._spent + len(delta)
+        if spent > max(self.FLAT_MIN, length):
+            flat = dict(base)
+            for key, value in delta.items():
+                if value is _GONE:
+                    del flat[key]
+                else:
+                    flat[key] = value
+            return type(self)(flat)
+        return type(self)(base, delta, length, spent)
+
+
+class _RowBuffer:
+    """The ids and positions of a roadmap's rows in arrays with room to grow, shared by the snapshots that grew
+    from one another: a snapshot of n rows views the first n. Rows are only ever appended after the last used
+    one, so a snapshot's rows never change; the snapshot that ends at the last used row appends in place, any
+    other (a second change of an older snapshot) gets a new buffer."""
+
+    def __init__(self, ids: np.ndarray, positions: np.ndarray, spare: int = 0):
+        n, dof = len(ids), positions.shape[1]
+        self.ids = np.empty(n + spare, dtype=np.int64)
+        self.positions = np.empty((n + spare, dof), dtype=float)
+        self.ids[:n], self.positions[:n] = ids, positions
+        self.used = n
+        self.lock = threading.Lock()
+
+    def views(self, n: int) -> tuple[np.ndarray, np.ndarray]:
+        return self.ids[:n], self.positions[:n]
+
+    @classmethod
+    def grown(cls, buffer: "_RowBuffer | None", ids: np.ndarray, positions: np.ndarray, new_ids: np.ndarray,
+              new_positions: np.ndarray) -> tuple["_RowBuffer", np.ndarray, np.ndarray]:
+        """Return (buffer, ids, positions) of the rows `ids`/`positions` (the first of `buffer` if it holds them)
+        followed by the new rows."""
+        n, k = len(ids), len(new_ids)
+        if buffer is not None:
+            with buffer.lock:
+                if buffer.used == n and n + k <= len(buffer.ids):
+                    buffer.ids[n:n + k], buffer.positions[n:n + k] = new_ids, new_positions
+                    buffer.used = n + k
+                    return (buffer, *buffer.views(n + k))
+        out = cls(np.concatenate([ids, new_ids]), np.vstack([positions, new_positions]), spare=max(64, n + k))
+        return (out, *out.views(n + k))
+
+
+class Usage(NamedTuple):
+    """How often a node or edge was part of a path (`uses`), and the store tick of its latest use. (A named
+    tuple: a store reads one per row, and it is made several times faster than a frozen dataclass.)"""
 
     uses: int = 0
     last_used: int = 0
@@ -125,8 +273,8 @@ class Roadmap:
         self.positions = (np.array([nodes[i] for i in self.ids.tolist()], dtype=float).reshape(-1, self.dof)
                           if len(self.ids) else np.empty((0, self.dof)))
         self.row = {int(i): r for r, i in enumerate(self.ids.tolist())}
-        self.edges: dict[tuple[int, int], float] = dict(edges or {})
-        self.adjacency: dict[int, dict[int, float]] = {i: {} for i in self.row}
+        self.edges: Mapping[tuple[int, int], float] = dict(edges or {})
+        self.adjacency: Mapping[int, dict[int, float]] = {i: {} for i in self.row}
         for (a, b), length in self.edges.items():
             if a not in self.row or b not in self.row:
                 raise ValueError(f"edge ({a}, {b}) refers to a node that is not in the roadmap")
@@ -140,6 +288,7 @@ class Roadmap:
         self.options = options
         self._tree = None
         self._candidates: dict[int, tuple] = {}
+        self._rows: _RowBuffer | None = None   # the buffer that self.ids and self.positions view, if any
 
     # -- size and lookup ----------------------------------------------------------------------------------------
 
@@ -251,73 +400,68 @@ class Roadmap:
                        self.paths_added + change.paths_added, self.options)
 
     def _applied(self, change: Change) -> "Roadmap | None":
-        """The roadmap after `change` from copies of this one's containers (the inner adjacency dicts of the nodes
-        the change touches are copied, the others shared: a snapshot never changes); None when the change adds
-        an id that is held already or not above every id held."""
+        """The roadmap after `change`, sharing what did not change with this one: its maps are `Layered` over
+        this one's (the inner adjacency dicts of the nodes the change touches are copied, the others shared),
+        its rows this one's buffer with the new rows appended (a removal makes new arrays: rows shift). None when
+        the change adds an id that is held already or not above every id held."""
         added = {int(i): q for i, q in change.added_nodes.items()}
-        if added and (any(i in self.row for i in added) or (self.node_count and min(added) <= int(self.ids[-1]))):
+        if added and self.node_count and min(added) <= int(self.ids[-1]):   # also when an added id is held
             return None
         removed = {int(i) for i in change.removed_nodes if int(i) in self.row}
         out = Roadmap.__new__(Roadmap)
         out.dof, out.options, out.generation = self.dof, self.options, self.generation
         out.tick = self.tick if change.tick is None else int(change.tick)
         out.paths_added = self.paths_added + int(change.paths_added)
-        out._tree, out._candidates = None, {}
+        out._tree, out._candidates, out._rows = None, {}, None
         ids, positions = self.ids, self.positions
         if removed:
             keep = ~np.isin(ids, np.fromiter(removed, dtype=np.int64, count=len(removed)))
             ids, positions = ids[keep], positions[keep]
         new_ids = sorted(added)
         if new_ids:
-            ids = np.concatenate([ids, np.array(new_ids, dtype=np.int64)])
-            positions = np.vstack([positions, np.array([np.asarray(added[i], dtype=float) for i in new_ids],
-                                                       dtype=float).reshape(-1, self.dof)])
+            out._rows, ids, positions = _RowBuffer.grown(
+                None if removed else self._rows, ids, positions, np.array(new_ids, dtype=np.int64),
+                np.array([np.asarray(added[i], dtype=float) for i in new_ids], dtype=float).reshape(-1, self.dof))
         out.ids, out.positions = ids, positions
         if removed:
             out.row = dict(zip(ids.tolist(), range(len(ids))))
         else:
-            out.row = dict(self.row)
-            out.row.update(zip(new_ids, range(len(self.ids), len(ids))))
+            out.row = Layered.of(self.row).changed(zip(new_ids, range(len(self.ids), len(ids))))
         # Edges: those of removed nodes and the removed ones go, the added ones come (they may replace a length).
-        adjacency, copied = dict(self.adjacency), set()
+        old_adjacency, touched = self.adjacency, {}
 
         def inner(u):
-            if u not in copied:
-                adjacency[u] = dict(adjacency[u])
-                copied.add(u)
-            return adjacency[u]
+            found = touched.get(u)
+            if found is None:
+                found = touched[u] = dict(old_adjacency[u]) if u in old_adjacency else {}
+            return found
 
-        edges = dict(self.edges)
-        edge_usage = dict(self.edge_usage)
-        gone = {k for k in change.removed_edges if k in edges}
+        gone = {k for k in change.removed_edges if k in self.edges}
         for u in removed:
-            gone.update(edge_key(u, v) for v in self.adjacency[u])
+            gone.update(edge_key(u, v) for v in old_adjacency[u])
         for a, b in gone:
-            del edges[(a, b)]
-            edge_usage.pop((a, b), None)
             if a not in removed:
                 inner(a).pop(b, None)
             if b not in removed:
                 inner(b).pop(a, None)
-        for u in removed:
-            del adjacency[u]
         for i in new_ids:
-            adjacency[i] = {}
-            copied.add(i)
+            touched[i] = {}
+        ends = {u for key in change.added_edges for u in key}
+        unknown = ends - Layered.of(out.row).held(ends)
         for (a, b), length in change.added_edges.items():
-            if a not in out.row or b not in out.row:
+            if a in unknown or b in unknown:
                 raise ValueError(f"edge ({a}, {b}) refers to a node that is not in the roadmap")
-            edges[(a, b)] = length
             inner(a)[b] = length
             inner(b)[a] = length
-        out.edges, out.adjacency = edges, adjacency
-        edge_usage.update({k: u for k, u in change.edge_usage.items() if k in edges})
-        out.edge_usage = edge_usage
-        node_usage = dict(self.node_usage)
         for u in removed:
-            node_usage.pop(u, None)
-        node_usage.update({i: u for i, u in change.node_usage.items() if i in out.row})
-        out.node_usage = node_usage
+            touched.pop(u, None)
+        out.adjacency = Layered.of(old_adjacency).changed(touched, removed)
+        out.edges = Layered.of(self.edges).changed(change.added_edges, gone)
+        used = change.edge_usage
+        out.edge_usage = Layered.of(self.edge_usage).changed({k: used[k] for k in out.edges.held(used.keys())}, gone)
+        used = change.node_usage
+        out.node_usage = Layered.of(self.node_usage).changed(
+            {i: used[i] for i in Layered.of(out.row).held(used.keys())}, removed)
         return out
 
     def _carried_candidates(self, change: Change, new: "Roadmap") -> dict:
@@ -401,23 +545,30 @@ def checked_path(path, dof: int, max_edge_length: float) -> np.ndarray:
 def merge_onto(path: np.ndarray, nearest, position, radius: float) -> MergePlan:
     """The merge rule for a checked `path`, given per point its nearest held node, `nearest[r]` = (distance
     [inf-norm], id) or None, and `position(id)` of a held node: each point takes the nearest of that node and the
-    nodes this path created before it when closer than `radius`, else becomes a new node."""
-    new_points: list[np.ndarray] = []
+    nodes this path created before it when closer than `radius`, else becomes a new node.
+
+    The nodes a path creates are points of the path, so their distances to later points are read from the path's
+    table of point-to-point distances (one array operation; paths of more than 256 points compute them point
+    by point instead)."""
+    n = len(path)
+    gaps = np.abs(path[:, None, :] - path[None, :, :]).max(axis=2) if 1 < n <= 256 else None
+    new_rows: list[int] = []   # the rows of the path that became new nodes, in order
     sequence: list[tuple] = []
-    for q, found in zip(path, nearest):
+    for r, found in enumerate(nearest):
         best, best_d = None, radius
         if found is not None and found[0] < best_d:
             best_d, best = float(found[0]), ("node", int(found[1]))
-        if new_points:
-            d = np.max(np.abs(np.asarray(new_points) - q), axis=1)
-            j = int(np.argmin(d))
+        if new_rows:
+            d = gaps[r, new_rows] if gaps is not None else np.abs(path[new_rows] - path[r]).max(axis=1)
+            j = int(d.argmin())
             if d[j] < best_d:
                 best_d, best = float(d[j]), ("new", j)
         if best is None:
-            best = ("new", len(new_points))
-            new_points.append(q.copy())
+            best = ("new", len(new_rows))
+            new_rows.append(r)
         if not sequence or sequence[-1] != best:
             sequence.append(best)
+    new_points = [path[r].copy() for r in new_rows]
 
     def at(ref):
         return position(ref[1]) if ref[0] == "node" else new_points[ref[1]]

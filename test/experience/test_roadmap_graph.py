@@ -302,12 +302,17 @@ def test_candidate_lists_carried_over_a_change_equal_fresh_ones(points, more, da
         assert sorted(new.candidates(u)) == sorted(fresh.candidates(u)), u
 
 
-def test_a_change_applied_in_place_gives_the_roadmap_built_again():
-    """Roadmap.apply copies and touches only what a change changes when its new ids are above the held ones
-    (_applied); the result must equal the roadmap built from scratch (_rebuilt), over random changes."""
+@pytest.mark.parametrize("flat_min", [512, 3], ids=["default", "flattened-often"])
+def test_a_change_applied_in_place_gives_the_roadmap_built_again(monkeypatch, flat_min):
+    """Roadmap.apply shares what a change does not touch when its new ids are above the held ones (_applied:
+    Layered maps, a row buffer grown in place); the result must equal the roadmap built from scratch
+    (_rebuilt), over random changes, with the maps' deltas kept long and flattened often; a second change of
+    an older snapshot (whose buffer another one grew) too, and no snapshot changes."""
     import random
 
-    from aastar_ros.experience.roadmap import Change, Roadmap, Usage, edge_key
+    from aastar_ros.experience.roadmap import Change, Layered, Roadmap, Usage, edge_key
+
+    monkeypatch.setattr(Layered, "FLAT_MIN", flat_min)
 
     rng, pick = np.random.default_rng(21), random.Random(21)
     nodes = {i: rng.uniform(-1, 1, 3) for i in range(1, 41)}
@@ -345,9 +350,43 @@ def test_a_change_applied_in_place_gives_the_roadmap_built_again():
                   prev.ids.copy(), prev.positions.copy())
         road = road.apply(change)
         assert road.nearest(rng.uniform(-1, 1, 3), 1) or road.node_count == 0
+        if step % 5 == 4 and not removed:
+            # The older snapshot changed again: its rows' buffer now ends at another snapshot's rows.
+            other = Change(added_nodes={next_id: rng.uniform(-1, 1, 3)}, paths_added=1)
+            branch, rebuilt = prev.apply(other), prev._rebuilt(other)
+            assert np.array_equal(branch.ids, rebuilt.ids) and np.array_equal(branch.positions, rebuilt.positions)
+            assert branch.row == rebuilt.row and branch.adjacency == rebuilt.adjacency
+            assert np.array_equal(road.ids, slow.ids) and np.array_equal(road.positions, slow.positions)
         after = ({u: dict(v) for u, v in prev.adjacency.items()}, dict(prev.edges), dict(prev.node_usage))
         assert after == before[:3], "applying a change altered the snapshot it was applied to"
         assert np.array_equal(prev.ids, before[3]) and np.array_equal(prev.positions, before[4])
     assert fast == 300
     # An id not above the held ones is built again.
     assert road._applied(Change(added_nodes={int(road.ids[0]) - 1 if road.ids[0] > 1 else 0: np.zeros(3)})) is None
+
+
+@PROPERTY
+@given(st.lists(st.tuples(st.dictionaries(st.integers(0, 30), st.integers()), st.sets(st.integers(0, 30))),
+                max_size=40),
+       st.integers(0, 6))
+def test_a_layered_map_reads_as_the_dict_it_stands_for(changes, flat_min):
+    """Layered.changed against a plain dict changed the same way (removals, then sets), the deltas flattened
+    early and late; every older mapping stays as it was."""
+    from aastar_ros.experience.roadmap import Layered
+
+    class Small(Layered):
+        FLAT_MIN = flat_min
+
+    layered, oracle, history = Small({}), {}, []
+    for sets, removed in changes:
+        for key in removed:
+            oracle.pop(key, None)
+        oracle.update(sets)
+        layered = layered.changed(sets, removed)
+        history.append((layered, dict(oracle)))
+        assert len(layered) == len(oracle) and dict(layered.items()) == oracle and set(layered) == set(oracle)
+        for key in range(-1, 32):
+            assert (key in layered) == (key in oracle) and layered.get(key, "none") == oracle.get(key, "none")
+    for old, seen in history:
+        assert dict(old.items()) == seen
+
