@@ -54,8 +54,8 @@ from psycopg.conninfo import conninfo_to_dict
 
 from ..core.persistence import utc_stamp
 from .errors import RoadmapStoreError
-from .roadmap import Change, Roadmap, RoadmapOptions, Usage
-from .rows import Added, check_meta, edge_of, new_meta, node_of, plan_batch, roadmap_of
+from .roadmap import Change, Layered, Roadmap, RoadmapOptions, Usage
+from .rows import Added, check_meta, edges_of, new_meta, nodes_of, plan_batch, roadmap_of
 
 SCHEMA = """
 CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
@@ -510,18 +510,14 @@ class PostgresRoadmapStore:
     def _change_of(self, old: Roadmap, meta: dict, node_rows, edge_rows, gone) -> Change:
         """The change feed's rows as a Change to `old` (rows of a revision above the one `old` holds)."""
         self.feed_rows += len(node_rows) + len(edge_rows) + len(gone)
-        added_nodes, node_usage = {}, {}
-        for row in node_rows:
-            i, q, usage = node_of(row, self.dof, self._error)
-            node_usage[i] = usage
-            if i not in old:
-                added_nodes[i] = q
-        added_edges, edge_usage = {}, {}
-        for row in edge_rows:
-            key, length, usage = edge_of(row, self._error)
-            edge_usage[key] = usage
-            if key not in old.edges:
-                added_edges[key] = length
+        ids, q, usages = nodes_of(node_rows, self.dof, self._error)
+        node_usage = dict(zip(ids, usages))
+        held = Layered.of(old.row).held(ids)
+        added_nodes = {i: q[r] for r, i in enumerate(ids) if i not in held}
+        keys, lengths, usages = edges_of(edge_rows, self._error)
+        edge_usage = dict(zip(keys, usages))
+        held = Layered.of(old.edges).held(keys)
+        added_edges = {k: x for k, x in zip(keys, lengths) if k not in held}
         return Change(added_nodes=added_nodes, removed_nodes=frozenset(int(a) for a, b in gone if b is None),
                       added_edges=added_edges,
                       removed_edges=frozenset((int(a), int(b)) for a, b in gone if b is not None),

@@ -99,19 +99,43 @@ def edge_of(row, error: Callable[[str], Exception]) -> tuple[tuple[int, int], fl
     return (int(a), int(b)), float(length), Usage(int(uses), int(last_used))
 
 
+def nodes_of(rows, dof: int, error: Callable[[str], Exception]) -> tuple[list, np.ndarray, list]:
+    """node_of over many rows at once: (ids, q as one (n, dof) array, usages); error names the first bad row."""
+    rows = rows if isinstance(rows, list) else list(rows)
+    width = 8 * dof
+    blobs = [bytes(r[1]) if isinstance(r[1], memoryview) else r[1] for r in rows]
+    if not all(isinstance(b, bytes) and len(b) == width for b in blobs):
+        for row in rows:
+            node_of(row, dof, error)
+    q = np.frombuffer(b"".join(blobs), dtype="<f8").reshape(len(rows), dof).copy()
+    finite = np.isfinite(q).all(axis=1)
+    if not finite.all():
+        node_of(rows[int(np.argmin(finite))], dof, error)
+    return [int(r[0]) for r in rows], q, [Usage(int(r[2]), int(r[3])) for r in rows]
+
+
+def edges_of(rows, error: Callable[[str], Exception]) -> tuple[list, list, list]:
+    """edge_of over many rows at once: (keys, lengths, usages); error names the first bad row."""
+    rows = rows if isinstance(rows, list) else list(rows)
+    lengths = [r[2] for r in rows]
+    if not (all(type(x) is float for x in lengths)
+            and (not lengths or bool(np.all(np.isfinite(lengths)) and min(lengths) >= 0))):
+        for row in rows:
+            edge_of(row, error)
+    return ([(int(r[0]), int(r[1])) for r in rows], lengths,
+            [Usage(int(r[3]), int(r[4])) for r in rows])
+
+
 def roadmap_of(meta: dict, node_rows: Iterable, edge_rows: Iterable, dof: int, options: RoadmapOptions,
                error: Callable[[str], Exception]) -> Roadmap:
     """Return the Roadmap of a store's rows; raise error(problem) naming the first bad row."""
-    nodes, node_usage = {}, {}
-    for row in node_rows:
-        i, q, usage = node_of(row, dof, error)
-        nodes[i], node_usage[i] = q, usage
-    edges, edge_usage = {}, {}
-    for row in edge_rows:
-        key, length, usage = edge_of(row, error)
+    ids, q, usages = nodes_of(node_rows, dof, error)
+    nodes, node_usage = dict(zip(ids, q)), dict(zip(ids, usages))
+    keys, lengths, usages = edges_of(edge_rows, error)
+    for key in keys:
         if key[0] not in nodes or key[1] not in nodes:
             raise error(f"edge {key} refers to a missing node")
-        edges[key], edge_usage[key] = length, usage
+    edges, edge_usage = dict(zip(keys, lengths)), dict(zip(keys, usages))
     return Roadmap(dof, nodes, edges, node_usage, edge_usage, int(meta["tick"]), meta["generation"],
                    int(meta["paths_added"]), options)
 
@@ -196,14 +220,24 @@ class _Overlay:
         self.added_edges: dict[tuple[int, int], float] = {}
         self.node_usage: dict[int, Usage] = {}
         self.edge_usage: dict[tuple[int, int], Usage] = {}
-        self._points = np.empty((0, base.dof))
+        self._buffer = np.empty((0, base.dof))   # the added nodes' positions in its first rows, room to grow
         self._point_ids: list[int] = []
+        self._index, self._indexed = None, 0   # a kd-tree over the first `_indexed` added nodes
+
+    @property
+    def _points(self) -> np.ndarray:
+        return self._buffer[:len(self._point_ids)]
 
     def add_nodes(self, nodes: dict) -> None:
         if nodes:
             self.added_nodes.update(nodes)
-            self._points = np.vstack([self._points] + [np.asarray(q, dtype=float).reshape(1, self.dof)
-                                                       for q in nodes.values()])
+            block = np.array(list(nodes.values()), dtype=float).reshape(len(nodes), self.dof)
+            m, k = len(self._point_ids), len(block)
+            if m + k > len(self._buffer):
+                grown = np.empty((max(2 * len(self._buffer), m + k, 64), self.dof))
+                grown[:m] = self._buffer[:m]
+                self._buffer = grown
+            self._buffer[m:m + k] = block
             self._point_ids.extend(int(i) for i in nodes)
 
     @property
@@ -233,20 +267,34 @@ class _Overlay:
         return self.base.edge_usage.get(key, Usage()) if found is None else found
 
     def merge(self, path, radius: float, max_edge_length: float) -> MergePlan:
-        """roadmap.merge_path on this overlay, its nearest-node queries asked for all points of the path at once
-        (one kd-tree query, one array of distances to the added nodes): the same MergePlan."""
+        """roadmap.merge_path on this overlay, its nearest-node queries asked for all points of the path at once:
+        the same MergePlan. Only nodes closer than `radius` can take a point, so the queries look no farther:
+        base's kd-tree, a kd-tree over the added nodes once more than 256 came since the last one was built (a
+        change feed's), and an array of distances to the others."""
         path = checked_path(path, self.dof, max_edge_length)
         base, n = self.base, len(path)
         dist, near = np.full(n, np.inf), [None] * n
         if base.node_count:
-            d, idx = base._kdtree().query(path, k=1, p=np.inf)
-            dist, near = np.asarray(d, dtype=float).reshape(n), base.ids[np.asarray(idx).reshape(n)].tolist()
-        if self._point_ids:
-            d = np.max(np.abs(self._points[None, :, :] - path[:, None, :]), axis=2)
-            j = np.argmin(d, axis=1)
+            d, idx = base._kdtree().query(path, k=1, p=np.inf, distance_upper_bound=radius)
+            d, idx = np.asarray(d, dtype=float).reshape(n), np.asarray(idx).reshape(n)
+            for r in np.flatnonzero(idx < base.node_count).tolist():
+                dist[r], near[r] = d[r], int(base.ids[idx[r]])
+        m = len(self._point_ids)
+        if m - self._indexed > 256:
+            from scipy.spatial import cKDTree
+
+            self._index, self._indexed = cKDTree(self._buffer[:m].copy()), m
+        if self._indexed:
+            d, idx = self._index.query(path, k=1, p=np.inf, distance_upper_bound=radius)
+            d, idx = np.asarray(d, dtype=float).reshape(n), np.asarray(idx).reshape(n)
+            for r in np.flatnonzero((idx < self._indexed) & (d < dist)).tolist():
+                dist[r], near[r] = d[r], self._point_ids[int(idx[r])]
+        if m > self._indexed:
+            d = np.abs(self._buffer[None, self._indexed:m, :] - path[:, None, :]).max(axis=2)
+            j = d.argmin(axis=1)
             dj = d[np.arange(n), j]
             for r in np.flatnonzero(dj < dist).tolist():
-                dist[r], near[r] = dj[r], self._point_ids[int(j[r])]
+                dist[r], near[r] = dj[r], self._point_ids[self._indexed + int(j[r])]
         return merge_onto(path, [None if i is None else (float(d), int(i)) for d, i in zip(dist.tolist(), near)],
                           self.position, radius)
 
