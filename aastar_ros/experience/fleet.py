@@ -41,61 +41,8 @@ from ..core.errors import InvalidInputError
 from ..core.persistence import aside_name, write_atomically
 from .errors import RoadmapStoreError
 from .pg_store import DEFAULT_PREFIX, PostgresRoadmapStore, StoreUnavailable, describe_url, schema_name
-from .roadmap import Roadmap, RoadmapOptions
+from .roadmap import GrownIndex, Roadmap, RoadmapOptions
 from .rows import Added
-
-
-class GrownIndex:
-    """The nearest-node index of a roadmap that grew from an indexed one: the older one's kd-tree over its rows
-    (the first rows of the new one: ids only grow, and a node keeps its position) and a small kd-tree over the
-    rows added since. It answers `query` and `query_ball_point` as one cKDTree over all rows (the same distances:
-    both trees compute them; rows into the new roadmap's positions), so a fleet node's copy gets its index
-    without building a tree over every node after every write. `for_roadmap` returns None when the new roadmap
-    did not grow from the old one (a removal, a reset) or grew by more than `limit` rows: then the tree is
-    built whole."""
-
-    def __init__(self, base, base_ids: np.ndarray, positions: np.ndarray):
-        from scipy.spatial import cKDTree
-
-        self.base, self.base_ids, self.m = base, base_ids, len(base_ids)
-        self.n = len(positions)
-        self.extra = cKDTree(positions[self.m:]) if self.n > self.m else None
-
-    @classmethod
-    def for_roadmap(cls, old: Roadmap, new: Roadmap, limit: int = 4096) -> "GrownIndex | None":
-        tree = old._tree
-        if tree is None or new.node_count < 1:
-            return None
-        base, base_ids = (tree.base, tree.base_ids) if isinstance(tree, GrownIndex) else (tree, old.ids)
-        m = len(base_ids)
-        if new.node_count < m or new.node_count - m > limit or not np.array_equal(new.ids[:m], base_ids):
-            return None
-        return cls(base, base_ids, new.positions)
-
-    def query(self, x, k: int = 1, p: float = 2, distance_upper_bound: float = np.inf):
-        """cKDTree.query over all rows (k an int; x one point or an array of them; missing: inf and row n)."""
-        x = np.asarray(x, dtype=float)
-        points = x.reshape(-1, x.shape[-1])
-        d0, i0 = self.base.query(points, k=k, p=p, distance_upper_bound=distance_upper_bound)
-        d0, i0 = np.asarray(d0).reshape(len(points), k), np.asarray(i0).reshape(len(points), k)
-        i0 = np.where(i0 >= self.m, self.n, i0)
-        if self.extra is not None:
-            d1, i1 = self.extra.query(points, k=k, p=p, distance_upper_bound=distance_upper_bound)
-            d1, i1 = np.asarray(d1).reshape(len(points), k), np.asarray(i1).reshape(len(points), k)
-            i1 = np.where(i1 >= self.n - self.m, self.n, i1 + self.m)
-            d, i = np.concatenate([d0, d1], axis=1), np.concatenate([i0, i1], axis=1)
-            order = np.argsort(d, axis=1, kind="stable")[:, :k]
-            d0, i0 = np.take_along_axis(d, order, axis=1), np.take_along_axis(i, order, axis=1)
-        if k == 1:
-            d0, i0 = d0[:, 0], i0[:, 0]
-        return (d0[0], i0[0]) if x.ndim == 1 else (d0, i0)
-
-    def query_ball_point(self, x, r: float):
-        rows = self.base.query_ball_point(x, r)
-        if self.extra is None:
-            return rows
-        more = self.extra.query_ball_point(x, r)
-        return [list(a) + [j + self.m for j in b] for a, b in zip(rows, more)]
 
 
 @dataclass

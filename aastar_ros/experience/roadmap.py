@@ -30,6 +30,58 @@ from scipy.spatial import cKDTree   # imported here: its first import takes long
 from ..core.errors import InvalidInputError
 
 
+class GrownIndex:
+    """The nearest-node index of a roadmap that grew from an indexed one: the older one's kd-tree over its rows
+    (the first rows of the new one: ids only grow, and a node keeps its position) and a small kd-tree over the
+    rows added since. It answers `query` and `query_ball_point` as one cKDTree over all rows (the same distances:
+    both trees compute them; rows into the new roadmap's positions), so a large roadmap's next snapshot
+    (`Roadmap.apply`, from `Roadmap.GROWN_INDEX_MIN` nodes) and a fleet node's copy get their index without
+    building a tree over every node after every write. `for_roadmap` returns None when the new roadmap
+    did not grow from the old one (a removal, a reset) or grew by more than `limit` rows: then the tree is
+    built whole."""
+
+    def __init__(self, base, base_ids: np.ndarray, positions: np.ndarray):
+        self.base, self.base_ids, self.m = base, base_ids, len(base_ids)
+        self.n = len(positions)
+        self.extra = cKDTree(positions[self.m:]) if self.n > self.m else None
+
+    @classmethod
+    def for_roadmap(cls, old: Roadmap, new: Roadmap, limit: int = 4096) -> "GrownIndex | None":
+        tree = old._tree
+        if tree is None or new.node_count < 1:
+            return None
+        base, base_ids = (tree.base, tree.base_ids) if isinstance(tree, GrownIndex) else (tree, old.ids)
+        m = len(base_ids)
+        if new.node_count < m or new.node_count - m > limit or not np.array_equal(new.ids[:m], base_ids):
+            return None
+        return cls(base, base_ids, new.positions)
+
+    def query(self, x, k: int = 1, p: float = 2, distance_upper_bound: float = np.inf):
+        """cKDTree.query over all rows (k an int; x one point or an array of them; missing: inf and row n)."""
+        x = np.asarray(x, dtype=float)
+        points = x.reshape(-1, x.shape[-1])
+        d0, i0 = self.base.query(points, k=k, p=p, distance_upper_bound=distance_upper_bound)
+        d0, i0 = np.asarray(d0).reshape(len(points), k), np.asarray(i0).reshape(len(points), k)
+        i0 = np.where(i0 >= self.m, self.n, i0)
+        if self.extra is not None:
+            d1, i1 = self.extra.query(points, k=k, p=p, distance_upper_bound=distance_upper_bound)
+            d1, i1 = np.asarray(d1).reshape(len(points), k), np.asarray(i1).reshape(len(points), k)
+            i1 = np.where(i1 >= self.n - self.m, self.n, i1 + self.m)
+            d, i = np.concatenate([d0, d1], axis=1), np.concatenate([i0, i1], axis=1)
+            order = np.argsort(d, axis=1, kind="stable")[:, :k]
+            d0, i0 = np.take_along_axis(d, order, axis=1), np.take_along_axis(i, order, axis=1)
+        if k == 1:
+            d0, i0 = d0[:, 0], i0[:, 0]
+        return (d0[0], i0[0]) if x.ndim == 1 else (d0, i0)
+
+    def query_ball_point(self, x, r: float):
+        rows = self.base.query_ball_point(x, r)
+        if self.extra is None:
+            return rows
+        more = self.extra.query_ball_point(x, r)
+        return [list(a) + [j + self.m for j in b] for a, b in zip(rows, more)]
+
+
 @dataclass(frozen=True)
 class RoadmapOptions:
     """Options of a roadmap (angles in rad).
@@ -264,6 +316,10 @@ class Roadmap:
         paths_added: paths added since the store was created or reset.
     """
 
+    #: From this many nodes on, a roadmap that grew keeps the nearest-node index of the one it grew from and
+    #: indexes its new rows alone (GrownIndex): building a kd-tree over 20,000 nodes takes about 10 ms.
+    GROWN_INDEX_MIN = 20_000
+
     def __init__(self, dof: int, nodes: dict | None = None, edges: dict | None = None,
                  node_usage: dict | None = None, edge_usage: dict | None = None, tick: int = 0,
                  generation: str = "", paths_added: int = 0, options: RoadmapOptions = RoadmapOptions()):
@@ -382,6 +438,9 @@ class Roadmap:
         if out is None:
             out = self._rebuilt(change)
         out._candidates = self._carried_candidates(change, out)
+        if out._tree is None and self._tree is not None and self.node_count >= self.GROWN_INDEX_MIN:
+            # A large roadmap that only grew keeps its tree and indexes the new rows alone (None: built whole).
+            out._tree = GrownIndex.for_roadmap(self, out)
         return out
 
     def _rebuilt(self, change: Change) -> "Roadmap":
@@ -413,6 +472,8 @@ class Roadmap:
         out.tick = self.tick if change.tick is None else int(change.tick)
         out.paths_added = self.paths_added + int(change.paths_added)
         out._tree, out._candidates, out._rows = None, {}, None
+        if not removed and not added:
+            out._tree, out._rows = self._tree, self._rows   # the same rows: the same nearest-node index
         ids, positions = self.ids, self.positions
         if removed:
             keep = ~np.isin(ids, np.fromiter(removed, dtype=np.int64, count=len(removed)))

@@ -390,3 +390,37 @@ def test_a_layered_map_reads_as_the_dict_it_stands_for(changes, flat_min):
     for old, seen in history:
         assert dict(old.items()) == seen
 
+
+def test_a_change_keeps_the_nearest_node_index_it_can(monkeypatch):
+    """A change that moves no row keeps the kd-tree; one that only adds rows to a large roadmap (from
+    GROWN_INDEX_MIN nodes) gets the old tree and one over the new rows (GrownIndex); a removal, or a small
+    roadmap, builds the tree whole at its first query. Every one answers as a kd-tree over all rows."""
+    from scipy.spatial import cKDTree
+
+    from aastar_ros.experience.roadmap import GrownIndex
+
+    rng = np.random.default_rng(5)
+    nodes = {i: rng.uniform(-1, 1, 3) for i in range(1, 61)}
+    road = Roadmap(3, nodes, {edge_key(i, i + 1): 0.3 for i in range(1, 60)})
+    road.nearest(np.zeros(3), 1)
+
+    def answers_right(r):
+        truth = cKDTree(r.positions)
+        for q in rng.uniform(-1, 1, (20, 3)):
+            d, i = truth.query(q, k=3)
+            assert [u for _, u in r.nearest(q, 3)] == [int(r.ids[j]) for j in i]
+
+    counted = road.apply(Change(node_usage={5: Usage(2, 3)}, edge_usage={(5, 6): Usage(2, 3)}, tick=3))
+    assert counted._tree is road._tree
+    answers_right(counted)
+    small = road.apply(Change(added_nodes={61: rng.uniform(-1, 1, 3)}))
+    assert small._tree is None
+    answers_right(small)
+    monkeypatch.setattr(Roadmap, "GROWN_INDEX_MIN", 10)
+    grown = road.apply(Change(added_nodes={61 + j: rng.uniform(-1, 1, 3) for j in range(7)},
+                              added_edges={(60, 61): 0.2}))
+    assert isinstance(grown._tree, GrownIndex) and grown._tree.base is road._tree
+    answers_right(grown)
+    cut = grown.apply(Change(removed_nodes=frozenset({3})))
+    assert cut._tree is None
+    answers_right(cut)
