@@ -57,7 +57,36 @@ def _sum_stats(parts: Sequence[dict]) -> dict:
     return total
 
 
-class PlanRun:
+class _Stepped:
+    """What PlanRun and Portfolio share: a plan run by `advance` until it has ended, then its result or error."""
+
+    _done: bool
+    _result: PlanResult | None
+    _error: Exception | None
+
+    def advance(self, max_expansions: int | None = None) -> bool:
+        raise NotImplementedError
+
+    @property
+    def done(self) -> bool:
+        """Whether the plan has ended (result() answers without running)."""
+        return self._done
+
+    def result(self) -> PlanResult:
+        """Return the result of the ended run, or raise its error (InvalidInputError if it has not ended)."""
+        if not self._done:
+            raise InvalidInputError("the plan has not ended: call advance() until it returns True")
+        if self._error is not None:
+            raise self._error
+        return self._result
+
+    def finish(self) -> PlanResult:
+        """Run to the end and return the result (or raise)."""
+        self.advance(None)
+        return self.result()
+
+
+class PlanRun(_Stepped):
     """A plan from start to goal(s) with the effective rows of `matrix`, run in slices (see the module docstring).
 
     Args:
@@ -141,11 +170,6 @@ class PlanRun:
 
     # -- state --------------------------------------------------------------------------------------
     @property
-    def done(self) -> bool:
-        """Whether the plan has ended (result() answers without running)."""
-        return self._done
-
-    @property
     def has_solution(self) -> bool:
         """Whether a first path has been found (an anytime plan may still be improving it)."""
         if self._done:
@@ -174,19 +198,6 @@ class PlanRun:
 
     def _poll(self) -> bool:
         return self.monitor(self.progress()) is not False
-
-    def result(self) -> PlanResult:
-        """Return the result of the ended run, or raise its error (InvalidInputError if it has not ended)."""
-        if not self._done:
-            raise InvalidInputError("the plan has not ended: call advance() until it returns True")
-        if self._error is not None:
-            raise self._error
-        return self._result
-
-    def finish(self) -> PlanResult:
-        """Run to the end and return the result (or raise)."""
-        self.advance(None)
-        return self.result()
 
     # -- running ------------------------------------------------------------------------------------
     def advance(self, max_expansions: int | None = None) -> bool:
@@ -379,7 +390,7 @@ def plan(matrix: AdaptiveMatrix, start, goal, is_state_valid, is_motion_valid,
                    backend).finish()
 
 
-class Portfolio:
+class Portfolio(_Stepped):
     """Plans of one task with several matrices, taking turns under one budget.
 
     The turn goes to the run that has spent the fewest expansions (the first listed on a tie), for
@@ -415,10 +426,6 @@ class Portfolio:
         self._outcome = {r.label: "running" for r in self.runs}
 
     @property
-    def done(self) -> bool:
-        return self._done
-
-    @property
     def has_solution(self) -> bool:
         return self._winner is not None
 
@@ -430,17 +437,6 @@ class Portfolio:
         run = self._winner or min(self._live or self.runs, key=lambda r: r.expansions)
         p = run.progress(phase)
         return Progress(time.perf_counter() - self.started, self.expansions, p.bound, p.direction, p.matrix, phase)
-
-    def result(self) -> PlanResult:
-        if not self._done:
-            raise InvalidInputError("the plan has not ended: call advance() until it returns True")
-        if self._error is not None:
-            raise self._error
-        return self._result
-
-    def finish(self) -> PlanResult:
-        self.advance(None)
-        return self.result()
 
     def advance(self, max_expansions: int | None = None) -> bool:
         """Run at most `max_expansions` more expansions (None: to the end); return whether the plan has ended."""
