@@ -55,7 +55,7 @@ from psycopg.conninfo import conninfo_to_dict
 from ..core.persistence import utc_stamp
 from .errors import RoadmapStoreError
 from .roadmap import Change, Layered, Roadmap, RoadmapOptions, Usage
-from .rows import Added, check_meta, edges_of, new_meta, nodes_of, plan_batch, roadmap_of
+from .rows import Added, check_meta, edges_of, new_meta, nodes_of, opened, plan_batch, roadmap_of
 
 SCHEMA = """
 CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
@@ -252,11 +252,7 @@ class PostgresRoadmapStore:
         except psycopg.Error as exc:
             raise self._db_error("cannot open the roadmap", exc) from None
         self._data_version = version
-        if existed:
-            self.log("info", f"loaded roadmap {self.path}: {snapshot.node_count} nodes, {snapshot.edge_count} "
-                              f"edges, {snapshot.paths_added} paths added")
-        else:
-            self.log("info", f"no roadmap at {self.path}: starting an empty one")
+        self.log("info", opened(self.path, snapshot, existed))
         return snapshot
 
     def _create(self, conn: psycopg.Connection) -> bool:

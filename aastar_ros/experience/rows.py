@@ -76,6 +76,14 @@ def check_meta(meta: dict, robot: str, joints: Sequence[str], error: Callable[[s
         raise error("field 'generation' is missing")
 
 
+def opened(where, snapshot: Roadmap, existed: bool) -> str:
+    """Return the log line of a store that opened `snapshot` at `where` (an existing roadmap, or a new one)."""
+    if not existed:
+        return f"no roadmap at {where}: starting an empty one"
+    return (f"loaded roadmap {where}: {snapshot.node_count} nodes, {snapshot.edge_count} edges, "
+            f"{snapshot.paths_added} paths added")
+
+
 def node_of(row, dof: int, error: Callable[[str], Exception]) -> tuple[int, np.ndarray, Usage]:
     """Return (id, q, usage) of a node row (id, q bytes, uses, last_used); raise error naming a bad row."""
     node_id, blob, uses, last_used = row[:4]

@@ -37,7 +37,7 @@ import numpy as np
 from ..core.persistence import aside_name, exclusive_lock, utc_stamp
 from .errors import RoadmapStoreError
 from .roadmap import Roadmap, RoadmapOptions
-from .rows import FORMAT, VERSION, Added, Foreign, check_meta, new_meta, plan_addition, roadmap_of
+from .rows import FORMAT, VERSION, Added, Foreign, check_meta, new_meta, opened, plan_addition, roadmap_of
 SCHEMA = """
 CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
 CREATE TABLE IF NOT EXISTS nodes (
@@ -154,11 +154,7 @@ class RoadmapStore:
             return self._open(attempt + 1)
         self._data_version = version
         self._inode = self._file_inode()
-        if existed:
-            self.log("info", f"loaded roadmap {self.path}: {snapshot.node_count} nodes, {snapshot.edge_count} "
-                              f"edges, {snapshot.paths_added} paths added")
-        else:
-            self.log("info", f"no roadmap at {self.path}: starting an empty one")
+        self.log("info", opened(self.path, snapshot, existed))
         return snapshot
 
     def _create(self, conn: sqlite3.Connection) -> None:
