@@ -791,13 +791,9 @@ def run(args: argparse.Namespace) -> int:
         print(f"aastar fleet-bench: unknown sections {sorted(unknown)}", file=sys.stderr)
         return 2
     folder = Path(tempfile.mkdtemp(prefix="aastar_fleet_bench_"))
-    server = None
-    url = args.url
-    if url is None:
-        from ..experience.pg_local import LocalPostgres
+    from ..experience.pg_local import url_or_local_server
 
-        server = LocalPostgres(folder / "postgres").start()
-        url = server.url()
+    url, server = url_or_local_server(args.url, folder)
     try:
         import subprocess as sp
 

@@ -175,6 +175,15 @@ class LocalPostgres:
         self.remove()
 
 
+def url_or_local_server(url: str | None, folder: Path) -> tuple[str, "LocalPostgres | None"]:
+    """Return (url, None) for a given URL, else (its URL, the server) of a local server started in
+    `folder`/postgres (the caller stops it): what a command with an optional --url uses."""
+    if url is not None:
+        return url, None
+    server = LocalPostgres(Path(folder) / "postgres").start()
+    return server.url(), server
+
+
 # -- `aastar fleet-db`: a local server for trying the fleet mode -------------------------------------------------
 
 

@@ -182,13 +182,9 @@ def run(args: argparse.Namespace) -> int:
         print(f"aastar fleet-demo: {args.nodes} distinct domain ids needed, got {domains}", file=sys.stderr)
         return 2
     folder = Path(tempfile.mkdtemp(prefix="aastar_fleet_demo_"))
-    server = None
-    url = args.url
-    if url is None:
-        from ..experience.pg_local import LocalPostgres
+    from ..experience.pg_local import url_or_local_server
 
-        server = LocalPostgres(folder / "postgres").start()
-        url = server.url()
+    url, server = url_or_local_server(args.url, folder)
     print(f"aastar fleet-demo: {args.nodes} nodes on ROS_DOMAIN_IDs {domains} (discovery "
           f"{os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE']}), tasks {args.tasks}, "
           f"shared store {'a local server in ' + str(server.folder) if server else 'at --url'}; node "
