@@ -232,10 +232,6 @@ class _Overlay:
         self._point_ids: list[int] = []
         self._index, self._indexed = None, 0   # a kd-tree over the first `_indexed` added nodes
 
-    @property
-    def _points(self) -> np.ndarray:
-        return self._buffer[:len(self._point_ids)]
-
     def add_nodes(self, nodes: dict) -> None:
         if nodes:
             self.added_nodes.update(nodes)

@@ -19,7 +19,6 @@ plan lines.
 from __future__ import annotations
 
 import threading
-import time
 
 
 class RequestLane:
@@ -57,12 +56,11 @@ class RequestLane:
     def _spin(self) -> None:
         from rclpy.executors import ExternalShutdownException
 
+        from .ros_env import spin_while
+
         context = self.owner.context
         try:
-            while context.ok() and not self._stop.is_set():
-                self.executor.spin_once(timeout_sec=0.1)
-                # As in ros_env.spin_until_signal: let the pool thread take the request before the next rebuild.
-                time.sleep(0)
+            spin_while(self.executor, lambda: context.ok() and not self._stop.is_set())
         except (ExternalShutdownException, KeyboardInterrupt):
             pass
         except Exception:  # noqa: BLE001 - a context shut down under the spin (rclpy raises several kinds)

@@ -47,6 +47,18 @@ def local_ros_defaults(log_dir: str | os.PathLike | None = None) -> None:
         os.environ["ROS_LOG_DIR"] = str(folder)
 
 
+def spin_while(executor, going: Callable[[], bool]) -> None:
+    """Spin `executor` while going() holds (checked at least every 0.1 s)."""
+    import time
+
+    while going():
+        executor.spin_once(timeout_sec=0.1)
+        # Let go of the GIL for a moment: a callback spin_once has just handed to a pool thread (a request)
+        # starts now instead of after the executor has rebuilt its wait set, ~0.5 ms of Python with the
+        # node's entities (docs/tuning.md, "A request's fixed cost").
+        time.sleep(0)
+
+
 def spin_until_signal(args, make_node: Callable[[], Any], threads: Callable[[Any], int],
                       start_errors: tuple[type[BaseException], ...], name: str,
                       on_signal: Callable[[Any], None] = lambda node: None) -> tuple[Any, Any, int]:
@@ -60,7 +72,6 @@ def spin_until_signal(args, make_node: Callable[[], Any], threads: Callable[[Any
     import signal
     import sys
     import threading
-    import time
 
     import rclpy
     from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
@@ -84,12 +95,7 @@ def spin_until_signal(args, make_node: Callable[[], Any], threads: Callable[[Any
         state["node"] = make_node()
         executor = MultiThreadedExecutor(num_threads=threads(state["node"]))
         executor.add_node(state["node"])
-        while not stop.is_set() and rclpy.ok():
-            executor.spin_once(timeout_sec=0.1)
-            # Let go of the GIL for a moment: a callback spin_once has just handed to a pool thread (a request)
-            # starts now instead of after the executor has rebuilt its wait set, ~0.5 ms of Python with the
-            # node's entities (docs/tuning.md, "A request's fixed cost").
-            time.sleep(0)
+        spin_while(executor, lambda: not stop.is_set() and rclpy.ok())
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except start_errors as exc:

@@ -420,10 +420,11 @@ def _segments(polyline: np.ndarray, limits: JointLimits):
     speed and acceleration at which its first joint reaches its limit); refuse a polyline that has none."""
     p = np.asarray(polyline, dtype=float)
     m = len(p) - 1
-    lengths = np.linalg.norm(np.diff(p, axis=0), axis=1)
+    d = np.diff(p, axis=0)
+    lengths = np.linalg.norm(d, axis=1)
     if m < 1 or np.any(lengths <= 0):
         raise TrajectoryError("a polyline needs at least two points and no repeated neighbours")
-    u = np.diff(p, axis=0) / lengths[:, None]
+    u = d / lengths[:, None]
     v_line = 1.0 / np.max(np.abs(u) / limits.velocity, axis=1)
     a_line = 1.0 / np.max(np.abs(u) / limits.acceleration, axis=1)
     return p, m, lengths, u, v_line, a_line
