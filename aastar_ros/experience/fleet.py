@@ -343,8 +343,9 @@ class FleetRoadmapStore:
 
     # -- what a plan uses ---------------------------------------------------------------------------------------
 
-    def snapshot(self) -> Roadmap:
-        """Return the copy in memory (never waits on the server; the worker keeps it current)."""
+    def snapshot(self, max_age: float = 0.0) -> Roadmap:
+        """Return the copy in memory (never waits on the server; the worker keeps it current; max_age is not
+        needed)."""
         return self._snapshot
 
     @property

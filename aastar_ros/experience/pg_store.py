@@ -205,6 +205,7 @@ class PostgresRoadmapStore:
         self._url = url
         self._closed = False
         self._mutex = threading.RLock()
+        self._checked = -math.inf   # time.monotonic() of the last poll of the server (_refresh)
         self._data_version = None
         self._conn = self._connect()
         try:
@@ -364,15 +365,26 @@ class PostgresRoadmapStore:
         self._need()
         if self._version() != self._data_version:
             self._snapshot, self._data_version = self._read_changes()
+        self._checked = time.monotonic()
 
-    def snapshot(self) -> Roadmap:
-        """Return the current roadmap (the changes since the last read applied: a one-row poll when none)."""
-        with self._mutex:
-            try:
-                self._refresh()
-            except psycopg.Error as exc:
-                raise self._db_error("cannot read the roadmap", exc) from None
+    def snapshot(self, max_age: float = 0.0) -> Roadmap:
+        """Return the current roadmap (the changes since the last read applied: a one-row poll when none).
+
+        max_age [s]: when the server was last asked less than this long ago, or this store's own write is under way
+        in another thread, the roadmap as last read or written, without asking (and without waiting).
+        """
+        if max_age > 0 and self._conn is not None:
+            if time.monotonic() - self._checked < max_age or not self._mutex.acquire(blocking=False):
+                return self._snapshot
+        else:
+            self._mutex.acquire()
+        try:
+            self._refresh()
             return self._snapshot
+        except psycopg.Error as exc:
+            raise self._db_error("cannot read the roadmap", exc) from None
+        finally:
+            self._mutex.release()
 
     @property
     def cached(self) -> Roadmap:

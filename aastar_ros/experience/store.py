@@ -24,9 +24,11 @@ At opening (under `<file>.lock`, so that processes never quarantine a file at on
 from __future__ import annotations
 
 import logging
+import math
 import os
 import sqlite3
 import threading
+import time
 import uuid
 from contextlib import contextmanager
 from pathlib import Path
@@ -100,6 +102,7 @@ class RoadmapStore:
         self._mutex = threading.RLock()
         self._conn: sqlite3.Connection | None = None
         self._data_version = None
+        self._checked = -math.inf   # time.monotonic() of the last look at the file (_refresh)
         self._inode = None
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self.lock_path = self.path.with_name(self.path.name + ".lock")
@@ -259,12 +262,24 @@ class RoadmapStore:
             self._follow_file()
         if self._version() != self._data_version:
             self._snapshot, self._data_version = self._read()
+        self._checked = time.monotonic()
 
-    def snapshot(self) -> Roadmap:
-        """Return the current roadmap (re-read when another process changed the file)."""
-        with self._mutex:
+    def snapshot(self, max_age: float = 0.0) -> Roadmap:
+        """Return the current roadmap (re-read when another process changed the file).
+
+        max_age [s]: when the file was last looked at less than this long ago, or this store's own write is under way
+        in another thread, the roadmap as last read or written, without looking at the file (and without waiting).
+        """
+        if max_age > 0 and self._conn is not None:
+            if time.monotonic() - self._checked < max_age or not self._mutex.acquire(blocking=False):
+                return self._snapshot
+        else:
+            self._mutex.acquire()
+        try:
             self._refresh()
             return self._snapshot
+        finally:
+            self._mutex.release()
 
     @property
     def cached(self) -> Roadmap:

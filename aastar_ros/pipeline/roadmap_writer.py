@@ -88,8 +88,8 @@ class RoadmapWriter:
     # -- behind the answer -------------------------------------------------------------------------------------------
 
     def pending(self) -> int:
-        with self._lock:
-            return len(self._queue) + (1 if self._busy else 0)
+        """Return the paths not yet in the store (without the lock: the writer may hold it for its queue)."""
+        return len(self._queue) + (1 if self._busy else 0)
 
     def near_pending(self, start, goals, radius: float) -> bool:
         """Return True if a path not yet in the store passes within `radius` (max-norm) of start and of a goal."""

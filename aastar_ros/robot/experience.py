@@ -39,6 +39,10 @@ from .checker import CollisionChecker
 
 #: Expansions of the local planner between two pauses of the query.
 LOCAL_SLICE = 10
+#: A roadmap the store found current less than this long ago [s] is planned on without asking the store again: what
+#: another process wrote to a shared store is seen that much later at most. This process's own additions are in the
+#: store's snapshot as soon as they are written.
+SNAPSHOT_MAX_AGE_S = 0.1
 
 
 @dataclass(frozen=True)
@@ -188,13 +192,13 @@ class RoadmapQuery:
     """
 
     def __init__(self, experience: "Experience", planner, start: np.ndarray, goal: np.ndarray,
-                 deadline: float | None):
+                 deadline: float | None, snapshot=None):
         self.experience = experience
         self.planner = planner
         self.checker: CollisionChecker = planner.checker
         self.start, self.goal = start, goal
         self.deadline = deadline
-        self.snapshot = experience.snapshot()
+        self.snapshot = experience.snapshot() if snapshot is None else snapshot
         key = (self.snapshot.generation, scene_key(self.checker))
         self.nodes_valid, scene_edges, scene_refused = experience.validity.get(key)
         self.known = _Known(scene_edges, scene_refused)
@@ -376,17 +380,24 @@ class Experience:
         self._tool_cache: dict = {}
 
     def snapshot(self):
-        """Return the store's current roadmap; if the file cannot be read now, the last one read (reported)."""
+        """Return the store's current roadmap; if the file cannot be read now, the last one read (reported).
+
+        A roadmap the store found current less than SNAPSHOT_MAX_AGE_S ago is taken without looking again, and so is
+        the roadmap before a write of this process under way (a request never waits behind the write of an answer
+        before it; the pipeline drains the writer first when that answer passes near the request's ends).
+        """
         try:
-            return self.store.snapshot()
+            return self.store.snapshot(max_age=SNAPSHOT_MAX_AGE_S)
         except (RoadmapError, sqlite3.Error, OSError) as exc:
             self.store.log("error", f"roadmap {self.store.path} cannot be read ({exc}); this request uses the "
                                     "roadmap as last read")
             return self.store.cached
 
-    def query(self, planner, start, goal, deadline: float | None = None) -> RoadmapQuery:
-        """Return a roadmap query (start and goal must be valid states; deadline on time.monotonic())."""
-        return RoadmapQuery(self, planner, np.asarray(start, dtype=float), np.asarray(goal, dtype=float), deadline)
+    def query(self, planner, start, goal, deadline: float | None = None, snapshot=None) -> RoadmapQuery:
+        """Return a roadmap query (start and goal must be valid states; deadline on time.monotonic()) of `snapshot`
+        (None: the store's current roadmap)."""
+        return RoadmapQuery(self, planner, np.asarray(start, dtype=float), np.asarray(goal, dtype=float), deadline,
+                            snapshot)
 
     def plan(self, planner, start, goal, monitor=None, **overrides) -> PlanResult:
         """Plan from start to goal with the roadmap in turns with `planner`'s plain search; the first path answers.
@@ -409,18 +420,19 @@ class Experience:
         deadline = None if timeout is None else began + timeout
         wanted = np.ndim(goal) == 1   # several goals go to the plain search alone
         query, straight = None, None
-        if wanted and (opts.plain_first == 0 or self._familiar(planner, start, goal)):
-            query, straight = self._roadmap_first(planner, start, goal, deadline)
+        roadmap = self.snapshot() if wanted else None   # one roadmap for the whole request
+        if wanted and (opts.plain_first == 0 or self._familiar(planner, start, goal, roadmap)):
+            query, straight = self._roadmap_first(planner, start, goal, deadline, roadmap)
             wanted = query is not None
             if wanted and query.answer is not None:
                 return self._answered(query, None, began)
         if timeout is not None:
             overrides = {**overrides, "timeout": max(1e-6, deadline - time.monotonic())}
-        run = planner.start(start, goal, monitor, straight, **overrides)
+        run = planner.start(start, goal, monitor, straight, straight is not None, **overrides)
         done = run.advance(opts.plain_first) if opts.plain_first > 0 else False
         if query is None and not done and wanted:
             query = self.query(planner, planner.robot.as_vector(start, "start"),
-                               planner.robot.as_vector(goal, "goal"), deadline)
+                               planner.robot.as_vector(goal, "goal"), deadline, roadmap)
         road_budget = opts.head_start
         while True:
             if done:
@@ -447,8 +459,9 @@ class Experience:
             done = run.advance(opts.slice_expansions)
             road_budget += (time.perf_counter() - t0) * opts.share / (1.0 - opts.share)
 
-    def _familiar(self, planner, start, goal) -> bool:
-        """Return True if start and goal both lie within familiar_radius of roadmap nodes."""
+    def _familiar(self, planner, start, goal, roadmap=None) -> bool:
+        """Return True if start and goal both lie within familiar_radius of nodes of `roadmap` (None: the current
+        one)."""
         radius = self.options.familiar_radius
         if radius <= 0:
             return False
@@ -456,16 +469,17 @@ class Experience:
             ends = (planner.robot.as_vector(start, "start"), planner.robot.as_vector(goal, "goal"))
         except Exception:  # noqa: BLE001 - the plain search raises the proper error for malformed ends
             return False
-        roadmap = self.snapshot()
+        roadmap = self.snapshot() if roadmap is None else roadmap
         for q in ends:
             near = roadmap.nearest(q, 1, p=np.inf)
             if not near or near[0][0] > radius:
                 return False
         return True
 
-    def _roadmap_first(self, planner, start, goal, deadline) -> tuple[RoadmapQuery | None, bool | None]:
-        """Run the query's head start before the plain search exists; return (the query, None when it has nothing
-        to do; the verdict of the straight motion start -> goal, None when it was not checked).
+    def _roadmap_first(self, planner, start, goal, deadline, roadmap=None) -> tuple[RoadmapQuery | None, bool | None]:
+        """Run the query's head start (on `roadmap`, None: the current one) before the plain search exists; return
+        (the query, None when it has nothing to do; the verdict of the straight motion start -> goal, None when it
+        was not checked).
 
         Ends that are not valid states, and a valid straight motion, are left to the plain search (its errors
         explain the ends; its first expansion takes the straight motion, with the verdict checked here).
@@ -479,7 +493,7 @@ class Experience:
             return None, None
         if checker.is_motion_valid(start, goal):
             return None, True
-        query = self.query(planner, start, goal, deadline)
+        query = self.query(planner, start, goal, deadline, roadmap)
         if query.snapshot.node_count == 0:
             return None, False
         query.run_for(self._capped(self.options.head_start, deadline))

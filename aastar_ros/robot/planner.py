@@ -133,12 +133,15 @@ class JointSpacePlanner:
         """Return a planner with the same matrix and options and another checker (e.g. another scene)."""
         return JointSpacePlanner(self.robot, checker, self.matrix, self.options)
 
-    def start(self, start, goal, monitor=None, straight: bool | None = None, **overrides) -> "PlannerRun":
+    def start(self, start, goal, monitor=None, straight: bool | None = None, ends_valid: bool = False,
+              **overrides) -> "PlannerRun":
         """Return a plan in progress (see PlannerRun); arguments as for `plan`.
 
         straight: with one goal, the verdict of `checker.is_motion_valid(start, goal)` when the caller has checked
         it already (Experience.plan): the search takes it for its straight step to the goal instead of checking that
         motion again (the result is the same). None: unknown.
+        ends_valid: the caller has found start and every goal valid states of this checker: they are not asked for
+        an explanation again (the search's own check of its ends stays).
 
         Raises (at once) InvalidStartError / InvalidGoalError and malformed-input errors, as `plan` does.
         """
@@ -146,10 +149,10 @@ class JointSpacePlanner:
         opts = replace(self.options, **overrides) if overrides else self.options
         start = self.robot.as_vector(start, "start")
         goals = self._goals(goal)
-        why = self.checker.explain(start)
+        why = None if ends_valid else self.checker.explain(start)
         if why:
             raise InvalidStartError(f"start is not a valid state: {why}")
-        reasons = {i: self.checker.explain(q) for i, q in enumerate(goals)}
+        reasons = {i: None if ends_valid else self.checker.explain(q) for i, q in enumerate(goals)}
         valid = [i for i, why in reasons.items() if not why]
         if not valid:
             if len(goals) == 1:

@@ -82,6 +82,42 @@ def test_two_stores_on_one_place_see_and_keep_each_others_paths(place):
     two.close()
 
 
+def test_a_snapshot_with_a_max_age_looks_again_only_after_it_and_never_waits_behind_a_write(place):
+    """Experience.snapshot's way (robot/experience.py SNAPSHOT_MAX_AGE_S): another store's path is seen once the
+    age has passed; while this store's own write holds its mutex, the roadmap before it comes back at once."""
+    import threading
+
+    one, two = place.open(), place.open()
+    one.add_path(path6((0, 0), (0, 1)))
+    before = two.snapshot()
+    assert before.paths_added == 1
+    one.add_path(path6((1, 0), (1, 1)))
+    assert two.snapshot(max_age=3600.0) is before          # looked at just now: not again
+    time.sleep(0.05)
+    assert two.snapshot(max_age=0.01).paths_added == 2     # older than the age: looked again, the path is seen
+    seen = two.snapshot()
+    one.add_path(path6((2, 0), (2, 1)))
+    held, release = threading.Event(), threading.Event()
+
+    def write_under_way():
+        with two._mutex:                                   # what add_path holds through its transaction
+            held.set()
+            release.wait(30.0)
+
+    writer = threading.Thread(target=write_under_way)
+    writer.start()
+    try:
+        assert held.wait(30.0)
+        time.sleep(0.02)
+        assert two.snapshot(max_age=0.01) is seen          # no waiting: the roadmap before the write
+    finally:
+        release.set()
+        writer.join(30.0)
+    assert two.snapshot(max_age=0.01).paths_added == 3 and two.snapshot().paths_added == 3
+    one.close()
+    two.close()
+
+
 def test_a_reader_never_sees_half_of_another_writers_commit(place):
     """Nodes and edges are read in one transaction: read one by one, a commit in between gave edges whose nodes
     were not read (the 50-kill soak once moved a sound file aside for it)."""
