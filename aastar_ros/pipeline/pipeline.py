@@ -355,7 +355,10 @@ class Pipeline:
         job.set_phase("timing")
         mark = time.perf_counter()
         try:
-            traj = time_parameterize(result.final_path, limits, checker, self.options.trajectory)
+            # Every segment of the answered path passed this checker's motion check (the search's, the shortcut's,
+            # the roadmap's for this scene key): the trajectory's straight parts on them are not checked again.
+            traj = time_parameterize(result.final_path, limits, checker, self.options.trajectory,
+                                     checked_segments=True)
         except TrajectoryError as exc:
             raise Refused(codes.PLANNING_FAILED, f"path found but refused: {exc}") from None
         timings["trajectory"] = time.perf_counter() - mark
@@ -465,7 +468,8 @@ class Pipeline:
         if traj is None:
             mark = time.perf_counter()
             try:
-                traj = time_parameterize(path, limits, checker, self.options.trajectory)
+                traj = time_parameterize(path, limits, checker, self.options.trajectory,
+                                         checked_segments=True)   # the recall checked every segment again
             except TrajectoryError:
                 return False
             out.timings["trajectory"] = time.perf_counter() - mark

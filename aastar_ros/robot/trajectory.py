@@ -233,23 +233,40 @@ class Trajectory:
 def corners(path: np.ndarray) -> np.ndarray:
     """Return the path without repeated points, interior points on the line of their neighbours, and interior
     points closer than MIN_SEGMENT_RAD to the previous one; the ends stay exactly as given."""
+    return corners_and_exact(path)[0]
+
+
+def corners_and_exact(path: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Return (corners(path), per segment of it: True when it lies on segments of `path`).
+
+    A segment is exact unless a point closer than MIN_SEGMENT_RAD to its neighbour was dropped at one of its ends
+    (the segment then leaves `path` by up to that much); points on the line of their neighbours keep it exact.
+    """
     path = np.asarray(path, dtype=float)
     if len(path) <= 2:
-        return path
+        return path, np.ones(max(len(path) - 1, 0), dtype=bool)
     keep = [0]
+    moved = [False]   # per kept point: a point next to it was dropped as too close
     for i in range(1, len(path) - 1):
         a = path[i] - path[keep[-1]]
         b = path[i + 1] - path[i]
         na, nb = float(np.linalg.norm(a)), float(np.linalg.norm(b))
         if na < MIN_SEGMENT_RAD or nb == 0.0:
+            if 0.0 < na < MIN_SEGMENT_RAD:
+                moved[-1] = True
             continue
         if float(np.linalg.norm(a / na - b / nb)) < 1e-12:   # straight on
             continue
         keep.append(i)
+        moved.append(False)
     while len(keep) > 1 and np.linalg.norm(path[-1] - path[keep[-1]]) < MIN_SEGMENT_RAD:
         keep.pop()   # the goal stays exact: drop the point just before it instead
+        moved.pop()
+        moved[-1] = True
     keep.append(len(path) - 1)
-    return path[keep]
+    moved.append(False)
+    exact = ~(np.array(moved[:-1]) | np.array(moved[1:]))
+    return path[keep], exact
 
 
 def corner_deviation_factors(polyline: np.ndarray, levers: np.ndarray) -> np.ndarray:
@@ -710,10 +727,16 @@ class VerifyReport:
 
 
 def verify_trajectory(traj: Trajectory, limits: JointLimits, checker: StateChecker,
-                      options: TrajectoryOptions = TrajectoryOptions(), jerk: np.ndarray | None = None) -> VerifyReport:
+                      options: TrajectoryOptions = TrajectoryOptions(), jerk: np.ndarray | None = None,
+                      known_intervals: np.ndarray | None = None) -> VerifyReport:
     """Check the controller's interpolation of `traj`: shape, position, velocity and acceleration limits (and
     `jerk` [rad/s^3] per joint when given), and every replayed state against `checker` in one states_valid call
-    (states a distance query proves valid left out: options.skip_far_checks)."""
+    (states a distance query proves valid left out: options.skip_far_checks).
+
+    known_intervals: bool per interval between points, True where the interpolation lies on a straight motion that
+    passed `checker.is_motion_valid` (time_parameterize's checked_segments): its replayed states are left out of
+    the state check too, unless outside the joint limits. None: every interval is checked.
+    """
     names = limits.names
     if traj.positions.ndim != 2 or traj.positions.shape[1] != len(names) or \
             traj.velocities.shape != traj.positions.shape or traj.times.shape != traj.positions.shape[:1]:
@@ -746,24 +769,35 @@ def verify_trajectory(traj: Trajectory, limits: JointLimits, checker: StateCheck
             k, j = (int(a[0]) for a in np.nonzero(over))
             return VerifyReport(False, 0, f"{kind}: {names[j]} {label} {peak[k, j]:.3f} {unit} exceeds its limit "
                                           f"{limit[j]:.3f} {unit} (between points {k} and {k + 1})", "rate")
+    # States on a known straight motion: those of its intervals, the point closing it included (the first state is
+    # the start, on the first interval's motion). States outside the joint limits are checked wherever they are.
+    known = None if known_intervals is None else np.asarray(known_intervals, dtype=bool)[rep.interval]
+    lower = getattr(getattr(checker, "robot", None), "lower", limits.lower)
+    upper = getattr(getattr(checker, "robot", None), "upper", limits.upper)
+    forced = np.any((pos < lower) | (pos > upper), axis=1)
     clear = clearance_of(checker) if options.skip_far_checks else None
     if clear is None:
-        todo = None
-        valid = np.asarray(checker.states_valid(pos), dtype=bool)
+        todo = None if known is None else np.flatnonzero(~known | forced)
     else:
         levers = np.asarray(checker.levers, dtype=float)
         travel = options.verify_step_rad * float(np.sum(levers))
         if getattr(checker, "max_displacement", None) is not None:
             travel = min(travel, float(checker.max_displacement))
-        lower = getattr(getattr(checker, "robot", None), "lower", limits.lower)
-        upper = getattr(getattr(checker, "robot", None), "upper", limits.upper)
-        forced = np.any((pos < lower) | (pos > upper), axis=1)
-        if hasattr(clear, "states_to_check"):   # the compiled twin of states_to_check
-            todo = clear.states_to_check(pos, travel, forced, NEAR_RUN)
-        else:
-            todo = states_to_check(pos, clear, travel, forced)
+        compiled = hasattr(clear, "states_to_check")   # the compiled twin of states_to_check
+        picked = []
+        for a, b in _runs(None if known is None else ~known, len(pos)):   # each run: consecutive replayed states
+            chosen = clear.states_to_check(pos[a:b], travel, forced[a:b], NEAR_RUN) if compiled else \
+                states_to_check(pos[a:b], clear, travel, forced[a:b])
+            picked.append(np.asarray(chosen, dtype=np.int64) + a)
+        if known is not None:
+            picked.append(np.flatnonzero(known & forced))
+        todo = picked[0] if len(picked) == 1 else np.unique(np.concatenate(picked))
+    if todo is None:
+        valid = np.asarray(checker.states_valid(pos), dtype=bool)
+    else:
         valid = np.ones(len(pos), dtype=bool)
-        valid[todo] = np.asarray(checker.states_valid(pos[todo]), dtype=bool)
+        if len(todo):
+            valid[todo] = np.asarray(checker.states_valid(pos[todo]), dtype=bool)
     checks = len(pos) if todo is None else len(todo)
     if not np.all(valid):
         bad = np.flatnonzero(~valid)
@@ -776,6 +810,14 @@ def verify_trajectory(traj: Trajectory, limits: JointLimits, checker: StateCheck
 
 #: States checked in a row, without a distance query, after a query found the robot near something.
 NEAR_RUN = 8
+
+
+def _runs(mask: np.ndarray | None, n: int) -> list[tuple[int, int]]:
+    """Return the (start, end) index ranges of the True runs of `mask` (None: one run over all n)."""
+    if mask is None:
+        return [(0, n)] if n else []
+    edges = np.flatnonzero(np.diff(np.concatenate([[False], mask, [False]]).astype(np.int8)))
+    return list(zip(edges[0::2].tolist(), edges[1::2].tolist()))
 
 
 def states_to_check(states: np.ndarray, clearance, travel: float, forced: np.ndarray | None = None) -> np.ndarray:
@@ -829,10 +871,14 @@ def _margin_only(checker: StateChecker, polyline: np.ndarray, segments: list[int
 
 
 def time_parameterize(path: np.ndarray, limits: JointLimits, checker: StateChecker,
-                      options: TrajectoryOptions = TrajectoryOptions()) -> Trajectory:
+                      options: TrajectoryOptions = TrajectoryOptions(), checked_segments: bool = False) -> Trajectory:
     """Return a verified trajectory along `path` (n, dof) from exactly path[0] to exactly path[-1].
 
     Every replayed state is checked with `checker` (limits, collisions with its margins) at the options' step.
+    checked_segments: every segment of `path` passed `checker.is_motion_valid` (a planned path): the straight parts
+    of the trajectory lie on those segments and are not checked again, only its blends (and any state outside the
+    joint limits). Not for a checker with path constraints (ConstrainedChecker), whose motion check samples the
+    constraints at its own step only: there every replayed state is checked.
     A blend with an invalid state is made smaller, then replaced by a stop. A straight part lies on a segment
     of the planned path, which no blend can change: an invalid state there refuses the trajectory unless it is
     only inside the margin, touching nothing, on a segment whose motion check passes (_margin_only); the
@@ -844,29 +890,39 @@ def time_parameterize(path: np.ndarray, limits: JointLimits, checker: StateCheck
         raise TrajectoryError(f"path must have shape (n >= 1, {len(limits.names)}), got {path.shape}")
     if not np.all(np.isfinite(path)):
         raise TrajectoryError("path holds a NaN or infinite joint value")
+    checked = bool(checked_segments) and getattr(checker, "constraints_key", None) is None
     with borrowed(checker):   # one instance of the distance queries for the whole step (clearance.borrowed)
-        return _smoothed_or_planned(path, limits, checker, options)
+        return _smoothed_or_planned(path, limits, checker, options, checked)
 
 
 def _smoothed_or_planned(path: np.ndarray, limits: JointLimits, checker: StateChecker,
-                         options: TrajectoryOptions) -> Trajectory:
+                         options: TrajectoryOptions, checked: bool = False) -> Trajectory:
+    # A smoothed path's new segments passed smooth_path's check; the rest of them lie on the path's own.
     if options.smooth_rounds > 0 and len(path) > 2:
         smoothed = smooth_path(path, checker, options.smooth_rounds, options.smooth_greedy)
         if not (len(smoothed) == len(path) and np.array_equal(smoothed, path)):
             try:
-                return _time_parameterize(smoothed, limits, checker, options)
+                return _time_parameterize(smoothed, limits, checker, options, checked)
             except TrajectoryError as exc:   # the path as planned, whose segments the planner checked
-                traj = _time_parameterize(path, limits, checker, options)
+                traj = _time_parameterize(path, limits, checker, options, checked)
                 return replace(traj, notes=(f"smoothed path refused ({exc}); the planned path timed instead",)
                                + traj.notes)
-    return _time_parameterize(path, limits, checker, options)
+    return _time_parameterize(path, limits, checker, options, checked)
+
+
+def _known_intervals(profile: "Profile", exact: np.ndarray, checked: bool) -> np.ndarray | None:
+    """Return per interval of the profile's trajectory whether it lies on a checked segment (None: none known)."""
+    if not checked:
+        return None
+    return (profile.interval_corner < 0) & exact[profile.interval_segment]
 
 
 def _time_parameterize(path: np.ndarray, limits: JointLimits, checker: StateChecker,
-                       options: TrajectoryOptions) -> Trajectory:
-    """time_parameterize of a validated path as it is (no smoothing)."""
+                       options: TrajectoryOptions, on_checked: bool = False) -> Trajectory:
+    """time_parameterize of a validated path as it is (no smoothing); on_checked: its segments passed the motion
+    check."""
     start, goal = path[0].copy(), path[-1].copy()
-    polyline = corners(path)
+    polyline, exact = corners_and_exact(path)
     if float(np.sum(np.linalg.norm(np.diff(polyline, axis=0), axis=1))) < MIN_SEGMENT_RAD:
         # Nothing to move: two points at rest (one would be no trajectory for a controller), far enough apart
         # in time that the cubic between them stays within the limits.
@@ -878,7 +934,7 @@ def _time_parameterize(path: np.ndarray, limits: JointLimits, checker: StateChec
     levers = np.asarray(checker.levers, dtype=float)
     jerk = jerk_limits(limits, options)
     if jerk is not None:
-        return _jerk_limited(polyline, limits, checker, options, jerk)
+        return _jerk_limited(polyline, limits, checker, options, jerk, exact if on_checked else None)
     deviation = corner_deviations(polyline, checker, options)
     shrunk = np.zeros(len(deviation), dtype=int)
     problems, checked, attempt = [], 0, 0
@@ -886,7 +942,8 @@ def _time_parameterize(path: np.ndarray, limits: JointLimits, checker: StateChec
         attempt += 1
         timer = _compiled_blend if options.compiled and _compiled_trajectory() is not None else blend_polyline
         profile = timer(polyline, limits, levers, deviation)
-        report = verify_trajectory(profile.trajectory, limits, checker, options)
+        report = verify_trajectory(profile.trajectory, limits, checker, options,
+                                   known_intervals=_known_intervals(profile, exact, on_checked))
         checked += report.checked_states
         if report.ok:
             return replace(profile.trajectory, attempts=attempt, checked_states=checked, notes=tuple(problems))
@@ -917,10 +974,12 @@ def _time_parameterize(path: np.ndarray, limits: JointLimits, checker: StateChec
 
 
 def _jerk_limited(polyline: np.ndarray, limits: JointLimits, checker: StateChecker, options: TrajectoryOptions,
-                  jerk: np.ndarray) -> Trajectory:
-    """time_parameterize with a jerk limit: jerk_limited_polyline, its replay checked like any other (jerk too)."""
+                  jerk: np.ndarray, exact: np.ndarray | None = None) -> Trajectory:
+    """time_parameterize with a jerk limit: jerk_limited_polyline, its replay checked like any other (jerk too);
+    exact: per polyline segment, True when it lies on a checked segment (None: nothing known)."""
     profile = jerk_limited_polyline(polyline, limits, jerk)
-    report = verify_trajectory(profile.trajectory, limits, checker, options, jerk=jerk)
+    report = verify_trajectory(profile.trajectory, limits, checker, options, jerk=jerk,
+                               known_intervals=_known_intervals(profile, exact, exact is not None))
     if report.ok:
         return replace(profile.trajectory, checked_states=report.checked_states)
     problem = f"jerk-limited, {len(polyline) - 2} corners at rest: {report.reason}"

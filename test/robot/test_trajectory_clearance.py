@@ -425,3 +425,66 @@ def test_a_step_borrows_one_instance_of_the_queries_and_gives_it_back(r2):
     with borrowed(checker):
         assert clearance_of(checker)(q[None])[0] == pytest.approx(clearance_of(checker, "python")(q[None])[0],
                                                                    abs=1e-6)
+
+
+# -- the straight parts of a planned path --------------------------------------------------------------------------
+
+
+def _timed_with_checks(checker, limits, path, **kwargs):
+    before = checker.state_checks
+    traj = time_parameterize(path, limits, checker, **kwargs)
+    return traj, checker.state_checks - before
+
+
+def test_a_planned_path_s_straight_parts_are_not_checked_again_and_its_trajectory_is_the_same(r2_limits, bundled):
+    """checked_segments (the pipeline's planned paths): the same trajectory as with every replayed state checked,
+    for fewer state checks; only the blends' states (and none of a path without corners) go to the check."""
+    fewer = 0
+    for name, checker, path in bundled:
+        full, full_checks = _timed_with_checks(checker, r2_limits, path)
+        known, known_checks = _timed_with_checks(checker, r2_limits, path, checked_segments=True)
+        for field_name in ("times", "positions", "velocities"):
+            assert np.array_equal(getattr(full, field_name), getattr(known, field_name)), (name, field_name)
+        assert (full.attempts, full.stops) == (known.attempts, known.stops), name
+        assert known_checks <= full_checks, name
+        fewer += known_checks < full_checks
+    assert fewer >= len(bundled) // 2
+    name, checker, path = bundled[0]
+    line = np.vstack([path[0], path[0] + np.array([0.2, 0.0, 0.0, 0.0, 0.0, 0.0])])
+    assert checker.is_motion_valid(line[0], line[1])
+    traj, checks = _timed_with_checks(checker, r2_limits, line, checked_segments=True)
+    assert checks == 0 and traj.attempts == 1   # a straight line: nothing but its own checked segment
+
+
+def test_the_blends_of_a_planned_path_are_still_checked(r2, r2_limits):
+    """A sphere just inside a corner (test_trajectory.py's case): with checked_segments the wide blend still
+    meets it and is made smaller, then stopped, exactly as with every state checked."""
+    scene = load_scene(paths.config_dir() / "scenes" / "free.yaml")
+    q0, corner, q1 = (np.array([-0.8, 0.3, 1.2, 0.0, 0.5, 0.0]), np.array([0.0, 0.3, 1.2, 0.0, 0.5, 0.0]),
+                      np.array([0.0, 0.9, 1.2, 0.0, 0.5, 0.0]))
+    inside = r2.frame_position(corner + 0.08 * np.array([-1.0, 1.0, 0, 0, 0, 0]) / math.sqrt(2), "load_point")
+    sphere = Obstacle(name="sphere", shape="sphere", params=(0.02,), xyz=tuple(float(v) for v in inside),
+                      rpy=(0.0, 0.0, 0.0))
+    checker = CollisionChecker(r2, Scene(scene.obstacles + (sphere,)), margin=SAFE_MARGIN)
+    path = np.vstack([q0, corner, q1])
+    assert all(checker.is_motion_valid(a, b) for a, b in zip(path[:-1], path[1:]))
+    for retries in (3, 0):
+        options = TrajectoryOptions(max_deviation_m=1.0, blend_retries=retries)
+        full = time_parameterize(path, r2_limits, checker, options)
+        known = time_parameterize(path, r2_limits, checker, options, checked_segments=True)
+        assert known.attempts == full.attempts > 1 and known.stops == full.stops
+        assert all("sphere" in note for note in known.notes)
+        assert np.array_equal(known.positions, full.positions) and np.array_equal(known.times, full.times)
+
+
+def test_a_constrained_checker_has_every_replayed_state_checked(r2, r2_limits, bundled):
+    """Path constraints are sampled by the motion check at its own step only: with a ConstrainedChecker,
+    checked_segments changes nothing and every state goes to the check as before."""
+    from aastar_ros.robot.constraints import ConstrainedChecker, PathConstraints, joint_constraint
+
+    name, checker, path = bundled[0]
+    band = PathConstraints(r2, [], [joint_constraint(r2, "joint_6", 0.0, math.pi, math.pi)])
+    constrained = ConstrainedChecker(checker, band)
+    full, full_checks = _timed_with_checks(constrained, r2_limits, path)
+    known, known_checks = _timed_with_checks(constrained, r2_limits, path, checked_segments=True)
+    assert known_checks == full_checks > 0 and np.array_equal(known.positions, full.positions)
