@@ -148,7 +148,9 @@ class AdaptiveMatrix:
         return AdaptiveMatrix(moves, costs, weights, self._names)
 
     def initial(self) -> "AdaptiveMatrix":
-        """Return the same rows with every weight reset to 1.0."""
+        """Return the same rows with every weight reset to 1.0 (this matrix itself when they are: it is immutable)."""
+        if bool(np.all(self._weights == 1.0)):
+            return self
         return AdaptiveMatrix(self._moves, self._costs, None, self._names)
 
     def __eq__(self, other) -> bool:

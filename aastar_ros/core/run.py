@@ -130,6 +130,7 @@ class PlanRun(_Stepped):
         self._best = None
         self._solutions: list = []
         self.searches: list = []
+        self._reverse_skipped = 0
         lattice = Lattice.of(matrix, float(options.quantum))
         known = known_motions or {}
         for i in self._valid:
@@ -147,7 +148,11 @@ class PlanRun(_Stepped):
             if i in known:
                 self.searches[0].know_connect(j, known[i])
         self._goal_of = [None]   # original goal index per search (None: the forward search, by its own index)
-        if options.bidirectional:
+        # A straight motion to the one goal known to be valid is the forward search's first expansion and its
+        # answer (cost LP(goal - start), the lower bound): searches from the goal would never expand.
+        straight = len(self._valid) == 1 and known.get(self._valid[0]) is True
+        self._reverse_skipped = int(options.bidirectional and straight)   # reported as a search of 0 expansions
+        if options.bidirectional and not straight:
             # A search from each of the nearest goals; its edge a -> b is the forward motion b -> a.
             zero = np.zeros((1, k))
             near = sorted(self._valid, key=lambda i: float(lattice.heuristic((goals[i] - start) / options.quantum,
@@ -339,8 +344,9 @@ class PlanRun(_Stepped):
             goal_index = self._valid[index]
         stats = self.stats()
         extra = {}
-        if len(self.searches) > 1:
-            extra["expansions_by_direction"] = [s.count.expansions for s in self.searches]
+        if len(self.searches) > 1 or self._reverse_skipped:
+            extra["expansions_by_direction"] = [s.count.expansions for s in self.searches] + \
+                [0] * self._reverse_skipped
         if self._invalid:
             extra["invalid_goals"] = list(self._invalid)
         return PlanResult(path=path, rows=rows, cost=float(cost), epsilon=float(bound), path_points=len(path),

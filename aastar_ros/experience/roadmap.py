@@ -319,6 +319,12 @@ class Roadmap:
     #: From this many nodes on, a roadmap that grew keeps the nearest-node index of the one it grew from and
     #: indexes its new rows alone (GrownIndex): building a kd-tree over 20,000 nodes takes about 10 ms.
     GROWN_INDEX_MIN = 20_000
+    #: A snapshot of at most BRUTE_NODES nodes answers its first BRUTE_QUERIES nearest-node queries without a
+    #: kd-tree (a distance to every node): the roadmap changes with every answered path, and a request that asks
+    #: only whether its ends are familiar would otherwise build a tree for two queries (0.3-0.5 ms at 1,000 nodes).
+    BRUTE_NODES = 8192
+    BRUTE_QUERIES = 8
+    _brute_left = BRUTE_QUERIES   # per snapshot: queries left before the tree is built
 
     def __init__(self, dof: int, nodes: dict | None = None, edges: dict | None = None,
                  node_usage: dict | None = None, edge_usage: dict | None = None, tick: int = 0,
@@ -375,12 +381,38 @@ class Roadmap:
         """Return up to k (distance, id) of the nodes nearest to q [rad, Minkowski p-norm], closer than radius."""
         if k <= 0 or not self.node_count:
             return []
-        tree = self._kdtree()
         k = min(k, self.node_count)
+        if self._tree is None and self._brute_left > 0 and self.node_count <= self.BRUTE_NODES:
+            self._brute_left -= 1
+            return self._nearest_by_distances(np.asarray(q, dtype=float), k, radius, p)
+        tree = self._kdtree()
         dist, idx = tree.query(np.asarray(q, dtype=float), k=k, p=p,
                                distance_upper_bound=radius if math.isfinite(radius) else np.inf)
         dist, idx = np.atleast_1d(dist), np.atleast_1d(idx)
         return [(float(d), int(self.ids[i])) for d, i in zip(dist.tolist(), idx.tolist()) if i < self.node_count]
+
+    def _nearest_by_distances(self, q: np.ndarray, k: int, radius: float, p: float) -> list[tuple[float, int]]:
+        """nearest() from the distances to every node (equal distances: the lower row first)."""
+        diff = np.abs(self.positions - q)
+        if p == np.inf:
+            d = diff.max(axis=1)
+        elif p == 2:
+            d = np.sqrt(np.einsum("ij,ij->i", diff, diff))
+        else:
+            d = (diff ** p).sum(axis=1) ** (1.0 / p)
+        if k == 1:
+            order = np.array([int(np.argmin(d))])
+        elif k < len(d):
+            part = np.argpartition(d, k - 1)[:k]
+            order = part[np.lexsort((part, d[part]))]
+        else:
+            order = np.argsort(d, kind="stable")
+        near = d[order]
+        if math.isfinite(radius):
+            order = order[near < radius]
+            near = near[near < radius]
+        ids = self.ids
+        return [(float(dist), int(ids[r])) for dist, r in zip(near.tolist(), order.tolist())]
 
     def merge_target(self, q, radius: float) -> int | None:
         """Return the node nearest to q [inf-norm] if it is closer than `radius`, else None."""

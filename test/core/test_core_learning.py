@@ -36,6 +36,14 @@ def test_fresh_state():
     assert lm.step == 0 and lm.history == () and lm.names == ("x0", "x1")
 
 
+def test_the_initial_matrix_of_unit_weights_is_the_matrix_itself():
+    """initial() resets the weights; a matrix whose weights are all 1.0 is its own initial matrix (immutable, so
+    the planner's start builds nothing for it)."""
+    weighted = UNIT.with_weights(np.full((4, 3), 2.0))
+    assert UNIT.initial() is UNIT and weighted.initial() == UNIT and weighted.initial() is not weighted
+    assert np.all(weighted.initial().weights == 1.0) and np.all(weighted.weights == 2.0)
+
+
 def test_contributions_count_rows_not_the_connect_step():
     uses, shares = contributions([result([PX, PX, PY, CONNECT])], 4)
     assert uses.tolist() == [0, 2, 0, 1]

@@ -391,6 +391,26 @@ def test_a_layered_map_reads_as_the_dict_it_stands_for(changes, flat_min):
         assert dict(old.items()) == seen
 
 
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(seed=st.integers(0, 2**31 - 1), n=st.integers(1, 90), k=st.integers(1, 12),
+       p=st.sampled_from([2, np.inf]), radius=st.sampled_from([math.inf, 0.3, 0.8]))
+def test_the_first_nearest_queries_without_a_tree_answer_as_the_tree(seed, n, k, p, radius):
+    """A snapshot's first BRUTE_QUERIES queries (distances to every node) and the kd-tree's answers agree: the
+    same distances, the same nodes (random positions: no ties)."""
+    from scipy.spatial import cKDTree
+
+    rng = np.random.default_rng(seed)
+    road = Roadmap(3, {i: rng.uniform(-1, 1, 3) for i in range(1, n + 1)})
+    truth = cKDTree(road.positions)
+    for j, q in enumerate(rng.uniform(-1.2, 1.2, (Roadmap.BRUTE_QUERIES + 2, 3))):
+        got = road.nearest(q, k, radius, p)
+        assert (road._tree is None) == (j < Roadmap.BRUTE_QUERIES)   # the query after them builds the tree
+        d, i = truth.query(q, k=min(k, n), p=p, distance_upper_bound=radius)
+        want = [(float(a), int(road.ids[b])) for a, b in zip(np.atleast_1d(d), np.atleast_1d(i)) if b < n]
+        assert [u for _, u in got] == [u for _, u in want]
+        assert np.allclose([a for a, _ in got], [a for a, _ in want], rtol=0, atol=1e-12)
+
+
 def test_a_change_keeps_the_nearest_node_index_it_can(monkeypatch):
     """A change that moves no row keeps the kd-tree; one that only adds rows to a large roadmap (from
     GROWN_INDEX_MIN nodes) gets the old tree and one over the new rows (GrownIndex); a removal, or a small
@@ -402,7 +422,7 @@ def test_a_change_keeps_the_nearest_node_index_it_can(monkeypatch):
     rng = np.random.default_rng(5)
     nodes = {i: rng.uniform(-1, 1, 3) for i in range(1, 61)}
     road = Roadmap(3, nodes, {edge_key(i, i + 1): 0.3 for i in range(1, 60)})
-    road.nearest(np.zeros(3), 1)
+    road._kdtree()   # the tree that queries after the first BRUTE_QUERIES build
 
     def answers_right(r):
         truth = cKDTree(r.positions)
