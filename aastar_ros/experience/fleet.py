@@ -309,7 +309,7 @@ class FleetRoadmapStore:
             if loaded is not None:
                 self._snapshot, meta = loaded
                 if self._snapshot.node_count:
-                    self._snapshot.nearest(self._snapshot.positions[0], 1)   # its kd-tree, here, not in a plan
+                    self._snapshot._kdtree()   # its kd-tree, here, not in a plan
                 self._loaded_generation = self._snapshot.generation
                 stamp = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime(float(meta.get("written", 0))))
                 self.copy_from = (f"local copy {self.copy.path} (revision {meta.get('revision')}, written "
@@ -443,7 +443,7 @@ class FleetRoadmapStore:
             if grown is not None:
                 snapshot._tree = grown   # the last copy's tree and one over the rows added since
             else:
-                snapshot.nearest(snapshot.positions[0], 1)   # builds the snapshot's kd-tree
+                snapshot._kdtree()   # the snapshot's kd-tree, built here and not in a plan
         self._snapshot = snapshot
 
     def _save_copy(self, force: bool = False) -> None:

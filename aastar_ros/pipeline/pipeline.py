@@ -19,7 +19,7 @@ import numpy as np
 from ..core import (AAStarError, BudgetExceededError, InvalidGoalError, InvalidInputError, InvalidStartError,
                     PlanCanceledError, SearchExhaustedError)
 from ..robot.errors import RobotError
-from ..robot.experience import Experience, matrix_answer
+from ..robot.experience import Experience, matrix_answer, scene_key
 from ..robot.ik import IKOptions, IKSolver, pose_error
 from ..robot.model import RobotModel
 from ..robot.planner import JointSpacePlanner, PlannerOptions
@@ -380,7 +380,7 @@ class Pipeline:
         out.answered_by = by
         if self.experience is not None:
             mark = time.perf_counter()
-            code, message = self._add_to_roadmap(result, out, code, message)
+            code, message = self._add_to_roadmap(result, out, code, message, checker)
             timings["roadmap_write"] = time.perf_counter() - mark
             degraded = getattr(self.experience.store, "degraded", None)   # the fleet store (experience/fleet.py)
             if degraded:
@@ -487,11 +487,14 @@ class Pipeline:
                        f"world{'' if recall.trajectory is not None else ', timed again'}; no search)")
         return True
 
-    def _add_to_roadmap(self, result, out: PlanOutcome, code: int, message: str) -> tuple[int, str]:
-        """Add the answered path to the roadmap (journaled, after the answer with a writer); fill the roadmap's size."""
+    def _add_to_roadmap(self, result, out: PlanOutcome, code: int, message: str, checker=None) -> tuple[int, str]:
+        """Add the answered path to the roadmap (journaled, after the answer with a writer); fill the roadmap's size.
+        checker: the request's, whose motion checks the path passed (its stored edges are then known valid in that
+        scene, Experience.note_valid)."""
+        scene = scene_key(checker) if checker is not None else None
         if self.roadmap_writer is not None:
             try:
-                self.roadmap_writer.submit(result)
+                self.roadmap_writer.submit(result, scene)
             except OSError as exc:
                 self.log("error", f"roadmap journal write failed: {type(exc).__name__}: {exc}")
                 out.roadmap_nodes, out.roadmap_edges = self.roadmap_size()
@@ -501,7 +504,7 @@ class Pipeline:
             return code, message + (f", roadmap {out.roadmap_nodes} nodes, {out.roadmap_edges} edges before this "
                                     "path (journaled, added after the answer)")
         try:
-            added = self.experience.add(result)
+            added = self.experience.add(result, checker)
             out.roadmap_nodes, out.roadmap_edges = added.nodes, added.edges
             message += f", roadmap {added.nodes} nodes, {added.edges} edges"
         except Exception as exc:  # noqa: BLE001 - sqlite3 and OS errors: the path itself is fine and is sent

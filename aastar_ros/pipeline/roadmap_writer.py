@@ -72,12 +72,18 @@ class RoadmapWriter:
 
     # -- the answer's path -------------------------------------------------------------------------------------------
 
-    def submit(self, result) -> None:
-        """Journal the answered path of `result` (fsync'ed) and queue its addition; OSError if the journal fails."""
+    def submit(self, result, scene: tuple | None = None) -> None:
+        """Journal the answered path of `result` (fsync'ed) and queue its addition; OSError if the journal fails.
+
+        scene: the scene key (robot/experience.py scene_key) of the checker the path passed: once stored, its edges
+        on the path's motions are known valid there (Experience.note_valid; not journaled: a path added from a
+        journal after a crash has its edges checked when a query needs them)."""
         entry = {"path": np.asarray(result.final_path, dtype=float).tolist(),
                  "nodes": [int(u) for u in result.extra.get("roadmap_nodes", ())],
                  "edges": [[int(u), int(v)] for u, v in result.extra.get("roadmap_edges", ())]}
         line = (json.dumps(entry, separators=(",", ":")) + "\n").encode()
+        if scene is not None:
+            entry["scene"] = scene
         with self._lock:
             if self._closed:
                 raise OSError("the roadmap writer is closed (the node is shutting down)")
@@ -156,8 +162,10 @@ class RoadmapWriter:
                 self._lock.notify_all()
 
     def _add(self, entry: dict) -> None:
-        self.experience.store.add_path(np.asarray(entry["path"], dtype=float), entry["nodes"],
-                                       [tuple(e) for e in entry["edges"]])
+        path = np.asarray(entry["path"], dtype=float)
+        added = self.experience.store.add_path(path, entry["nodes"], [tuple(e) for e in entry["edges"]])
+        if entry.get("scene") is not None:
+            self.experience.note_valid(path, added, entry["scene"])
 
     # -- after a crash -----------------------------------------------------------------------------------------------
 

@@ -115,6 +115,13 @@ def scene_key(checker: CollisionChecker) -> tuple:
             checker.resolution, checker.max_displacement, constraints() if constraints is not None else ())
 
 
+def _on_segment(p: np.ndarray, a: np.ndarray, b: np.ndarray, tolerance: float = 1e-9) -> bool:
+    """Return True if p lies on the segment a -> b (within `tolerance` rad on every joint)."""
+    ab = b - a
+    t = float((p - a) @ ab) / max(float(ab @ ab), 1e-300)
+    return -1e-12 <= t <= 1.0 + 1e-12 and float(np.max(np.abs(p - a - t * ab))) <= tolerance
+
+
 def straight_runs(path: np.ndarray, tolerance: float = 1e-9) -> np.ndarray:
     """Return `path` without the points that lie on the straight segment between their neighbours.
 
@@ -185,6 +192,25 @@ class _Known:
                 self.scene_refused.add(key)
 
 
+class _StoredEdges:
+    """The stored edges of a snapshot alone, as lazy_shortest_path walks a graph (RoadmapQuery._along_stored)."""
+
+    local: dict = {}
+
+    def __init__(self, snapshot):
+        self.snapshot = snapshot
+
+    def neighbors(self, u: int):
+        return self.snapshot.adjacency.get(u, {}).items()
+
+    def heuristic(self, u: int, target: int) -> float:
+        return math.dist(self.snapshot.position(u).tolist(), self.snapshot.position(target).tolist())
+
+    @staticmethod
+    def kind(u: int, v: int) -> str:
+        return "stored"
+
+
 class RoadmapQuery:
     """One query of the roadmap, advanced in slices of time (`run_for`) until `finished`.
 
@@ -206,7 +232,7 @@ class RoadmapQuery:
         self.answer: PlanResult | None = None
         self.time = 0.0
         self.checks = {"state_checks": 0, "motion_checks": 0, "edges_checked": 0, "edges_refused": 0,
-                       "local_searches": 0, "local_expansions": 0, "graph_pops": 0}
+                       "local_searches": 0, "local_expansions": 0, "graph_pops": 0, "stored_route": 0}
         self._pops = [0]
         self._steps = self._run()
 
@@ -268,6 +294,9 @@ class RoadmapQuery:
             return None
         opts = self.experience.options
         graph = QueryGraph(snapshot, self.start, self.goal, opts.end_neighbors)
+        held = yield from self._along_stored(graph)
+        if held is not None:
+            return held
         tried: set[tuple[int, int]] = set()
         local_left = opts.local_attempts
         while True:
@@ -293,6 +322,42 @@ class RoadmapQuery:
         path = graph.expand(nodes)
         yield
         return self._result(path, nodes)
+
+    def _along_stored(self, graph: QueryGraph):
+        """Answer a task whose start and goal are roadmap nodes (a task asked before: its answer's ends were stored
+        exactly) along stored edges alone: the shortest route of them, checked lazily as any other; None when the
+        ends are not nodes, or no stored route between them is valid (the full query follows, the refusals kept).
+
+        The full query would also try the candidate edges a route of answers might be shortened by, each a motion
+        check that the answer's own shortcut made when that answer was planned (most of them refused again).
+        """
+        ends = []
+        for end in (START, GOAL):
+            near = graph.end_candidates[end]
+            if not near or near[0][1] != 0.0:
+                return None
+            ends.append(near[0][0])
+        u, v = ends
+        if u == v:
+            return None
+        search = lazy_shortest_path(_StoredEdges(self.snapshot), self.known, source=u, target=v,
+                                    counter=self._pops, epsilon=self.experience.options.graph_epsilon,
+                                    refused=self.known.refused)
+        try:
+            request = next(search)
+            while True:
+                ok = self._edge_valid(graph, *request)
+                yield
+                request = search.send(ok)
+        except StopIteration as stop:
+            found = stop.value
+        if found is None:
+            return None
+        inner, _ = found
+        self.checks["stored_route"] = 1
+        path = np.array([self.start] + [self.snapshot.position(w) for w in inner[1:-1]] + [self.goal])
+        yield
+        return self._result(path, [START, *inner, GOAL])
 
     def _join_locally(self, graph: QueryGraph, tried: set):
         """Join an end to the roadmap by a short AA* search; return True if a local edge was added.
@@ -528,10 +593,40 @@ class Experience:
 
     # -- learning -----------------------------------------------------------------------------------------------
 
-    def add(self, result: PlanResult) -> Added:
-        """Add the answered path (result.final_path) to the roadmap; count the roadmap parts it came through."""
-        return self.store.add_path(result.final_path, result.extra.get("roadmap_nodes", ()),
-                                   result.extra.get("roadmap_edges", ()))
+    def add(self, result: PlanResult, checker=None) -> Added:
+        """Add the answered path (result.final_path) to the roadmap; count the roadmap parts it came through.
+
+        checker: the one whose motion checks the path passed (the request's): the stored edges that lie on its
+        motions are then known valid in its scene (note_valid)."""
+        added = self.store.add_path(result.final_path, result.extra.get("roadmap_nodes", ()),
+                                    result.extra.get("roadmap_edges", ()))
+        if checker is not None:
+            self.note_valid(result.final_path, added, scene_key(checker))
+        return added
+
+    def note_valid(self, path, added: Added, scene: tuple) -> int:
+        """Record as valid in `scene` (a scene_key) the stored edges of an added path that lie on its motions, and
+        their nodes; return how many edges. The path's motions passed that scene's motion check when it was
+        answered; a stored edge whose ends both lie on one of them (the path's own points, the points that split a
+        long motion) is part of that motion. An end merged onto an older node lies off the path: its edges stay
+        unknown, and are checked when a query needs them."""
+        if added.queued or added.duplicate or len(added.path_nodes) < 2:
+            return 0
+        snapshot = self.store.cached
+        nodes_valid, edges, _ = self.validity.get((snapshot.generation, scene))
+        path = np.asarray(path, dtype=float)
+        marked, seg = 0, 0
+        for a, b in zip(added.path_nodes[:-1], added.path_nodes[1:]):
+            if a == b or a not in snapshot or b not in snapshot:
+                continue
+            pa, pb = snapshot.position(a), snapshot.position(b)
+            for i in range(seg, len(path) - 1):
+                if _on_segment(pa, path[i], path[i + 1]) and _on_segment(pb, path[i], path[i + 1]):
+                    edges[edge_key(a, b)] = True
+                    nodes_valid[a] = nodes_valid[b] = True
+                    marked, seg = marked + 1, i
+                    break
+        return marked
 
     def reset(self):
         """Empty the roadmap (the store keeps a backup); return the backup's path or None."""

@@ -337,7 +337,7 @@ def test_a_grown_copys_index_answers_as_a_tree_over_all_its_nodes(server, prefix
     rng = np.random.default_rng(5)
     opts = RoadmapOptions(max_nodes=100000)
     old = Roadmap(6, {i + 1: q for i, q in enumerate(rng.uniform(-3, 3, (400, 6)))}, options=opts)
-    old.nearest(old.positions[0], 1)
+    old._kdtree()
     new = old.apply(Change(added_nodes={401 + i: q for i, q in enumerate(rng.uniform(-3, 3, (60, 6)))}))
     newer = new.apply(Change(added_nodes={461 + i: q for i, q in enumerate(rng.uniform(-3, 3, (30, 6)))}))
     new._tree = GrownIndex.for_roadmap(old, new)
@@ -345,6 +345,7 @@ def test_a_grown_copys_index_answers_as_a_tree_over_all_its_nodes(server, prefix
     assert isinstance(newer._tree, GrownIndex) and newer._tree.base is old._tree and newer._tree.m == 400
     for grown in (new, newer):
         whole = Roadmap(6, {i: grown.position(i) for i in grown.ids.tolist()}, options=opts)
+        whole._kdtree()   # a tree over every node from the first query (not the first queries' distances)
         for q in rng.uniform(-3, 3, (100, 6)):
             for k, p, r in ((1, np.inf, np.inf), (9, 2, 1.5), (3, 2, np.inf), (len(grown.ids) + 5, 2, 2.0)):
                 assert grown.nearest(q, k, r, p) == whole.nearest(q, k, r, p), (k, p, r)

@@ -98,6 +98,56 @@ def blocking_ball(r2, scene, path, start, goal):
     raise AssertionError("no ball blocks the path")
 
 
+def test_a_task_asked_again_exactly_goes_along_its_stored_edges_known_valid(r2, table, experience):
+    """The same start and goal again: both are nodes, and the answer follows stored edges alone (no candidate edge
+    tried). Added with the checker it was planned with, the path's stored edges are known valid in that scene: the
+    repeated query checks no edge; in another scene (a part in the gripper) they are unknown and checked."""
+    tasks, scene = table
+    task = tasks.tasks[1]
+    planner = planner_in(r2, scene)
+    first = experience.plan(planner, task.start, task.goal, timeout=10.0)
+    added = experience.add(first, planner.checker)
+    snapshot = experience.store.cached
+    path_edges = [edge_key(a, b) for a, b in zip(added.path_nodes[:-1], added.path_nodes[1:])]
+    _, known, _ = experience.validity.get((snapshot.generation, scene_key(planner.checker)))
+    assert path_edges and all(known.get(k) is True for k in path_edges)
+    again = experience.plan(planner, task.start, task.goal, timeout=10.0)
+    stats = again.extra["roadmap"]
+    assert again.extra["answered_by"] == "roadmap" and stats["stored_route"] == 1
+    assert stats["edges_checked"] == 0 and stats["edges_refused"] == 0
+    assert set(again.extra["roadmap_edges"]) <= set(snapshot.edges)
+    assert_sound(r2, scene, again, np.asarray(task.start), np.asarray(task.goal))
+    # The same ends unknown in another scene: the stored edges are checked there, none taken on trust.
+    other = planner_in(r2, Scene(scene.obstacles + (Obstacle(name="far", shape="box", params=(0.1, 0.1, 0.1),
+                                                               xyz=(3.0, 3.0, 3.0), rpy=(0.0, 0.0, 0.0)),)))
+    there = experience.plan(other, task.start, task.goal, timeout=10.0)
+    assert there.extra["answered_by"] == "roadmap" and there.extra["roadmap"]["edges_checked"] >= len(
+        there.extra["roadmap_edges"])
+
+
+def test_only_stored_edges_on_the_path_s_own_motions_are_noted_valid(r2, table, experience):
+    """note_valid marks an edge whose ends both lie on one motion of the answered path; an edge from a node the
+    path was merged onto (off the path by up to the merge radius) stays unknown."""
+    tasks, scene = table
+    task = tasks.tasks[0]
+    planner = planner_in(r2, scene)
+    first = experience.plan(planner, task.start, task.goal, timeout=10.0)
+    experience.add(first)                                 # no checker: nothing noted
+    snapshot = experience.store.cached
+    key = (snapshot.generation, scene_key(planner.checker))
+    assert not any(experience.validity.get(key)[1].values())
+    path = first.final_path
+    assert len(path) > 2
+    nudged = path.copy()
+    nudged[1:-1] += 0.003                                 # within the merge radius: merged onto the same nodes
+    added = experience.store.add_path(nudged)
+    assert set(added.path_nodes[1:-1]) <= set(snapshot.ids.tolist())   # merged, not created
+    assert experience.note_valid(nudged, added, scene_key(planner.checker)) == 0
+    again = experience.store.add_path(path)
+    marked = experience.note_valid(path, again, scene_key(planner.checker))
+    assert marked == len([1 for a, b in zip(again.path_nodes[:-1], again.path_nodes[1:]) if a != b])
+
+
 def test_an_obstacle_across_the_stored_path_never_gets_a_colliding_answer(r2, table, experience):
     tasks, scene = table
     task = tasks.tasks[0]
