@@ -115,6 +115,14 @@ def scene_key(checker: CollisionChecker) -> tuple:
             checker.resolution, checker.max_displacement, constraints() if constraints is not None else ())
 
 
+def scene_proves_contact_free(scene: tuple) -> bool:
+    """Return True if the motion checks of a checker with this scene_key prove a motion contact-free along all of
+    it (trajectory.motion_checks_prove_contact_free: the margin above half the largest displacement between
+    samples, no path constraints)."""
+    _, _, margin, _, _, max_displacement, constraints = scene
+    return max_displacement is not None and margin > max_displacement / 2 and not constraints
+
+
 def _on_segment(p: np.ndarray, a: np.ndarray, b: np.ndarray, tolerance: float = 1e-9) -> bool:
     """Return True if p lies on the segment a -> b (within `tolerance` rad on every joint)."""
     ab = b - a
@@ -612,6 +620,8 @@ class Experience:
         unknown, and are checked when a query needs them."""
         if added.queued or added.duplicate or len(added.path_nodes) < 2:
             return 0
+        if not scene_proves_contact_free(scene):
+            return 0   # a part of a checked motion is contact-free only with a margin above half the displacement
         snapshot = self.store.cached
         nodes_valid, edges, _ = self.validity.get((snapshot.generation, scene))
         path = np.asarray(path, dtype=float)

@@ -877,8 +877,9 @@ def time_parameterize(path: np.ndarray, limits: JointLimits, checker: StateCheck
     Every replayed state is checked with `checker` (limits, collisions with its margins) at the options' step.
     checked_segments: every segment of `path` passed `checker.is_motion_valid` (a planned path): the straight parts
     of the trajectory lie on those segments and are not checked again, only its blends (and any state outside the
-    joint limits). Not for a checker with path constraints (ConstrainedChecker), whose motion check samples the
-    constraints at its own step only: there every replayed state is checked.
+    joint limits), when those checks prove the segments contact-free (motion_checks_prove_contact_free: a margin
+    above half the checker's max_displacement, no path constraints, whose motion check samples the constraints at
+    its own step only); else every replayed state is checked.
     A blend with an invalid state is made smaller, then replaced by a stop. A straight part lies on a segment
     of the planned path, which no blend can change: an invalid state there refuses the trajectory unless it is
     only inside the margin, touching nothing, on a segment whose motion check passes (_margin_only); the
@@ -890,7 +891,7 @@ def time_parameterize(path: np.ndarray, limits: JointLimits, checker: StateCheck
         raise TrajectoryError(f"path must have shape (n >= 1, {len(limits.names)}), got {path.shape}")
     if not np.all(np.isfinite(path)):
         raise TrajectoryError("path holds a NaN or infinite joint value")
-    checked = bool(checked_segments) and getattr(checker, "constraints_key", None) is None
+    checked = bool(checked_segments) and motion_checks_prove_contact_free(checker)
     with borrowed(checker):   # one instance of the distance queries for the whole step (clearance.borrowed)
         return _smoothed_or_planned(path, limits, checker, options, checked)
 
@@ -908,6 +909,17 @@ def _smoothed_or_planned(path: np.ndarray, limits: JointLimits, checker: StateCh
                 return replace(traj, notes=(f"smoothed path refused ({exc}); the planned path timed instead",)
                                + traj.notes)
     return _time_parameterize(path, limits, checker, options, checked)
+
+
+def motion_checks_prove_contact_free(checker) -> bool:
+    """Return True if a motion that passed `checker.is_motion_valid` touches nothing anywhere along it: its samples
+    are at most max_displacement of robot-point travel apart, each at least the margin from everything, and the
+    margin is above half of that; False also for a checker with path constraints (ConstrainedChecker), whose
+    motion check tests the constraints at its samples only."""
+    margin = getattr(checker, "margin", None)
+    step = getattr(checker, "max_displacement", None)
+    return margin is not None and step is not None and margin > step / 2 and \
+        getattr(checker, "constraints_key", None) is None
 
 
 def _known_intervals(profile: "Profile", exact: np.ndarray, checked: bool) -> np.ndarray | None:

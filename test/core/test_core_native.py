@@ -90,7 +90,8 @@ def test_the_compiled_search_polls_the_monitor_and_stops():
     with pytest.raises(PlanCanceledError):
         plan(AdaptiveMatrix.unit([1.0, 1.0]), (0, 0), (0.5, 0.5), free, never_there,
              monitor=lambda progress: seen.append(progress) or len(seen) < 2, backend="native")
-    assert len(seen) == 2 and seen[1].expansions > seen[0].expansions > 0
+    # (the first report may come before the first expansion on a loaded machine: the monitor runs by the clock)
+    assert len(seen) == 2 and seen[1].expansions > seen[0].expansions >= 0
 
 
 def test_a_timeout_ends_the_compiled_search():

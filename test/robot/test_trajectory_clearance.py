@@ -488,3 +488,14 @@ def test_a_constrained_checker_has_every_replayed_state_checked(r2, r2_limits, b
     full, full_checks = _timed_with_checks(constrained, r2_limits, path)
     known, known_checks = _timed_with_checks(constrained, r2_limits, path, checked_segments=True)
     assert known_checks == full_checks > 0 and np.array_equal(known.positions, full.positions)
+
+
+def test_a_checker_whose_motion_check_proves_nothing_has_every_replayed_state_checked(r2, r2_limits, bundled):
+    """With a margin of at most half the displacement between samples, a passed motion check does not show a
+    segment contact-free (test_node_services.py builds a sphere it grazes between samples): checked_segments
+    then changes nothing."""
+    name, checker, path = bundled[0]
+    bare = CollisionChecker(r2, checker.scene, margin=0.0)
+    full, full_checks = _timed_with_checks(bare, r2_limits, path)
+    known, known_checks = _timed_with_checks(bare, r2_limits, path, checked_segments=True)
+    assert known_checks == full_checks > 0 and np.array_equal(known.positions, full.positions)
