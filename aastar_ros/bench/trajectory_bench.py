@@ -37,8 +37,14 @@ class Implementation:
     step: object
 
 
+#: A variant key that is not a TrajectoryOptions field: time_parameterize's checked_segments (default 1, as the
+#: node times its planned paths; 0 checks the straight parts of the trajectory again).
+CHECKED_SEGMENTS = "checked_segments"
+
+
 def parse_variants(text: str) -> list[dict]:
-    """Return TrajectoryOptions overrides from 'key=value,key=value;key=value' (';' between variants)."""
+    """Return TrajectoryOptions overrides from 'key=value,key=value;key=value' (';' between variants); the key
+    checked_segments (0 or 1) goes to time_parameterize itself."""
     import dataclasses
 
     from ..robot.trajectory import TrajectoryOptions
@@ -50,8 +56,12 @@ def parse_variants(text: str) -> list[dict]:
         for item in filter(None, (x.strip() for x in part.split(","))):
             key, _, value = item.partition("=")
             key = key.strip()
+            if key == CHECKED_SEGMENTS:
+                over[key] = value.strip().lower() in ("1", "true", "yes")
+                continue
             if key not in fields:
-                raise ValueError(f"unknown trajectory option {key!r} (one of {', '.join(fields)})")
+                raise ValueError(f"unknown trajectory option {key!r} (one of {', '.join(fields)}, "
+                                 f"{CHECKED_SEGMENTS})")
             default = getattr(TrajectoryOptions(), key)
             over[key] = value.strip().lower() in ("1", "true", "yes") if isinstance(default, bool) \
                 else type(default)(value)
@@ -66,13 +76,15 @@ def implementations(deviations=(None,), old: bool = True, variants=({},)) -> lis
 
     out = []
     for d in deviations:
-        for over in variants:
+        for given in variants:
+            over = {k: v for k, v in given.items() if k != CHECKED_SEGMENTS}
+            checked = bool(given.get(CHECKED_SEGMENTS, True))   # the planned paths' segments passed the checker
             opts = replace(TrajectoryOptions(), **over) if d is None else \
                 replace(TrajectoryOptions(), max_deviation_m=d, **over)
             label = f"blends {opts.max_deviation_m * 1000:g} mm" + \
-                "".join(f" {k}={v}" for k, v in over.items())
-            out.append(Implementation(label, lambda path, limits, checker, o=opts:
-                                      time_parameterize(path, limits, checker, o)))
+                "".join(f" {k}={v}" for k, v in given.items())
+            out.append(Implementation(label, lambda path, limits, checker, o=opts, c=checked:
+                                      time_parameterize(path, limits, checker, o, checked_segments=c)))
     if old:
         from .toppra_baseline import time_parameterize as toppra_step
 

@@ -45,3 +45,12 @@ def test_trajbench_prints_both_steps_side_by_side(tmp_path):
     assert "blends 11 mm / toppra (former), time per request (median of paired ratios):" in proc.stdout
     records = json.loads(out.read_text())
     assert len(records) == 2 * 2 * 3 and all(r["time"] > 0 for r in records)
+
+
+def test_a_variant_may_check_the_straight_parts_again():
+    """checked_segments is the node's default for planned paths; the variant key turns it off for a comparison and
+    stays out of the TrajectoryOptions overrides."""
+    variants = trajectory_bench.parse_variants("checked_segments=0,compiled=0;")
+    assert variants == [{"checked_segments": False, "compiled": False}, {}]
+    labels = [impl.label for impl in trajectory_bench.implementations(old=False, variants=variants)]
+    assert labels == ["blends 11 mm checked_segments=False compiled=False", "blends 11 mm"]
