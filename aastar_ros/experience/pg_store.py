@@ -55,7 +55,8 @@ from psycopg.conninfo import conninfo_to_dict
 from ..core.persistence import utc_stamp
 from .errors import RoadmapStoreError
 from .roadmap import Change, Layered, Roadmap, RoadmapOptions, Usage
-from .rows import Added, check_meta, edges_of, new_meta, nodes_of, opened, plan_batch, roadmap_of
+from .rows import (Added, check_meta, edges_of, new_meta, nodes_of, opened, plan_batch, recent_or_refreshed,
+                   roadmap_of)
 
 SCHEMA = """
 CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
@@ -373,18 +374,10 @@ class PostgresRoadmapStore:
         max_age [s]: when the server was last asked less than this long ago, or this store's own write is under way
         in another thread, the roadmap as last read or written, without asking (and without waiting).
         """
-        if max_age > 0 and self._conn is not None:
-            if time.monotonic() - self._checked < max_age or not self._mutex.acquire(blocking=False):
-                return self._snapshot
-        else:
-            self._mutex.acquire()
         try:
-            self._refresh()
-            return self._snapshot
+            return recent_or_refreshed(self, max_age, self._refresh)
         except psycopg.Error as exc:
             raise self._db_error("cannot read the roadmap", exc) from None
-        finally:
-            self._mutex.release()
 
     @property
     def cached(self) -> Roadmap:

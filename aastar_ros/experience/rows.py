@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import math
+import time
 from dataclasses import dataclass, field
 from typing import Callable, Iterable, Sequence
 
@@ -23,6 +24,23 @@ VERSION = 1
 
 class Foreign(RoadmapStoreError):
     """The store is a sound roadmap of another robot or joint set."""
+
+
+def recent_or_refreshed(store, max_age: float, refresh: Callable[[], None]):
+    """The snapshot(max_age) of both stores (store.py, pg_store.py): with max_age > 0 and the store open, the
+    roadmap as last read or written when the store looked at its data less than max_age seconds ago
+    (store._checked, time.monotonic()) or its own write holds store._mutex; else `refresh()` under the mutex and
+    the roadmap after it."""
+    if max_age > 0 and store._conn is not None:
+        if time.monotonic() - store._checked < max_age or not store._mutex.acquire(blocking=False):
+            return store._snapshot
+    else:
+        store._mutex.acquire()
+    try:
+        refresh()
+        return store._snapshot
+    finally:
+        store._mutex.release()
 
 
 @dataclass(frozen=True)

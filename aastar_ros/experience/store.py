@@ -39,7 +39,8 @@ import numpy as np
 from ..core.persistence import aside_name, exclusive_lock, utc_stamp
 from .errors import RoadmapStoreError
 from .roadmap import Roadmap, RoadmapOptions
-from .rows import FORMAT, VERSION, Added, Foreign, check_meta, new_meta, opened, plan_addition, roadmap_of
+from .rows import (FORMAT, VERSION, Added, Foreign, check_meta, new_meta, opened, plan_addition,
+                   recent_or_refreshed, roadmap_of)
 SCHEMA = """
 CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
 CREATE TABLE IF NOT EXISTS nodes (
@@ -270,16 +271,7 @@ class RoadmapStore:
         max_age [s]: when the file was last looked at less than this long ago, or this store's own write is under way
         in another thread, the roadmap as last read or written, without looking at the file (and without waiting).
         """
-        if max_age > 0 and self._conn is not None:
-            if time.monotonic() - self._checked < max_age or not self._mutex.acquire(blocking=False):
-                return self._snapshot
-        else:
-            self._mutex.acquire()
-        try:
-            self._refresh()
-            return self._snapshot
-        finally:
-            self._mutex.release()
+        return recent_or_refreshed(self, max_age, self._refresh)
 
     @property
     def cached(self) -> Roadmap:

@@ -308,16 +308,8 @@ class RoadmapQuery:
         tried: set[tuple[int, int]] = set()
         local_left = opts.local_attempts
         while True:
-            search = lazy_shortest_path(graph, self.known, counter=self._pops, epsilon=opts.graph_epsilon,
-                                        refused=self.known.refused)
-            try:
-                request = next(search)
-                while True:
-                    ok = self._edge_valid(graph, *request)
-                    yield
-                    request = search.send(ok)
-            except StopIteration as stop:
-                found = stop.value
+            found = yield from self._checked(graph, lazy_shortest_path(
+                graph, self.known, counter=self._pops, epsilon=opts.graph_epsilon, refused=self.known.refused))
             if found is not None:
                 break
             if local_left <= 0 or self._past_deadline():
@@ -330,6 +322,17 @@ class RoadmapQuery:
         path = graph.expand(nodes)
         yield
         return self._result(path, nodes)
+
+    def _checked(self, graph: QueryGraph, search):
+        """Drive a lazy graph search, checking each edge it asks for (a pause after each); return its result."""
+        try:
+            request = next(search)
+            while True:
+                ok = self._edge_valid(graph, *request)
+                yield
+                request = search.send(ok)
+        except StopIteration as stop:
+            return stop.value
 
     def _along_stored(self, graph: QueryGraph):
         """Answer a task whose start and goal are roadmap nodes (a task asked before: its answer's ends were stored
@@ -348,17 +351,9 @@ class RoadmapQuery:
         u, v = ends
         if u == v:
             return None
-        search = lazy_shortest_path(_StoredEdges(self.snapshot), self.known, source=u, target=v,
-                                    counter=self._pops, epsilon=self.experience.options.graph_epsilon,
-                                    refused=self.known.refused)
-        try:
-            request = next(search)
-            while True:
-                ok = self._edge_valid(graph, *request)
-                yield
-                request = search.send(ok)
-        except StopIteration as stop:
-            found = stop.value
+        found = yield from self._checked(graph, lazy_shortest_path(
+            _StoredEdges(self.snapshot), self.known, source=u, target=v, counter=self._pops,
+            epsilon=self.experience.options.graph_epsilon, refused=self.known.refused))
         if found is None:
             return None
         inner, _ = found

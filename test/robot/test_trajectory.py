@@ -263,16 +263,9 @@ def test_every_bundled_plan_passes_first_time_and_the_dense_recheck(r2, r2_limit
         assert report.ok, (label, report.reason)
 
 
-def test_a_blend_into_an_obstacle_is_made_smaller_then_stops(r2, r2_limits):
+def test_a_blend_into_an_obstacle_is_made_smaller_then_stops(r2, r2_limits, sphere_in_a_corner):
     """A sphere just inside a corner of a checked path: a blend with a 1 m bound cuts into it."""
-    scene = load_scene(paths.config_dir() / "scenes" / "free.yaml")
-    q0, corner, q1 = (np.array([-0.8, 0.3, 1.2, 0.0, 0.5, 0.0]), np.array([0.0, 0.3, 1.2, 0.0, 0.5, 0.0]),
-                      np.array([0.0, 0.9, 1.2, 0.0, 0.5, 0.0]))
-    inside = r2.frame_position(corner + 0.08 * np.array([-1.0, 1.0, 0, 0, 0, 0]) / math.sqrt(2), "load_point")
-    sphere = Obstacle(name="sphere", shape="sphere", params=(0.02,), xyz=tuple(float(v) for v in inside),
-                      rpy=(0.0, 0.0, 0.0))
-    checker = CollisionChecker(r2, Scene(scene.obstacles + (sphere,)), margin=SAFE_MARGIN)
-    path = np.vstack([q0, corner, q1])
+    checker, path = sphere_in_a_corner
     assert verify_path(checker, path, 0.0125).ok
     assert time_parameterize(path, r2_limits, checker).attempts == 1   # the default bound passes first time
     wide = time_parameterize(path, r2_limits, checker, TrajectoryOptions(max_deviation_m=1.0, blend_retries=3))

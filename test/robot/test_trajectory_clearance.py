@@ -456,17 +456,10 @@ def test_a_planned_path_s_straight_parts_are_not_checked_again_and_its_trajector
     assert checks == 0 and traj.attempts == 1   # a straight line: nothing but its own checked segment
 
 
-def test_the_blends_of_a_planned_path_are_still_checked(r2, r2_limits):
+def test_the_blends_of_a_planned_path_are_still_checked(r2_limits, sphere_in_a_corner):
     """A sphere just inside a corner (test_trajectory.py's case): with checked_segments the wide blend still
     meets it and is made smaller, then stopped, exactly as with every state checked."""
-    scene = load_scene(paths.config_dir() / "scenes" / "free.yaml")
-    q0, corner, q1 = (np.array([-0.8, 0.3, 1.2, 0.0, 0.5, 0.0]), np.array([0.0, 0.3, 1.2, 0.0, 0.5, 0.0]),
-                      np.array([0.0, 0.9, 1.2, 0.0, 0.5, 0.0]))
-    inside = r2.frame_position(corner + 0.08 * np.array([-1.0, 1.0, 0, 0, 0, 0]) / math.sqrt(2), "load_point")
-    sphere = Obstacle(name="sphere", shape="sphere", params=(0.02,), xyz=tuple(float(v) for v in inside),
-                      rpy=(0.0, 0.0, 0.0))
-    checker = CollisionChecker(r2, Scene(scene.obstacles + (sphere,)), margin=SAFE_MARGIN)
-    path = np.vstack([q0, corner, q1])
+    checker, path = sphere_in_a_corner
     assert all(checker.is_motion_valid(a, b) for a, b in zip(path[:-1], path[1:]))
     for retries in (3, 0):
         options = TrajectoryOptions(max_deviation_m=1.0, blend_retries=retries)
