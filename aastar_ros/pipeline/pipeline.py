@@ -23,7 +23,8 @@ from ..robot.experience import Experience, matrix_answer, scene_key
 from ..robot.ik import IKOptions, IKSolver, pose_error
 from ..robot.model import RobotModel
 from ..robot.planner import JointSpacePlanner, PlannerOptions
-from ..robot.trajectory import JointLimits, TrajectoryError, TrajectoryOptions, time_parameterize
+from ..robot.trajectory import (JointLimits, TrajectoryError, TrajectoryOptions, motion_checks_prove_contact_free,
+                                time_parameterize)
 from . import codes
 from .codes import Refused
 from .constraints import constrained, path_constraints
@@ -491,7 +492,8 @@ class Pipeline:
         """Add the answered path to the roadmap (journaled, after the answer with a writer); fill the roadmap's size.
         checker: the request's, whose motion checks the path passed (its stored edges are then known valid in that
         scene, Experience.note_valid)."""
-        scene = scene_key(checker) if checker is not None else None
+        # (noted only where the checker's motion checks prove its motions free of obstacles)
+        scene = scene_key(checker) if checker is not None and motion_checks_prove_contact_free(checker) else None
         if self.roadmap_writer is not None:
             try:
                 self.roadmap_writer.submit(result, scene)

@@ -35,6 +35,7 @@ from ..experience import (GOAL, START, QueryGraph, RoadmapError, RoadmapStore, c
                           lazy_shortest_path)
 from ..experience.store import Added
 from .checker import CollisionChecker
+from .trajectory import motion_checks_prove_contact_free
 
 
 #: Expansions of the local planner between two pauses of the query.
@@ -115,19 +116,11 @@ def scene_key(checker: CollisionChecker) -> tuple:
             checker.resolution, checker.max_displacement, constraints() if constraints is not None else ())
 
 
-def scene_proves_contact_free(scene: tuple) -> bool:
-    """Return True if the motion checks of a checker with this scene_key prove a motion contact-free along all of
-    it (trajectory.motion_checks_prove_contact_free: the margin above half the largest displacement between
-    samples, no path constraints)."""
-    _, _, margin, _, _, max_displacement, constraints = scene
-    return max_displacement is not None and margin > max_displacement / 2 and not constraints
-
-
 def _on_segment(p: np.ndarray, a: np.ndarray, b: np.ndarray, tolerance: float = 1e-9) -> bool:
     """Return True if p lies on the segment a -> b (within `tolerance` rad on every joint)."""
-    ab = b - a
-    t = float((p - a) @ ab) / max(float(ab @ ab), 1e-300)
-    return -1e-12 <= t <= 1.0 + 1e-12 and float(np.max(np.abs(p - a - t * ab))) <= tolerance
+    ab, ap = b - a, p - a
+    t = float(ap @ ab) / max(float(ab @ ab), 1e-300)
+    return 0.0 <= t <= 1.0 and float(np.max(np.abs(ap - t * ab))) <= tolerance
 
 
 def straight_runs(path: np.ndarray, tolerance: float = 1e-9) -> np.ndarray:
@@ -141,10 +134,7 @@ def straight_runs(path: np.ndarray, tolerance: float = 1e-9) -> np.ndarray:
         return path
     keep = [0]
     for i in range(1, len(path) - 1):
-        a, b, c = path[keep[-1]], path[i], path[i + 1]
-        ab, ac = b - a, c - a
-        t = float(ab @ ac) / max(float(ac @ ac), 1e-300)
-        if not (0.0 <= t <= 1.0 and np.max(np.abs(ab - t * ac)) <= tolerance):
+        if not _on_segment(path[i], path[keep[-1]], path[i + 1], tolerance):
             keep.append(i)
     keep.append(len(path) - 1)
     return path[keep]
@@ -599,11 +589,11 @@ class Experience:
     def add(self, result: PlanResult, checker=None) -> Added:
         """Add the answered path (result.final_path) to the roadmap; count the roadmap parts it came through.
 
-        checker: the one whose motion checks the path passed (the request's): the stored edges that lie on its
-        motions are then known valid in its scene (note_valid)."""
+        checker: the one whose motion checks the path passed (the request's): where those checks prove a motion free
+        of obstacles, the stored edges that lie on its motions are then known valid in its scene (note_valid)."""
         added = self.store.add_path(result.final_path, result.extra.get("roadmap_nodes", ()),
                                     result.extra.get("roadmap_edges", ()))
-        if checker is not None:
+        if checker is not None and motion_checks_prove_contact_free(checker):
             self.note_valid(result.final_path, added, scene_key(checker))
         return added
 
@@ -611,12 +601,11 @@ class Experience:
         """Record as valid in `scene` (a scene_key) the stored edges of an added path that lie on its motions, and
         their nodes; return how many edges. The path's motions passed that scene's motion check when it was
         answered; a stored edge whose ends both lie on one of them (the path's own points, the points that split a
-        long motion) is part of that motion. An end merged onto an older node lies off the path: its edges stay
-        unknown, and are checked when a query needs them."""
+        long motion) is part of that motion, free of obstacles where the scene's motion checks prove that
+        (trajectory.motion_checks_prove_contact_free, which the caller asks). An end merged onto an older node lies
+        off the path: its edges stay unknown, and are checked when a query needs them."""
         if added.queued or added.duplicate or len(added.path_nodes) < 2:
             return 0
-        if not scene_proves_contact_free(scene):
-            return 0   # a part of a checked motion is contact-free only with a margin above half the displacement
         snapshot = self.store.cached
         nodes_valid, edges, _ = self.validity.get((snapshot.generation, scene))
         path = np.asarray(path, dtype=float)
