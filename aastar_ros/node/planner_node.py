@@ -174,7 +174,10 @@ class PlannerNode(Node):
         scene = load_scene(scene_path)
         checker = CollisionChecker(self.robot, scene, margin=p["margin"], resolution=p["motion_check_step"])
         self.world_model = WorldModel(checker)
-        self.mesh_dir = Path(tempfile.mkdtemp(prefix="aastar_meshes_"))
+        # Meshes given in messages are written here for the checker to load; made when the first one arrives, so a
+        # node that fails to start or never sees a mesh leaves no folder behind.
+        self._mesh_dir: Path | None = None
+        self._mesh_dir_lock = threading.Lock()
         self._warm_guide(scene)
 
         rule = LearningRule(increment=p["learning.increment"],
@@ -414,8 +417,17 @@ class PlannerNode(Node):
             self.roadmap_writer.close()
         if self.experience is not None:
             self.experience.store.close()
-        shutil.rmtree(self.mesh_dir, ignore_errors=True)
+        if self._mesh_dir is not None:
+            shutil.rmtree(self._mesh_dir, ignore_errors=True)
         return super().destroy_node()
+
+    @property
+    def mesh_dir(self) -> Path:
+        """The node's folder for meshes received in messages (removed by destroy_node)."""
+        with self._mesh_dir_lock:
+            if self._mesh_dir is None:
+                self._mesh_dir = Path(tempfile.mkdtemp(prefix="aastar_meshes_"))
+            return self._mesh_dir
 
     # -- the world and its markers -----------------------------------------------------------------------------------
 

@@ -157,6 +157,19 @@ def test_bad_roadmap_parameters_name_themselves(ros, tmp_path, name, value, word
         ros.start_planner("six", matrix_file=str(tmp_path / "m.json"), **{name: value})
 
 
+def test_a_node_that_fails_to_start_or_never_gets_a_mesh_leaves_no_folder(ros, tmp_path, monkeypatch):
+    import tempfile
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
+    with pytest.raises(ConfigError, match="roadmap.max_nodes must be >= 2"):
+        ros.start_planner("six", matrix_file=str(tmp_path / "m.json"), **{"roadmap.max_nodes": 1})
+    node = ros.start_planner("six", scene_file="table.yaml", matrix_file=str(tmp_path / "m2.json"))
+    assert not list(tmp_path.glob("aastar_meshes_*"))
+    folder = node.mesh_dir
+    assert folder.is_dir() and folder.parent == tmp_path
+    ros.stop_planner(node)
+    assert not folder.exists()
+
+
 def test_a_roadmap_of_another_joint_set_is_kept_aside(ros, tmp_path):
     store = RoadmapStore(tmp_path / "m_roadmap.sqlite", "other_robot", ["a", "b"], log=lambda *a: None)
     store.add_path([[0.0, 0.0], [1.0, 1.0]])
