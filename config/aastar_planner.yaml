@@ -70,6 +70,7 @@ aastar_planner:
       clearance_blends: true      # widen blends as far as a distance query at the corner proves clear
       skip_far_checks: true       # leave out checks a distance query proves (same verdict)
       smooth_rounds: 0            # rounds of corner cutting before the timing (docs/trajectory.md); 0 = none
+      time_shortcuts: 0           # random shortcuts in motion time before the corner cutting (docs/trajectory.md); 0 = none
       max_jerk: 0.0               # rad/s^3 per joint, 0 = none; > 0: jerk-limited, stopping at every corner
     moveit:
       enabled: true               # serve move_group's interfaces (docs/moveit.md); false beside MoveIt's own move_group

@@ -139,6 +139,9 @@ PARAMETERS = {
     "trajectory.smooth_rounds": (_TRAJECTORY_DEFAULTS.smooth_rounds,
                                  "Rounds of corner cutting before the timing (each cut segment passes the motion "
                                  "check); 0 = the planned path's own corners."),
+    "trajectory.time_shortcuts": (_TRAJECTORY_DEFAULTS.time_shortcuts,
+                                  "Random shortcuts in motion time tried before the corner cutting (each new segment "
+                                  "passes the motion check; a try that would save time costs one check); 0 = none."),
     "trajectory.max_jerk": (_TRAJECTORY_DEFAULTS.max_jerk,
                             "Jerk limit [rad/s^3] of every joint, 0 = none (the joint limits file's max_jerk applies "
                             "too): a jerk-limited (Ruckig) motion along the checked path, stopping at every corner."),
@@ -208,6 +211,7 @@ def trajectory_options(p: dict) -> TrajectoryOptions:
                                  clearance_blends=p["trajectory.clearance_blends"],
                                  skip_far_checks=p["trajectory.skip_far_checks"],
                                  smooth_rounds=p["trajectory.smooth_rounds"],
+                                 time_shortcuts=p["trajectory.time_shortcuts"],
                                  max_jerk=float(p["trajectory.max_jerk"]))
     except ValueError as exc:
         raise ConfigError(f"trajectory parameters: {exc}") from None

@@ -133,8 +133,10 @@ def _serve(pipeline, request: CartesianRequest, out: CartesianOutcome) -> None:
 
     mark = time.perf_counter()
     planner = _planner(robot, link)
+    # Narrow blends of a fixed width, and the path's own corners (no corner cutting, no time shortcuts, whatever
+    # the node's trajectory parameters say for planned paths): the motion stays on the line.
     trajectory_options = replace(pipeline.options.trajectory, max_deviation_m=STRAIGHT_BLEND_M,
-                                 clearance_blends=False)    # narrow blends of a fixed width: on the line
+                                 clearance_blends=False, smooth_rounds=0, time_shortcuts=0)
     # A move asked before: its remembered answer, checked again in this world (pipeline/cartesian_memory.py).
     memory = _memory(pipeline)
     key = move_key(link, options, request.path_constraints, None)

@@ -16,7 +16,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Protocol, Sequence
+from typing import Callable, Protocol, Sequence
 
 import numpy as np
 import yaml
@@ -165,6 +165,10 @@ class TrajectoryOptions:
             shortcut again when smooth_greedy); 0 = the path's own corners. A path that must be followed as
             given (a straight tool move) wants 0 here, and clearance_blends off.
         smooth_greedy: the greedy shortcut after each round of corner cutting (fewer points, more motion checks).
+        time_shortcuts: random shortcuts in motion time tried before the corner cutting (time_shortcut: two points
+            anywhere on the path joined straight where that is faster at the velocity limits and the new segment
+            passes the motion check); 0 = none. Each try that would save time costs one motion check.
+        time_shortcut_seed: seed of those shortcuts' random points: the same path gets the same trajectory.
         compiled: replay with the compiled twin of replay (aastar_native._trajectory) where it is built; the
             same states (test_trajectory_clearance); False = the Python reference.
         max_jerk: jerk limit [rad/s^3] of every joint, 0 = none (the limits file's max_jerk, if any, applies as
@@ -184,6 +188,8 @@ class TrajectoryOptions:
     max_jerk: float = 0.0
     smooth_rounds: int = 0
     smooth_greedy: bool = False
+    time_shortcuts: int = 0
+    time_shortcut_seed: int = 0
     compiled: bool = True
 
     def __post_init__(self):
@@ -199,6 +205,8 @@ class TrajectoryOptions:
             raise ValueError(f"clearance_share must be in (0, 1], got {self.clearance_share}")
         if not (isinstance(self.smooth_rounds, int) and self.smooth_rounds >= 0):
             raise ValueError(f"smooth_rounds must be an integer >= 0, got {self.smooth_rounds!r}")
+        if not (isinstance(self.time_shortcuts, int) and self.time_shortcuts >= 0):
+            raise ValueError(f"time_shortcuts must be an integer >= 0, got {self.time_shortcuts!r}")
         if not (math.isfinite(self.max_jerk) and self.max_jerk >= 0):
             raise ValueError(f"max_jerk must be a finite jerk >= 0 rad/s^3 (0 = none), got {self.max_jerk}")
 
@@ -344,16 +352,7 @@ def smooth_path(path: np.ndarray, checker: StateChecker, rounds: int, greedy: bo
 
     if rounds <= 0 or len(path) <= 2 or not hasattr(checker, "is_motion_valid"):
         return path
-    clear = clearance_of(checker)
-    levers = np.asarray(checker.levers, dtype=float)
-
-    def valid(a: np.ndarray, b: np.ndarray) -> bool:
-        if clear is not None:
-            ca, cb = clear(np.vstack([a, b]))
-            if ca > 0 and cb > 0 and float(np.abs(b - a) @ levers) <= ca + cb - 2e-6:
-                return True
-        return bool(checker.is_motion_valid(a, b))
-
+    valid = _new_segment_check(checker)
     out = np.asarray(path, dtype=float)
     for _ in range(rounds):
         new = [out[0]]
@@ -896,11 +895,78 @@ def time_parameterize(path: np.ndarray, limits: JointLimits, checker: StateCheck
         return _smoothed_or_planned(path, limits, checker, options, checked)
 
 
+def _new_segment_check(checker: StateChecker) -> Callable[[np.ndarray, np.ndarray], bool]:
+    """Return the motion check of a segment that smoothing adds (smooth_path, time_shortcut): two distance queries
+    when the clearances c at its ends cover it (W(b - a) <= c(a) + c(b), W the lever arms: every point of it is
+    within c(a) of a or c(b) of b), else the checker's is_motion_valid."""
+    clear = clearance_of(checker)
+    levers = np.asarray(checker.levers, dtype=float)
+
+    def valid(a: np.ndarray, b: np.ndarray) -> bool:
+        if clear is not None:
+            ca, cb = clear(np.vstack([a, b]))
+            if ca > 0 and cb > 0 and float(np.abs(b - a) @ levers) <= ca + cb - 2e-6:
+                return True
+        return bool(checker.is_motion_valid(a, b))
+
+    return valid
+
+
+def time_shortcut(path: np.ndarray, checker: StateChecker, velocity: np.ndarray, tries: int,
+                  seed: int = 0) -> tuple[np.ndarray, int]:
+    """Return (`path` shortened in motion time, motion checks made): `tries` random shortcuts.
+
+    A path's time at the velocity limits is the sum over its segments of max_j |dq_j| / v_j (the slowest joint
+    sets a straight segment's pace). Each try draws two points at random times along the path (a seeded
+    generator: the same path gives the same result), on two different segments, and replaces the part between
+    them by the straight segment joining them when that segment is faster and passes the motion check
+    (_new_segment_check). Both points lie on segments of the path, so every segment of the result has passed a
+    motion check. Unlike the planner's greedy shortcut, which keeps only its own points and shortens in radians,
+    the points may lie anywhere on a segment and the measure is the time, so a slow joint's motion is spread
+    over the fast joints' detours. The ends stay exactly as given.
+    """
+    out = np.asarray(path, dtype=float)
+    if tries <= 0 or len(out) <= 2 or not hasattr(checker, "is_motion_valid"):
+        return out, 0
+    inverse = 1.0 / np.asarray(velocity, dtype=float)
+    valid = _new_segment_check(checker)
+    rng = np.random.default_rng(seed)
+    checks = 0
+    for _ in range(tries):
+        if len(out) <= 2:
+            break
+        pace = np.max(np.abs(np.diff(out, axis=0)) * inverse, axis=1)
+        at = np.concatenate([[0.0], np.cumsum(pace)])
+        s1, s2 = np.sort(rng.uniform(0.0, at[-1], 2))
+        i = min(int(np.searchsorted(at, s1, side="right")) - 1, len(out) - 2)
+        j = min(int(np.searchsorted(at, s2, side="right")) - 1, len(out) - 2)
+        if i >= j:
+            continue
+        p = out[i] + (s1 - at[i]) / pace[i] * (out[i + 1] - out[i])
+        q = out[j] + (s2 - at[j]) / pace[j] * (out[j + 1] - out[j])
+        # A point next to a corner is that corner (no segment shorter than corners() keeps).
+        near_i = float(np.max(np.abs(p - out[i]))) <= MIN_SEGMENT_RAD
+        near_j = float(np.max(np.abs(q - out[j + 1]))) <= MIN_SEGMENT_RAD
+        p, s1 = (out[i], at[i]) if near_i else (p, s1)
+        q, s2 = (out[j + 1], at[j + 1]) if near_j else (q, s2)
+        if float(np.max(np.abs(q - p) * inverse)) >= (s2 - s1) - 1e-9:
+            continue
+        checks += 1
+        if valid(p, q):
+            middle = [x[None] for x, near in ((p, near_i), (q, near_j)) if not near]
+            out = np.vstack([out[:i + 1], *middle, out[j + 1:]])
+    out = out.copy()
+    out[0], out[-1] = path[0], path[-1]
+    return out, checks
+
+
 def _smoothed_or_planned(path: np.ndarray, limits: JointLimits, checker: StateChecker,
                          options: TrajectoryOptions, checked: bool = False) -> Trajectory:
-    # A smoothed path's new segments passed smooth_path's check; the rest of them lie on the path's own.
-    if options.smooth_rounds > 0 and len(path) > 2:
-        smoothed = smooth_path(path, checker, options.smooth_rounds, options.smooth_greedy)
+    # A smoothed path's new segments passed smooth_path's (or time_shortcut's) check; the rest lie on the path's own.
+    if (options.smooth_rounds > 0 or options.time_shortcuts > 0) and len(path) > 2:
+        smoothed = time_shortcut(path, checker, limits.velocity, options.time_shortcuts,
+                                 options.time_shortcut_seed)[0]
+        smoothed = smooth_path(smoothed, checker, options.smooth_rounds, options.smooth_greedy)
         if not (len(smoothed) == len(path) and np.array_equal(smoothed, path)):
             try:
                 return _time_parameterize(smoothed, limits, checker, options, checked)

@@ -103,3 +103,21 @@ def test_bad_requests_are_refused_naming_the_fault(ros, planner, robot, fault, c
     assert response.error_code == code, response.message
     assert words in response.message
     assert response.fraction == 0.0 and len(response.trajectory.points) == 0
+
+
+def test_a_straight_move_stays_on_the_line_when_planned_paths_are_smoothed(ros, robot, tmp_path):
+    """Corner cutting and time shortcuts are for planned paths: a node with both on still follows a straight move's
+    line within its bound (the move keeps its own corners)."""
+    node = ros.start_planner("smoothed", scene_file="free.yaml", matrix_file=str(tmp_path / "m.json"),
+                             **{"trajectory.smooth_rounds": 2, "trajectory.time_shortcuts": 50})
+    request, here = _request(robot, [0.0, 0.0, -0.3])
+    response = ros.call(ros.client(CartesianPath, "/smoothed/aastar_planner/cartesian_path"), request)
+    assert response.error_code == R.SUCCESS, response.message
+    assert response.fraction == 1.0 and 0 < response.tool_deviation <= response.deviation_bound
+    times, positions, velocities = trajectory_arrays(response.trajectory)
+    dense = replay(Trajectory(times, positions, velocities), 0.002).positions
+    tool = np.array([robot.frame_placement(q, TOOL).translation for q in dense])
+    a, b = here.translation, here.translation + [0.0, 0.0, -0.3]
+    t = np.clip((tool - a) @ (b - a) / float((b - a) @ (b - a)), 0.0, 1.0)
+    assert float(np.max(np.linalg.norm(tool - (a + t[:, None] * (b - a)), axis=1))) <= response.deviation_bound
+    ros.stop_planner(node)

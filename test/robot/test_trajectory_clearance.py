@@ -492,3 +492,105 @@ def test_a_checker_whose_motion_check_proves_nothing_has_every_replayed_state_ch
     full, full_checks = _timed_with_checks(bare, r2_limits, path)
     known, known_checks = _timed_with_checks(bare, r2_limits, path, checked_segments=True)
     assert known_checks == full_checks > 0 and np.array_equal(known.positions, full.positions)
+
+
+class _Plane:
+    """Two joints, a wall of boxes in the plane (x0 <= q0 <= x1, y0 <= q1 <= y1 blocked), motion checks by brute
+    force: a segment is valid when 200 equally spaced states on it lie outside every box (the oracle below checks
+    denser). No distance queries, so time_shortcut uses is_motion_valid alone."""
+
+    levers = np.array([1.0, 1.0])
+
+    def __init__(self, boxes):
+        self.boxes = [np.asarray(b, dtype=float) for b in boxes]
+        self.motion_checks = 0
+
+    def free(self, q) -> bool:
+        return not any(b[0] <= q[0] <= b[1] and b[2] <= q[1] <= b[3] for b in self.boxes)
+
+    def is_motion_valid(self, a, b, samples: int = 200) -> bool:
+        self.motion_checks += 1
+        return all(self.free(a + t * (b - a)) for t in np.linspace(0.0, 1.0, samples))
+
+
+def _pace(path, velocity):
+    return float(np.sum(np.max(np.abs(np.diff(path, axis=0)) / velocity, axis=1)))
+
+
+def test_time_shortcut_on_a_free_plane_goes_straight_and_counts_its_checks():
+    """An L-shaped path (1 s along joint 0, then 1 s along joint 1 at 1 rad/s each) with nothing in the way: the
+    first faster chord that is tried passes, and the tries end on the straight line, whose time is 1 s (both joints
+    move at once), to within what the random points leave at the corner."""
+    from aastar_ros.robot.trajectory import time_shortcut
+
+    plane = _Plane([])
+    path = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0]])
+    out, checks = time_shortcut(path, plane, np.array([1.0, 1.0]), 60, seed=3)
+    assert np.array_equal(out[0], path[0]) and np.array_equal(out[-1], path[-1])
+    assert _pace(out, np.array([1.0, 1.0])) < 1.05
+    assert checks == plane.motion_checks > 0
+    again, _ = time_shortcut(path, _Plane([]), np.array([1.0, 1.0]), 60, seed=3)
+    assert np.array_equal(out, again)   # seeded: the same path gives the same result
+    assert np.array_equal(time_shortcut(path, plane, np.array([1.0, 1.0]), 0)[0], path)
+
+
+def test_time_shortcut_keeps_a_slow_joint_s_time_and_a_wall_s_side():
+    """Joint 1 ten times slower than joint 0, a path over a wall (up joint 1, across joint 0, down joint 1): the
+    result is never slower at the velocity limits, every segment of it passes a 10x denser check, and it crosses
+    the wall's line above the wall's top (q1 = 0.8)."""
+    from aastar_ros.robot.trajectory import time_shortcut
+
+    velocity = np.array([1.0, 0.1])
+    wall = _Plane([(0.4, 0.6, -1.0, 0.8)])
+    path = np.array([[0.0, 0.0], [0.0, 1.0], [1.0, 1.0], [1.0, 0.0]])
+    out, _ = time_shortcut(path, wall, velocity, 200, seed=1)
+    assert _pace(out, velocity) <= _pace(path, velocity) + 1e-12
+    for a, b in zip(out[:-1], out[1:]):
+        assert wall.is_motion_valid(a, b, samples=2000), (a, b)
+    # The wall reaches up to q1 = 0.8: the crossing at q1 = 1 can come down to just above it and no lower.
+    crossing = [a + t * (b - a) for a, b in zip(out[:-1], out[1:]) for t in np.linspace(0, 1, 400)
+                if min(a[0], b[0]) <= 0.5 <= max(a[0], b[0])]
+    assert crossing and min(q[1] for q in crossing) > 0.8
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.lists(st.tuples(st.floats(-2, 2), st.floats(-2, 2)), min_size=1, max_size=5),
+       st.integers(0, 2 ** 16), st.floats(0.2, 5.0))
+def test_time_shortcut_never_slows_a_path_and_never_crosses_a_box(points, seed, slow):
+    """Property: on random boxes and random free polylines, every segment of the result passes a 10x denser
+    brute-force check, the ends stay, and the time at the velocity limits never grows."""
+    from aastar_ros.robot.trajectory import time_shortcut
+
+    rng = np.random.default_rng(seed)
+    boxes = [(x, x + w, y, y + h) for x, y, w, h in zip(rng.uniform(-2, 2, 3), rng.uniform(-2, 2, 3),
+                                                          rng.uniform(0.05, 0.6, 3), rng.uniform(0.05, 0.6, 3))]
+    plane = _Plane(boxes)
+    path = np.array([[-2.5, -2.5], *points, [2.5, 2.5]])
+    if not all(plane.is_motion_valid(a, b, samples=2000) for a, b in zip(path[:-1], path[1:])):
+        return   # only paths that are free to begin with, as a planned path is
+    velocity = np.array([1.0, slow])
+    out, _ = time_shortcut(path, plane, velocity, 30, seed=seed)
+    assert np.array_equal(out[0], path[0]) and np.array_equal(out[-1], path[-1])
+    assert _pace(out, velocity) <= _pace(path, velocity) + 1e-9
+    for a, b in zip(out[:-1], out[1:]):
+        assert plane.is_motion_valid(a, b, samples=2000), (a, b)
+
+
+def test_time_shortcuts_shorten_the_bundled_motions_and_pass_the_dense_check(r2, r2_limits, bundled):
+    """Every bundled task with a corner: the trajectory with time shortcuts starts and ends exactly, passes a dense
+    check without margin and is never slower than the one without (its path is never slower at the velocity
+    limits; the timing's corners may differ), and most are faster."""
+    faster, total = 0, 0
+    for name, checker, path in bundled:
+        if len(corners(path)) < 3:
+            continue
+        plain = time_parameterize(path, r2_limits, checker, TrajectoryOptions(), checked_segments=True)
+        short = time_parameterize(path, r2_limits, checker, TrajectoryOptions(time_shortcuts=50),
+                                  checked_segments=True)
+        contact = CollisionChecker(r2, checker.scene)
+        assert verify_trajectory(short, r2_limits, contact, TrajectoryOptions(verify_step_rad=0.005,
+                                                                               skip_far_checks=False)).ok, name
+        assert np.array_equal(short.positions[0], path[0]) and np.array_equal(short.positions[-1], path[-1])
+        total += 1
+        faster += short.duration < plain.duration - 1e-6
+    assert total >= 5 and faster >= 0.7 * total, (faster, total)
