@@ -18,9 +18,16 @@ import numpy as np
 ANCHOR_RUNS = 5
 
 
-def anchor_duration(planner, start, goal, limits, runs: int = ANCHOR_RUNS, time_limit_s: float = 5.0):
+def anchor_duration(planner, start, goal, limits, runs: int = ANCHOR_RUNS, time_limit_s: float = 5.0,
+                    with_path: bool = False):
     """Return (duration [s] of toppra's time-optimal spline through the shortest of `runs` simplified
-    RRTConnect paths, its length [rad], solved runs), or (None, None, 0) when no run solved the task."""
+    RRTConnect paths, its length [rad], solved runs), or (None, None, 0) when no run solved the task; with_path:
+    that simplified path as a fourth item (None without one)."""
+    found = _anchor(planner, start, goal, limits, runs, time_limit_s)
+    return found if with_path else found[:3]
+
+
+def _anchor(planner, start, goal, limits, runs: int, time_limit_s: float):
     from .ompl_planners import OmplOptions
     from .toppra_baseline import _toppra_trajectory, corners
 
@@ -36,22 +43,30 @@ def anchor_duration(planner, start, goal, limits, runs: int = ANCHOR_RUNS, time_
         if best is None or length < best[0]:
             best = (length, res.simplified)
     if best is None:
-        return None, None, 0
+        return None, None, 0, None
     waypoints = corners(best[1])
     if len(waypoints) < 2:
-        return 0.0, best[0], solved
+        return 0.0, best[0], solved, best[1]
     timed, times = _toppra_trajectory(waypoints, limits, 1.0)
     if timed is None:
-        return None, best[0], solved
-    return float(timed.duration), best[0], solved
+        return None, best[0], solved, best[1]
+    return float(timed.duration), best[0], solved, best[1]
 
 
-def run_cycle(sets, impls, timeout: float, log=print, seed: int = 1, costs=("radians",)) -> list[dict]:
+#: Label suffix of a step's records on the anchor's own path (run_cycle's on_anchor_path).
+ON_ANCHOR_PATH = " on the anchor's path"
+
+
+def run_cycle(sets, impls, timeout: float, log=print, seed: int = 1, costs=("radians",),
+              on_anchor_path: bool = False) -> list[dict]:
     """Plan every task of `sets` [(name, scene, tasks)] with the robot planner (the node's defaults), time its
     path with each implementation and re-check it, then compute the anchor; tasks interleaved, one run.
 
     costs: the planner's move costs compared, "radians" (the unit matrix, the default) and/or "time"
-    (robot/time_costs.py); each is planned, and labels get " time costs" for the latter."""
+    (robot/time_costs.py); each is planned, and labels get " time costs" for the latter.
+    on_anchor_path: each implementation also times the anchor's own simplified path (label + ON_ANCHOR_PATH,
+    every replayed state checked: OMPL's smoothing made some of its segments), which tells the path's share of a
+    ratio from the timing's."""
     from .. import paths
     from ..core import AAStarError
     from ..robot.checker import SAFE_MARGIN, CollisionChecker
@@ -89,16 +104,22 @@ def run_cycle(sets, impls, timeout: float, log=print, seed: int = 1, costs=("rad
             if len(found) < len(planners):
                 continue
             t0 = time.perf_counter()
-            duration, length, solved = anchor_duration(ompl, np.asarray(task.start), np.asarray(task.goal), limits)
+            duration, length, solved, anchor_path = anchor_duration(ompl, np.asarray(task.start),
+                                                                    np.asarray(task.goal), limits, with_path=True)
             anchor = {"set": name, "task": task.name, "impl": "anchor", "duration": duration, "length": length,
                       "solved": solved, "time": time.perf_counter() - t0}
             records.append(anchor)
-            for (kind, path), impl in ((kp, i) for kp in found.items() for i in impls):
-                rec = {"set": name, "task": task.name, "impl": impl.label + ("" if kind == "radians" else " time costs"),
+            runs = [(impl.label + ("" if kind == "radians" else " time costs"), path, impl, True)
+                    for kind, path in found.items() for impl in impls]
+            if on_anchor_path and anchor_path is not None:
+                runs += [(impl.label + ON_ANCHOR_PATH, anchor_path, impl, False) for impl in impls]
+            for label, path, impl, planned in runs:
+                rec = {"set": name, "task": task.name, "impl": label,
                        "length": float(np.sum(np.linalg.norm(np.diff(path, axis=0), axis=1)))}
                 t0 = time.perf_counter()
                 try:
-                    traj = impl.step(path, limits, checker)
+                    traj = impl.step(path, limits, checker) if planned else impl.step(path, limits, checker,
+                                                                                      checked_segments=False)
                 except TrajectoryError as exc:
                     rec.update(time=time.perf_counter() - t0, refused=str(exc))
                 else:

@@ -31,7 +31,8 @@ NODE_ACCELERATION_SCALING = 0.5
 
 @dataclass(frozen=True)
 class Implementation:
-    """One trajectory step: a label and a callable (path, limits, checker) -> Trajectory."""
+    """One trajectory step: a label and a callable (path, limits, checker) -> Trajectory (the current step's also
+    takes checked_segments=, for a path whose segments did not pass the checker's motion check here)."""
 
     label: str
     step: object
@@ -83,8 +84,10 @@ def implementations(deviations=(None,), old: bool = True, variants=({},)) -> lis
                 replace(TrajectoryOptions(), max_deviation_m=d, **over)
             label = f"blends {opts.max_deviation_m * 1000:g} mm" + \
                 "".join(f" {k}={v}" for k, v in given.items())
-            out.append(Implementation(label, lambda path, limits, checker, o=opts, c=checked:
-                                      time_parameterize(path, limits, checker, o, checked_segments=c)))
+            # checked_segments given to the step (a path not planned here) overrides the variant's.
+            out.append(Implementation(label, lambda path, limits, checker, o=opts, c=checked, checked_segments=None:
+                                      time_parameterize(path, limits, checker, o, checked_segments=c if
+                                                        checked_segments is None else checked_segments)))
     if old:
         from .toppra_baseline import time_parameterize as toppra_step
 
@@ -272,6 +275,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "OMPL's simplifier + toppra's time-optimal spline, per workcell kind, one run")
     parser.add_argument("--time-costs", action="store_true",
                         help="with --cycle: also plan with moves costed in time (robot/time_costs.py)")
+    parser.add_argument("--on-anchor-path", action="store_true",
+                        help="with --cycle: each step also times the anchor's own simplified path (rows '... on the "
+                             "anchor's path'): the path's share of a ratio apart from the timing's")
     parser.add_argument("--timeout", type=float, default=NODE_TIMEOUT_S,
                         help=f"planning budget per task [s] (default {NODE_TIMEOUT_S}, the node's)")
     parser.add_argument("--json", type=Path, help="also write every record to this file (JSON)")
@@ -321,16 +327,19 @@ def run(args: argparse.Namespace) -> int:
     print(f"aastar trajbench: {len(files)} task files, {args.random} random tasks per scene (seed {args.seed}), "
           f"{args.repetitions} repetitions, steps: {', '.join(i.label for i in impls)}", flush=True)
     if args.cycle:
-        from .cycle_bench import cycle_table, run_cycle
+        from .cycle_bench import ON_ANCHOR_PATH, cycle_table, run_cycle
 
         impls = [i for i in impls if not i.label.startswith("toppra")]
         costs = ("radians", "time") if args.time_costs else ("radians",)
         records = run_cycle(task_sets(files, args.random, args.seed), impls, args.timeout,
-                            log=lambda m: print(m, flush=True), seed=args.seed, costs=costs)
+                            log=lambda m: print(m, flush=True), seed=args.seed, costs=costs,
+                            on_anchor_path=args.on_anchor_path)
         if not records:
             print("aastar trajbench: no task was planned", file=sys.stderr)
             return 1
         labels = [i.label + suffix for suffix in ("", " time costs")[:len(costs)] for i in impls]
+        if args.on_anchor_path:
+            labels += [i.label + ON_ANCHOR_PATH for i in impls]
         print(cycle_table(records, labels, workcell_group))
         if args.json:
             args.json.write_text(json.dumps(records, indent=1))
