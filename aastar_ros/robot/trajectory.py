@@ -923,7 +923,8 @@ def time_shortcut(path: np.ndarray, checker: StateChecker, velocity: np.ndarray,
     (_new_segment_check). Both points lie on segments of the path, so every segment of the result has passed a
     motion check. Unlike the planner's greedy shortcut, which keeps only its own points and shortens in radians,
     the points may lie anywhere on a segment and the measure is the time, so a slow joint's motion is spread
-    over the fast joints' detours. The ends stay exactly as given.
+    over the fast joints' detours. A greedy shortcut over the result (core.shortcut.greedy_shortcut, the same
+    check) then drops the points a checked chord can skip. The ends stay exactly as given.
     """
     out = np.asarray(path, dtype=float)
     if tries <= 0 or len(out) <= 2 or not hasattr(checker, "is_motion_valid"):
@@ -940,7 +941,7 @@ def time_shortcut(path: np.ndarray, checker: StateChecker, velocity: np.ndarray,
         s1, s2 = np.sort(rng.uniform(0.0, at[-1], 2))
         i = min(int(np.searchsorted(at, s1, side="right")) - 1, len(out) - 2)
         j = min(int(np.searchsorted(at, s2, side="right")) - 1, len(out) - 2)
-        if i >= j:
+        if i >= j or pace[i] <= 0 or pace[j] <= 0:   # the same segment, or a repeated point
             continue
         p = out[i] + (s1 - at[i]) / pace[i] * (out[i + 1] - out[i])
         q = out[j] + (s2 - at[j]) / pace[j] * (out[j + 1] - out[j])
@@ -955,6 +956,12 @@ def time_shortcut(path: np.ndarray, checker: StateChecker, velocity: np.ndarray,
         if valid(p, q):
             middle = [x[None] for x, near in ((p, near_i), (q, near_j)) if not near]
             out = np.vstack([out[:i + 1], *middle, out[j + 1:]])
+    if len(out) > 2:
+        # Each kept chord adds up to two points; the greedy shortcut then drops those a checked chord can skip.
+        from ..core.shortcut import greedy_shortcut
+
+        out, spent = greedy_shortcut(out, valid)
+        checks += spent
     out = out.copy()
     out[0], out[-1] = path[0], path[-1]
     return out, checks

@@ -495,9 +495,9 @@ def test_a_checker_whose_motion_check_proves_nothing_has_every_replayed_state_ch
 
 
 class _Plane:
-    """Two joints, a wall of boxes in the plane (x0 <= q0 <= x1, y0 <= q1 <= y1 blocked), motion checks by brute
-    force: a segment is valid when 200 equally spaced states on it lie outside every box (the oracle below checks
-    denser). No distance queries, so time_shortcut uses is_motion_valid alone."""
+    """Two joints, boxes in the plane (x0 <= q0 <= x1, y0 <= q1 <= y1 blocked), an exact motion check: a segment
+    is valid when it meets no box (the slab test). The tests' oracle samples segments densely, which can only be
+    less strict. No distance queries, so time_shortcut uses is_motion_valid alone."""
 
     levers = np.array([1.0, 1.0])
 
@@ -508,8 +508,25 @@ class _Plane:
     def free(self, q) -> bool:
         return not any(b[0] <= q[0] <= b[1] and b[2] <= q[1] <= b[3] for b in self.boxes)
 
-    def is_motion_valid(self, a, b, samples: int = 200) -> bool:
+    def is_motion_valid(self, a, b) -> bool:
         self.motion_checks += 1
+        a, d = np.asarray(a, dtype=float), np.asarray(b, dtype=float) - np.asarray(a, dtype=float)
+        for box in self.boxes:
+            low, high = 0.0, 1.0
+            for k, (lo, hi) in enumerate(((box[0], box[1]), (box[2], box[3]))):
+                if d[k] == 0.0:
+                    if not lo <= a[k] <= hi:
+                        low, high = 1.0, 0.0
+                        break
+                    continue
+                t1, t2 = sorted(((lo - a[k]) / d[k], (hi - a[k]) / d[k]))
+                low, high = max(low, t1), min(high, t2)
+            if low <= high:
+                return False
+        return True
+
+    def sampled(self, a, b, samples: int = 2000) -> bool:
+        """The oracle: `samples` equally spaced states of the segment all outside every box."""
         return all(self.free(a + t * (b - a)) for t in np.linspace(0.0, 1.0, samples))
 
 
@@ -536,8 +553,8 @@ def test_time_shortcut_on_a_free_plane_goes_straight_and_counts_its_checks():
 
 def test_time_shortcut_keeps_a_slow_joint_s_time_and_a_wall_s_side():
     """Joint 1 ten times slower than joint 0, a path over a wall (up joint 1, across joint 0, down joint 1): the
-    result is never slower at the velocity limits, every segment of it passes a 10x denser check, and it crosses
-    the wall's line above the wall's top (q1 = 0.8)."""
+    result is never slower at the velocity limits, every segment of it passes a brute-force check of 2000 states,
+    and it crosses the wall's line above the wall's top (q1 = 0.8)."""
     from aastar_ros.robot.trajectory import time_shortcut
 
     velocity = np.array([1.0, 0.1])
@@ -546,7 +563,7 @@ def test_time_shortcut_keeps_a_slow_joint_s_time_and_a_wall_s_side():
     out, _ = time_shortcut(path, wall, velocity, 200, seed=1)
     assert _pace(out, velocity) <= _pace(path, velocity) + 1e-12
     for a, b in zip(out[:-1], out[1:]):
-        assert wall.is_motion_valid(a, b, samples=2000), (a, b)
+        assert wall.sampled(a, b), (a, b)
     # The wall reaches up to q1 = 0.8: the crossing at q1 = 1 can come down to just above it and no lower.
     crossing = [a + t * (b - a) for a, b in zip(out[:-1], out[1:]) for t in np.linspace(0, 1, 400)
                 if min(a[0], b[0]) <= 0.5 <= max(a[0], b[0])]
@@ -557,8 +574,8 @@ def test_time_shortcut_keeps_a_slow_joint_s_time_and_a_wall_s_side():
 @given(st.lists(st.tuples(st.floats(-2, 2), st.floats(-2, 2)), min_size=1, max_size=5),
        st.integers(0, 2 ** 16), st.floats(0.2, 5.0))
 def test_time_shortcut_never_slows_a_path_and_never_crosses_a_box(points, seed, slow):
-    """Property: on random boxes and random free polylines, every segment of the result passes a 10x denser
-    brute-force check, the ends stay, and the time at the velocity limits never grows."""
+    """Property: on random boxes and random free polylines, every segment of the result passes a brute-force
+    check of 2000 states, the ends stay, and the time at the velocity limits never grows."""
     from aastar_ros.robot.trajectory import time_shortcut
 
     rng = np.random.default_rng(seed)
@@ -566,14 +583,14 @@ def test_time_shortcut_never_slows_a_path_and_never_crosses_a_box(points, seed, 
                                                           rng.uniform(0.05, 0.6, 3), rng.uniform(0.05, 0.6, 3))]
     plane = _Plane(boxes)
     path = np.array([[-2.5, -2.5], *points, [2.5, 2.5]])
-    if not all(plane.is_motion_valid(a, b, samples=2000) for a, b in zip(path[:-1], path[1:])):
+    if not all(plane.is_motion_valid(a, b) for a, b in zip(path[:-1], path[1:])):
         return   # only paths that are free to begin with, as a planned path is
     velocity = np.array([1.0, slow])
     out, _ = time_shortcut(path, plane, velocity, 30, seed=seed)
     assert np.array_equal(out[0], path[0]) and np.array_equal(out[-1], path[-1])
     assert _pace(out, velocity) <= _pace(path, velocity) + 1e-9
     for a, b in zip(out[:-1], out[1:]):
-        assert plane.is_motion_valid(a, b, samples=2000), (a, b)
+        assert plane.sampled(a, b), (a, b)
 
 
 def test_time_shortcuts_shorten_the_bundled_motions_and_pass_the_dense_check(r2, r2_limits, bundled):
