@@ -38,8 +38,9 @@ MATCH_FRACTION = 0.1
 
 
 def _options_key(options: IKOptions) -> tuple:
-    """Return the options that shape a solve's answer (all but its timeout)."""
-    return tuple(getattr(options, f.name) for f in dataclasses.fields(options) if f.name != "timeout")
+    """Return the options that shape a solve's answer (all but its time budgets, which vary per request)."""
+    return tuple(getattr(options, f.name) for f in dataclasses.fields(options)
+                 if f.name not in ("timeout", "enough_after"))
 
 
 @dataclass

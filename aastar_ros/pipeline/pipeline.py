@@ -36,6 +36,9 @@ from .world import WorldModel
 
 #: IK solutions kept per tool frame as seeds of later pose goals.
 IK_MEMORY = 16
+#: Share of a request's remaining budget in which a pose goal with one IK solution looks for more (IKOptions
+#: enough_after); a first choice, not swept.
+IK_SHARE = 0.25
 
 
 class JobLike(Protocol):
@@ -542,7 +545,11 @@ class Pipeline:
         seeds.append(("start", start))
         with self._ik_lock:
             seeds += [(f"stored solution #{k + 1}", q) for k, q in enumerate(self._ik_memory.get(target.tool, []))]
-        options = replace(options, timeout=max(1e-3, min(options.timeout, deadline - time.perf_counter())))
+        remaining = deadline - time.perf_counter()
+        # Once the pose has a solution, more are sought for IK_SHARE of what is left of the request's budget: the
+        # search gets the rest (pymoveit2 asks with 0.5 s by default).
+        options = replace(options, timeout=max(1e-3, min(options.timeout, remaining)),
+                          enough_after=max(1e-3, IK_SHARE * remaining))
         world = (checker.scene, repr(tuple(path_constraints)))   # what decides validity besides the robot
         recall = self.ik_answers.solve(IKSolver(self.robot, target.tool), placement, seeds, options,
                                        explain=checker.explain, scene=world,

@@ -35,6 +35,8 @@ class IKOptions:
     distinct: two solutions closer than this [rad, inf-norm] count as one.
     max_solutions: stop after this many distinct valid solutions.
     timeout: wall-clock budget [s] of one solve.
+    enough_after: once a solution is found, no more are sought after this many seconds of the solve [s]
+        (inf = up to max_solutions or the timeout): a budget shared with a search leaves the search its part.
     """
 
     position_tolerance: float = 1e-3
@@ -46,8 +48,11 @@ class IKOptions:
     distinct: float = 0.1
     max_solutions: int = 8
     timeout: float = 1.0
+    enough_after: float = math.inf
 
     def __post_init__(self):
+        if not (isinstance(self.enough_after, (int, float)) and self.enough_after > 0):
+            raise ValueError(f"IK option enough_after must be a number > 0 (inf = none), got {self.enough_after!r}")
         for name in ("position_tolerance", "orientation_tolerance", "damping", "max_step", "distinct", "timeout"):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
@@ -200,7 +205,9 @@ class IKSolver:
         attempts = converged = invalid = 0
         invalid_reason = None
         for label, seed in all_seeds():
-            if stop() or time.monotonic() - started > options.timeout or len(solutions) >= options.max_solutions:
+            spent = time.monotonic() - started
+            if stop() or spent > options.timeout or len(solutions) >= options.max_solutions or \
+                    (solutions and spent > options.enough_after):
                 break
             seed = np.asarray(seed, dtype=float)
             if seed.shape != (self.robot.dof,) or not np.all(np.isfinite(seed)):

@@ -53,6 +53,29 @@ def test_several_branches_are_found_and_the_given_seed_comes_first(r2):
     assert elbows == {True, False}, [s.q.round(2) for s in result.solutions]
 
 
+def test_once_a_solution_is_found_enough_after_ends_the_search_for_more(r2):
+    """A solve with enough_after stops after its first solution once that time has passed (a clock that jumps
+    stands for a slow machine); without it, the same solve finds several; a solve with none yet keeps going."""
+    import aastar_ros.robot.ik as ik
+
+    q = np.array(GOALS[0])
+    target = r2.frame_placement(q, "load_point")
+    solver = IKSolver(r2, "load_point")
+    assert len(solver.solve(target, [("start", q + 0.05)], IKOptions()).solutions) >= 2
+    ticks = iter(np.arange(0.0, 1000.0, 0.01))   # every look at the clock 10 ms later
+    real = ik.time.monotonic
+    ik.time.monotonic = lambda: float(next(ticks))
+    try:
+        one = solver.solve(target, [("start", q + 0.05)], IKOptions(enough_after=0.015))
+        far = solver.solve(target, [("far", -q)], IKOptions(enough_after=0.015, random_seeds=3))
+    finally:
+        ik.time.monotonic = real
+    assert len(one.solutions) == 1 and one.solutions[0].seed == "start" and one.attempts == 1
+    assert far.attempts >= 2   # no solution from its first seed: it went on to the random ones
+    with pytest.raises(ValueError, match="enough_after must be a number > 0"):
+        IKOptions(enough_after=0.0)
+
+
 def test_a_position_goal_ignores_the_orientation(r2):
     q = np.array(GOALS[1])
     target = r2.frame_placement(q, "load_point")
