@@ -350,15 +350,21 @@ def test_smoothing_cuts_corners_keeps_the_ends_and_shortens_the_motion(r2, r2_li
             continue
         smoothed = smooth_path(path, checker, 2)
         assert np.array_equal(smoothed[0], path[0]) and np.array_equal(smoothed[-1], path[-1]), name
-        plain = time_parameterize(path, r2_limits, checker, TrajectoryOptions(smooth_rounds=0))
-        smooth = time_parameterize(path, r2_limits, checker, TrajectoryOptions(smooth_rounds=2))
-        contact = CollisionChecker(r2, checker.scene)
-        assert verify_trajectory(smooth, r2_limits, contact, TrajectoryOptions(verify_step_rad=0.005,
-                                                                               skip_far_checks=False)).ok, name
-        assert np.array_equal(smooth.positions[0], path[0]) and np.array_equal(smooth.positions[-1], path[-1])
         total += 1
-        faster += smooth.duration < plain.duration - 1e-6
+        faster += _faster_and_sound(r2, r2_limits, name, checker, path, TrajectoryOptions(smooth_rounds=2))
     assert total >= 5 and faster >= 0.7 * total, (faster, total)
+
+
+def _faster_and_sound(r2, r2_limits, name, checker, path, options, checked_segments=False) -> bool:
+    """Time `path` with the default options and with `options`; assert the latter starts and ends exactly and passes
+    a dense check without margin; return whether it is faster."""
+    plain = time_parameterize(path, r2_limits, checker, TrajectoryOptions(), checked_segments=checked_segments)
+    other = time_parameterize(path, r2_limits, checker, options, checked_segments=checked_segments)
+    contact = CollisionChecker(r2, checker.scene)
+    assert verify_trajectory(other, r2_limits, contact, TrajectoryOptions(verify_step_rad=0.005,
+                                                                           skip_far_checks=False)).ok, name
+    assert np.array_equal(other.positions[0], path[0]) and np.array_equal(other.positions[-1], path[-1]), name
+    return other.duration < plain.duration - 1e-6
 
 
 def _same_blend(path, limits, levers, deviation, label=""):
@@ -594,20 +600,13 @@ def test_time_shortcut_never_slows_a_path_and_never_crosses_a_box(points, seed, 
 
 
 def test_time_shortcuts_shorten_the_bundled_motions_and_pass_the_dense_check(r2, r2_limits, bundled):
-    """Every bundled task with a corner: the trajectory with time shortcuts starts and ends exactly, passes a dense
-    check without margin and is never slower than the one without (its path is never slower at the velocity
-    limits; the timing's corners may differ), and most are faster."""
+    """Every bundled task with a corner: the trajectory with time shortcuts starts and ends exactly and passes a
+    dense check without margin, and most are faster than without (planned paths, as the node times them)."""
     faster, total = 0, 0
     for name, checker, path in bundled:
         if len(corners(path)) < 3:
             continue
-        plain = time_parameterize(path, r2_limits, checker, TrajectoryOptions(), checked_segments=True)
-        short = time_parameterize(path, r2_limits, checker, TrajectoryOptions(time_shortcuts=50),
-                                  checked_segments=True)
-        contact = CollisionChecker(r2, checker.scene)
-        assert verify_trajectory(short, r2_limits, contact, TrajectoryOptions(verify_step_rad=0.005,
-                                                                               skip_far_checks=False)).ok, name
-        assert np.array_equal(short.positions[0], path[0]) and np.array_equal(short.positions[-1], path[-1])
         total += 1
-        faster += short.duration < plain.duration - 1e-6
+        faster += _faster_and_sound(r2, r2_limits, name, checker, path, TrajectoryOptions(time_shortcuts=50),
+                                    checked_segments=True)
     assert total >= 5 and faster >= 0.7 * total, (faster, total)
