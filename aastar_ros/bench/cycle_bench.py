@@ -18,16 +18,10 @@ import numpy as np
 ANCHOR_RUNS = 5
 
 
-def anchor_duration(planner, start, goal, limits, runs: int = ANCHOR_RUNS, time_limit_s: float = 5.0,
-                    with_path: bool = False):
+def anchor_duration(planner, start, goal, limits, runs: int = ANCHOR_RUNS, time_limit_s: float = 5.0):
     """Return (duration [s] of toppra's time-optimal spline through the shortest of `runs` simplified
-    RRTConnect paths, its length [rad], solved runs), or (None, None, 0) when no run solved the task; with_path:
-    that simplified path as a fourth item (None without one)."""
-    found = _anchor(planner, start, goal, limits, runs, time_limit_s)
-    return found if with_path else found[:3]
-
-
-def _anchor(planner, start, goal, limits, runs: int, time_limit_s: float):
+    RRTConnect paths, its length [rad], solved runs, that simplified path), or (None, None, 0, None) when no run
+    solved the task."""
     from .ompl_planners import OmplOptions
     from .toppra_baseline import _toppra_trajectory, corners
 
@@ -105,7 +99,7 @@ def run_cycle(sets, impls, timeout: float, log=print, seed: int = 1, costs=("rad
                 continue
             t0 = time.perf_counter()
             duration, length, solved, anchor_path = anchor_duration(ompl, np.asarray(task.start),
-                                                                    np.asarray(task.goal), limits, with_path=True)
+                                                                    np.asarray(task.goal), limits)
             anchor = {"set": name, "task": task.name, "impl": "anchor", "duration": duration, "length": length,
                       "solved": solved, "time": time.perf_counter() - t0}
             records.append(anchor)

@@ -21,6 +21,7 @@ from typing import Callable, Protocol, Sequence
 import numpy as np
 import yaml
 
+from ..core.shortcut import greedy_shortcut
 from .clearance import borrowed, clearance_of
 
 #: Shortest piece [s] between two trajectory points, about a controller's period. Times go out in whole
@@ -348,8 +349,6 @@ def smooth_path(path: np.ndarray, checker: StateChecker, rounds: int, greedy: bo
     arms), else the checker's is_motion_valid. The ends stay exactly as given; the replay check of the
     trajectory is the proof of the result either way.
     """
-    from ..core.shortcut import greedy_shortcut
-
     if rounds <= 0 or len(path) <= 2 or not hasattr(checker, "is_motion_valid"):
         return path
     valid = _new_segment_check(checker)
@@ -958,8 +957,6 @@ def time_shortcut(path: np.ndarray, checker: StateChecker, velocity: np.ndarray,
             out = np.vstack([out[:i + 1], *middle, out[j + 1:]])
     if len(out) > 2:
         # Each kept chord adds up to two points; the greedy shortcut then drops those a checked chord can skip.
-        from ..core.shortcut import greedy_shortcut
-
         out, spent = greedy_shortcut(out, valid)
         checks += spent
     out = out.copy()
